@@ -1,0 +1,41 @@
+# lieskill — set-up, checks and the embedded example.
+#   make demo   create the virtualenv, install, run the swipe example end to end
+#   make test   install, run ruff + mypy --strict, then the whole test suite
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+PIP := $(BIN)/python -m pip
+STAMP := $(VENV)/.installed
+export PIP_CONSTRAINT := $(CURDIR)/constraints.txt
+export LIESKILL_DATA ?= $(abspath $(CURDIR)/../shared/data)
+
+.PHONY: install check test test-fast demo bench bench-quick clean
+
+$(STAMP): pyproject.toml constraints.txt
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(PIP) install --disable-pip-version-check -q torch==2.13.0
+	$(PIP) install --disable-pip-version-check -q -e '.[dev]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+check: install
+	$(BIN)/ruff check src tests bench
+	$(BIN)/mypy --strict src
+
+test: check
+	$(BIN)/python -m pytest -n 2 --dist loadgroup
+
+test-fast: install
+	$(BIN)/python -m pytest -n 2 --dist loadgroup -m 'not slow'
+
+demo: install
+	$(BIN)/lieskill demo --example swipe --out demo-workspace
+
+bench: install
+	$(PIP) install --disable-pip-version-check -q -e '.[dev,bench]'
+	$(BIN)/python bench/query_latency.py
+
+clean:
+	rm -rf $(VENV) demo-workspace .pytest_cache .mypy_cache .ruff_cache

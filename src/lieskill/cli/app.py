@@ -1,0 +1,53 @@
+"""The root typer application and the error boundary of the command line."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+
+import typer
+
+from lieskill.errors import LieskillError
+
+app = typer.Typer(
+    name="lieskill",
+    help="Turn robot demonstrations into stable, verifiable manipulation skills (LieFlows).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Run the CLI; a :class:`LieskillError` becomes one line on stderr and its exit code.
+
+    Args:
+        argv: Arguments without the program name; ``None`` reads ``sys.argv``.
+    """
+    args = list(sys.argv[1:] if argv is None else argv)
+    try:
+        # standalone mode: typer reports usage errors and --help itself and exits;
+        # our own errors propagate to here.
+        app(args=args, prog_name="lieskill")
+    except LieskillError as exc:
+        print(f"lieskill: error: {exc}", file=sys.stderr)
+        sys.exit(exc.exit_code)
+    except KeyboardInterrupt:
+        print("lieskill: interrupted", file=sys.stderr)
+        sys.exit(130)
+
+def _print_version(value: bool) -> None:
+    if value:
+        from lieskill import __version__
+
+        print(f"lieskill {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_print_version, is_eager=True, help="Print the version."
+    ),
+) -> None:
+    """Turn robot demonstrations into stable, verifiable manipulation skills (LieFlows)."""
