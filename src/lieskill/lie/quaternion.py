@@ -24,9 +24,13 @@ __all__ = [
 ]
 
 
-def quat_identity(
-    batch_shape: tuple[int, ...] = (), dtype: torch.dtype = torch.float64
-) -> Tensor:
+def _bshape(*shapes: torch.Size) -> tuple[int, ...]:
+    """Typed wrapper of :func:`torch.broadcast_shapes`."""
+    out: torch.Size = torch.broadcast_shapes(*shapes)  # type: ignore[no-untyped-call]
+    return tuple(out)
+
+
+def quat_identity(batch_shape: tuple[int, ...] = (), dtype: torch.dtype = torch.float64) -> Tensor:
     """Return identity quaternions ``[0, 0, 0, 1]`` of the given batch shape."""
     q = torch.zeros((*batch_shape, 4), dtype=dtype)
     q[..., 3] = 1.0
@@ -35,7 +39,8 @@ def quat_identity(
 
 def quat_normalize(q: Tensor) -> Tensor:
     """Scale quaternions to unit norm (``q / ‖q‖``)."""
-    return q / torch.linalg.vector_norm(q, dim=-1, keepdim=True)
+    n: Tensor = torch.linalg.vector_norm(q, dim=-1, keepdim=True)
+    return q / n
 
 
 def quat_positive(q: Tensor) -> Tensor:
@@ -64,9 +69,11 @@ def quat_rotate(q: Tensor, v: Tensor) -> Tensor:
     Uses ``v' = v + 2w (u × v) + 2 u × (u × v)`` with ``q = [u, w]``.
     """
     u, w = q[..., :3], q[..., 3:]
-    u, v = torch.broadcast_tensors(u, v)
+    shape = (*_bshape(u.shape[:-1], v.shape[:-1]), 3)
+    u, v = u.expand(shape), v.expand(shape)
     t = 2.0 * torch.linalg.cross(u, v, dim=-1)
-    return v + w * t + torch.linalg.cross(u, t, dim=-1)
+    out: Tensor = v + w * t + torch.linalg.cross(u, t, dim=-1)
+    return out
 
 
 def quat_to_matrix(q: Tensor) -> Tensor:
@@ -104,8 +111,11 @@ def matrix_to_quat(R: Tensor) -> Tensor:
     cand_z = torch.stack(
         [R[..., 0, 2] + R[..., 2, 0], R[..., 1, 2] + R[..., 2, 1], 1 - m00 - m11 + m22,
          R[..., 1, 0] - R[..., 0, 1]], dim=-1)  # fmt: skip
-    cands = torch.stack([cand_x, cand_y, cand_z, cand_w], dim=-2)  # (..., 4, 4)
-    pivots = torch.stack([1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22, 1 + tr], -1)
+    # cands[..., i, :] is the (unnormalised) solution whose pivot is component i
+    cands = torch.stack([cand_x, cand_y, cand_z, cand_w], dim=-1)  # (..., 4, 4)
+    pivots = torch.stack(
+        [1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22, 1 + tr], dim=-1
+    )
     idx = pivots.argmax(dim=-1)
     q = torch.take_along_dim(cands, idx[..., None, None].expand(*idx.shape, 1, 4), dim=-2)
     return quat_positive(quat_normalize(q.squeeze(-2)))
@@ -132,20 +142,24 @@ def quat_continuous(q: Tensor, dim: int = -2) -> Tensor:
 def quat_slerp(q0: Tensor, q1: Tensor, t: Tensor | float) -> Tensor:
     """Spherical linear interpolation between unit quaternions along the short arc.
 
-    ``t`` broadcasts against the batch shape (``t = 0`` gives ``q0``, ``t = 1``
-    gives ``q1`` up to sign). Falls back to normalised lerp when the two are
-    within 1e-6 rad, where slerp's ratio of sines is ill-conditioned.
+    ``t`` is a scalar, a tensor of the batch shape ``(...)`` (unsqueezed here),
+    or already ``(..., 1)``; it broadcasts against the batch (``t = 0`` gives
+    ``q0``, ``t = 1`` gives ``q1`` up to sign). The arc angle is computed as
+    ``Ω = 2·atan2(‖q1 − q0‖, ‖q1 + q0‖)`` (accurate at both ends, unlike
+    ``acos``); within 1e-6 rad normalised lerp is used, with the "double
+    where" trick so that gradients stay finite when ``q0 = q1``.
     """
-    t = torch.as_tensor(t, dtype=q0.dtype)
+    t = torch.as_tensor(t, dtype=q0.dtype, device=q0.device)
     if t.dim() > 0 and t.shape[-1] != 1:
         t = t[..., None]
     dot = (q0 * q1).sum(-1, keepdim=True)
     q1 = torch.where(dot < 0, -q1, q1)
-    dot = dot.abs().clamp(max=1.0)
-    theta = torch.acos(dot)
-    sin_theta = torch.sin(theta)
-    small = sin_theta < 1e-6
-    safe = torch.where(small, torch.ones_like(sin_theta), sin_theta)
-    w0 = torch.where(small, 1 - t, torch.sin((1 - t) * theta) / safe)
-    w1 = torch.where(small, t, torch.sin(t * theta) / safe)
+    d2 = ((q1 - q0) ** 2).sum(-1, keepdim=True)
+    s2 = ((q1 + q0) ** 2).sum(-1, keepdim=True)
+    small = d2 < 1e-12
+    d2_safe = torch.where(small, torch.ones_like(d2), d2)
+    omega = 2.0 * torch.atan2(torch.sqrt(d2_safe), torch.sqrt(s2))
+    sin_omega = torch.sin(omega)
+    w0 = torch.where(small, 1 - t, torch.sin((1 - t) * omega) / sin_omega)
+    w1 = torch.where(small, t, torch.sin(t * omega) / sin_omega)
     return quat_normalize(w0 * q0 + w1 * q1)
