@@ -1,0 +1,206 @@
+"""Neural networks of the model: a Lipschitz-certified MLP for ψ_θ and small MLPs for β/ω/γ.
+
+:class:`LipschitzMLP` is the vector field ψ_θ of the flow (thesis eq. 3.14). Its
+Lipschitz constant is bounded by construction, for every value of its
+parameters: each weight matrix is divided by its exact spectral norm and
+multiplied by a gain, the gains' product is fixed to the budget ``L`` (their
+distribution over the layers is learnable), and every activation is
+1-Lipschitz, so ``Lip(ψ) ≤ ∏ ‖W_i‖₂ = L``. Components can be output-bounded by
+``B·tanh(·/B)`` (also 1-Lipschitz).
+
+It evaluates values and forward-mode tangents in the same matrix products:
+rows ``[value; tangent₁; …; tangent_c]`` of every sample go through each layer as
+one GEMM, so each weight matrix is read once per call.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import torch
+from torch import Tensor, nn
+
+from lieskill.errors import ModelError
+
+__all__ = ["ACTIVATIONS", "LipschitzMLP", "MLP"]
+
+# name -> (activation, derivative given pre-activation and activation value); all 1-Lipschitz
+_ActPair = tuple[Callable[[Tensor], Tensor], Callable[[Tensor, Tensor], Tensor]]
+ACTIVATIONS: dict[str, _ActPair] = {
+    "relu": (torch.relu, lambda z, a: (z > 0).to(z.dtype)),
+    "tanh": (torch.tanh, lambda z, a: 1 - a * a),
+    "elu": (nn.functional.elu, lambda z, a: torch.where(z > 0, torch.ones_like(z), a + 1)),
+    "softplus": (nn.functional.softplus, lambda z, a: torch.sigmoid(z)),
+}
+
+
+def _check_activation(name: str) -> None:
+    if name not in ACTIVATIONS:
+        raise ModelError(f"unknown activation {name!r}; choose one of {sorted(ACTIVATIONS)}")
+
+
+class LipschitzMLP(nn.Module):
+    """An MLP ``R^d → R^o`` with ``Lip ≤ lipschitz`` for all parameter values.
+
+    Args:
+        dim_in: input dimension d.
+        dim_out: output dimension o.
+        hidden: widths of the hidden layers.
+        activation: a 1-Lipschitz activation name (``relu``, ``tanh``, ``elu``, ``softplus``).
+        lipschitz: the certified bound L on the Lipschitz constant (2-norm).
+        out_bound: per-output bound B (``inf`` = unbounded); bounded outputs are
+            ``B·tanh(o/B)``, so ``|ψ_i| < B``.
+    """
+
+    def __init__(
+        self,
+        dim_in: int,
+        dim_out: int,
+        hidden: Sequence[int],
+        activation: str,
+        lipschitz: float,
+        out_bound: Tensor | None = None,
+    ) -> None:
+        super().__init__()
+        _check_activation(activation)
+        if lipschitz <= 0 or not math.isfinite(lipschitz):
+            raise ModelError(f"Lipschitz budget must be a positive number, got {lipschitz}")
+        dims = [dim_in, *hidden, dim_out]
+        self.activation = activation
+        self.lipschitz = float(lipschitz)
+        self.weights_raw = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for i, (a, b) in enumerate(zip(dims[:-1], dims[1:], strict=True)):
+            lin = nn.Linear(a, b)
+            self.weights_raw.append(nn.Parameter(lin.weight.detach().clone()))
+            self.biases.append(nn.Parameter(lin.bias.detach().clone() * (i < len(dims) - 2)))
+        self.gain_logits = nn.Parameter(torch.zeros(len(dims) - 1))
+        # overall gain sigmoid(c) ∈ (0, 1) of the budget; starts at half of it
+        self.gain_scale_logit = nn.Parameter(torch.zeros(()))
+        bound = torch.full((dim_out,), math.inf) if out_bound is None else out_bound.clone()
+        self.register_buffer("out_bound", bound.to(torch.get_default_dtype()))
+        self._cache_key: tuple[object, ...] | None = None
+        self._cache: list[tuple[Tensor, Tensor]] = []
+
+    # ---- normalised weights ----------------------------------------------------------
+    def layer_weights(self) -> list[tuple[Tensor, Tensor]]:
+        """The effective ``(W_i, b_i)``: ``W_i = g_i V_i/‖V_i‖₂`` with ``∏ g_i = σ(c)·L ≤ L``.
+
+        Cached while no gradient is being recorded and the parameters are unchanged
+        (the runtime's hot path); recomputed with exact spectral norms otherwise.
+        """
+        params = list(self.parameters())
+        recording = torch.is_grad_enabled() and any(p.requires_grad for p in params)
+        if recording:
+            return self._compute_weights()
+        key = tuple((p.data_ptr(), p._version, p.dtype) for p in params)
+        if key != self._cache_key:
+            self._cache = self._compute_weights()
+            self._cache_key = key
+        return self._cache
+
+    def _compute_weights(self) -> list[tuple[Tensor, Tensor]]:
+        n = len(self.weights_raw)
+        logits = self.gain_logits - self.gain_logits.mean()
+        log_total = math.log(self.lipschitz) + nn.functional.logsigmoid(self.gain_scale_logit)
+        log_gains = log_total / n + logits
+        out = []
+        for v, b, lg in zip(self.weights_raw, self.biases, log_gains, strict=True):
+            sigma = torch.linalg.matrix_norm(v, ord=2)
+            # tiny relative margin for the float error of the SVD
+            out.append((v * (torch.exp(lg) / (sigma * (1 + 1e-6) + 1e-12)), b))
+        return out
+
+    def certified_lipschitz(self) -> float:
+        """Recompute ``∏ ‖W_i‖₂`` of the effective weights (≤ L by construction)."""
+        with torch.no_grad():
+            prod = 1.0
+            for w, _ in self._compute_weights():
+                prod *= float(torch.linalg.matrix_norm(w.double(), ord=2))
+        return prod
+
+    # ---- evaluation -------------------------------------------------------------------
+    def forward(self, x: Tensor) -> Tensor:
+        """Values ψ(x) for ``x`` of shape (N, d)."""
+        act, _ = ACTIVATIONS[self.activation]
+        layers = self.layer_weights()
+        h = x
+        for i, (w, b) in enumerate(layers):
+            h = torch.addmm(b, h, w.t())
+            if i < len(layers) - 1:
+                h = act(h)
+        return self._bound(h)
+
+    def forward_tangent(self, x: Tensor) -> Tensor:
+        """Values and forward-mode tangents together.
+
+        Args:
+            x: (N, c+1, d): row 0 is the input point, rows 1..c tangent vectors.
+
+        Returns:
+            (N, c+1, o): row 0 is ψ(x), rows 1..c are ``Dψ(x)·tangent``.
+        """
+        act, dact = ACTIVATIONS[self.activation]
+        layers = self.layer_weights()
+        n, r, _ = x.shape
+        h = x
+        for i, (w, b) in enumerate(layers):
+            h = (h.reshape(n * r, -1) @ w.t()).reshape(n, r, -1)
+            val = h[:, :1] + b
+            if i < len(layers) - 1:
+                a = act(val)
+                h = torch.cat([a, h[:, 1:] * dact(val, a)], dim=1)
+            else:
+                h = torch.cat([val, h[:, 1:]], dim=1)
+        return self._bound_tangent(h)
+
+    def _bound(self, o: Tensor) -> Tensor:
+        B = self.out_bound.to(o.dtype)
+        finite = torch.isfinite(B)
+        if not bool(finite.any()):
+            return o
+        Bs = torch.where(finite, B, torch.ones_like(B))
+        return torch.where(finite, Bs * torch.tanh(o / Bs), o)
+
+    def _bound_tangent(self, h: Tensor) -> Tensor:
+        B = self.out_bound.to(h.dtype)
+        finite = torch.isfinite(B)
+        if not bool(finite.any()):
+            return h
+        Bs = torch.where(finite, B, torch.ones_like(B))
+        t = torch.tanh(h[:, :1] / Bs)
+        val = torch.where(finite, Bs * t, h[:, :1])
+        slope = torch.where(finite, 1 - t * t, torch.ones_like(t))
+        return torch.cat([val, h[:, 1:] * slope], dim=1)
+
+
+class MLP(nn.Module):
+    """A plain MLP for the primitive's speed networks β, ω, γ (thesis eq. 4.7, 4.9).
+
+    Its output is squashed to ``[-bound, bound]`` by ``bound·tanh(·/bound)`` so that the
+    exponentiated speeds stay within ``e^{±bound}`` (finite step sizes stay stable).
+    The last layer starts at zero: an untrained primitive has unit speeds.
+    """
+
+    def __init__(
+        self, dim_in: int, dim_out: int, hidden: Sequence[int], activation: str, bound: float = 3.0
+    ) -> None:
+        super().__init__()
+        _check_activation(activation)
+        dims = [dim_in, *hidden, dim_out]
+        self.linears = nn.ModuleList(nn.Linear(a, b) for a, b in zip(dims[:-1], dims[1:], strict=True))
+        nn.init.zeros_(self.linears[-1].weight)
+        nn.init.zeros_(self.linears[-1].bias)
+        self.activation = activation
+        self.bound = float(bound)
+
+    def forward(self, x: Tensor) -> Tensor:
+        """Bounded outputs (N, dim_out) for inputs (N, dim_in)."""
+        act, _ = ACTIVATIONS[self.activation]
+        h = x
+        for i, lin in enumerate(self.linears):
+            h = lin(h)
+            if i < len(self.linears) - 1:
+                h = act(h)
+        return self.bound * torch.tanh(h / self.bound)

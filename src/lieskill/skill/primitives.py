@@ -1,0 +1,221 @@
+"""Latent primitives g(z): dynamical systems stable for every network output (DESIGN §4).
+
+- ``linear``: g = −z.
+- ``tanh``: g = −β(z) ⊙ tanh(z), β = exp(nn(z)) + ε (thesis eq. 4.6–4.7 with the
+  stabilising minus sign the printed eq. 4.6 lacks). V = ‖z‖² decreases strictly
+  away from 0 whatever nn outputs, since β > 0 and z·tanh(z) > 0.
+- ``limit_cycle``: in plane coordinates w = A z (a fixed rotation and scale that
+  map the demonstrations' cycle plane onto (u, v)), with d = ‖(u, v)‖:
+  ``g_uv = −e^{β}·tanh(d − 1)·(u, v) + s·e^{ω}·(−v, u)`` and ``g_rest = −e^{γ} ⊙ tanh(w_rest)``,
+  then ż = A⁻¹ g(w). Radially ḋ = −e^{β}·tanh(d − 1)·d, so every orbit with d > 0
+  converges to the unit circle, the origin is a source, and the field is continuous
+  there (the printed eq. 4.9 has sign errors and is discontinuous at the origin).
+  s = ±1 is the demonstrations' direction of travel.
+
+All speed networks have outputs squashed to [−3, 3], so speeds stay within
+[e^{−3}, e^{3}] (+ε): bounded, so fixed-step rollouts stay stable.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor, nn
+
+from lieskill.errors import ModelError
+from lieskill.skill.layout import ChartLayout
+from lieskill.skill.networks import MLP
+
+__all__ = [
+    "CyclePlane",
+    "LimitCyclePrimitive",
+    "LinearPrimitive",
+    "Primitive",
+    "TanhPrimitive",
+    "fit_cycle_plane",
+]
+
+
+class Primitive(nn.Module):
+    """Base of the latent primitives: ``forward(z) -> ż`` for z (N, m)."""
+
+    kind: str = "base"
+    is_cycle: bool = False
+
+    def forward(self, z: Tensor) -> Tensor:
+        """The latent velocity ż = g(z)."""
+        raise NotImplementedError
+
+
+class LinearPrimitive(Primitive):
+    """g(z) = −z: the exponentially stable linear attractor at the origin."""
+
+    kind = "linear"
+
+    def forward(self, z: Tensor) -> Tensor:
+        """g(z) = −z."""
+        return -z
+
+
+class TanhPrimitive(Primitive):
+    """g(z) = −β(z) ⊙ tanh(z) with β = exp(nn(z)) + ε (thesis eq. 4.6, 4.7, signed).
+
+    Args:
+        dim: latent dimension m.
+        hidden: β-net hidden widths (thesis: 2×100).
+        activation: β-net activation.
+        eps: the floor ε > 0 of β, so that no region crawls.
+    """
+
+    kind = "tanh"
+
+    def __init__(self, dim: int, hidden: Sequence[int], activation: str, eps: float = 0.05) -> None:
+        super().__init__()
+        if eps <= 0:
+            raise ModelError(f"tanh primitive needs eps > 0 (no spurious equilibria), got {eps}")
+        self.beta_net = MLP(dim, dim, hidden, activation)
+        self.eps = float(eps)
+
+    def forward(self, z: Tensor) -> Tensor:
+        """ż = −(exp(nn(z)) + ε) ⊙ tanh(z)."""
+        beta = torch.exp(self.beta_net(z)) + self.eps
+        return -beta * torch.tanh(z)
+
+
+@dataclass(frozen=True)
+class CyclePlane:
+    """A cycle plane in normalised position coordinates.
+
+    Attributes:
+        axes: 3×3 rows (e₁, e₂, n): the in-plane axes along the cycle's major and
+            minor extent and the plane normal (right-handed).
+        radii: the cycle's semi-axes (a, b) along e₁, e₂ (normalised units).
+        center: the cycle's centre (the target should sit here).
+        direction: +1 if the cycle runs from e₁ towards e₂ (counter-clockwise about n), else −1.
+    """
+
+    axes: tuple[tuple[float, float, float], ...]
+    radii: tuple[float, float]
+    center: tuple[float, float, float]
+    direction: int
+
+    def to_dict(self) -> dict[str, object]:
+        """Serialisable form."""
+        return {
+            "axes": [list(r) for r in self.axes],
+            "radii": list(self.radii),
+            "center": list(self.center),
+            "direction": self.direction,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, object]) -> CyclePlane:
+        """Inverse of :meth:`to_dict`."""
+        axes = tuple(tuple(float(v) for v in row) for row in d["axes"])  # type: ignore[attr-defined]
+        radii = tuple(float(v) for v in d["radii"])  # type: ignore[attr-defined]
+        center = tuple(float(v) for v in d["center"])  # type: ignore[attr-defined]
+        direction = int(d["direction"])  # type: ignore[call-overload]
+        if len(radii) != 2 or min(radii) <= 0 or direction not in (-1, 1):
+            raise ModelError(f"invalid cycle plane {d!r}: radii must be 2 positive numbers, direction ±1")
+        return cls(axes, (radii[0], radii[1]), (center[0], center[1], center[2]), direction)  # type: ignore[arg-type]
+
+
+def fit_cycle_plane(points: Tensor, velocities: Tensor) -> CyclePlane:
+    """Fit the cycle plane, semi-axes and direction from points on (or near) the cycle.
+
+    Principal axes of the centred points give the plane (the two largest) and its
+    normal (the smallest); an ellipse of semi-axes (a, b) has variances a²/2 and
+    b²/2 along them. The direction is the sign of the mean angular momentum
+    ``u·v̇ − v·u̇`` in plane coordinates.
+
+    Args:
+        points: (N, 3) positions on the cycle (normalised chart coordinates).
+        velocities: (N, 3) their velocities.
+    """
+    if points.ndim != 2 or points.shape[-1] != 3 or points.shape[0] < 3:
+        raise ModelError(f"fit_cycle_plane needs (N>=3, 3) points, got {tuple(points.shape)}")
+    p = points.double()
+    c = p.mean(0)
+    cov = (p - c).T @ (p - c) / p.shape[0]
+    evals, evecs = torch.linalg.eigh(cov)  # ascending
+    e1, e2 = evecs[:, 2], evecs[:, 1]
+    n = torch.linalg.cross(e1, e2, dim=0)
+    a = float(torch.sqrt(2 * evals[2].clamp(min=1e-18)))
+    b = float(torch.sqrt(2 * evals[1].clamp(min=1e-18)))
+    if b < 1e-9:
+        raise ModelError("the cycle points lie on a line: no plane can be fitted")
+    w = (p - c) @ torch.stack([e1, e2], 1)
+    wd = velocities.double() @ torch.stack([e1, e2], 1)
+    mom = float((w[:, 0] * wd[:, 1] - w[:, 1] * wd[:, 0]).mean())
+    rows = tuple(tuple(float(v) for v in r) for r in (e1, e2, n))
+    return CyclePlane(rows, (a, b), (float(c[0]), float(c[1]), float(c[2])), 1 if mom >= 0 else -1)
+
+
+class LimitCyclePrimitive(Primitive):
+    """The limit-cycle primitive of DESIGN §4 (thesis eq. 4.9, corrected).
+
+    Args:
+        layout: chart layout; the cycle lies in its first ``pos`` block.
+        plane: the cycle plane (rotation, semi-axes, direction).
+        hidden_beta: β/γ-net widths (thesis: 2×100).
+        hidden_omega: ω-net widths (thesis: 2×200).
+        activation: speed-net activation.
+    """
+
+    kind = "limit_cycle"
+    is_cycle = True
+
+    def __init__(
+        self,
+        layout: ChartLayout,
+        plane: CyclePlane,
+        hidden_beta: Sequence[int],
+        hidden_omega: Sequence[int],
+        activation: str,
+    ) -> None:
+        super().__init__()
+        pos = layout.first("pos")
+        if pos is None or pos.size < 2:
+            raise ModelError("a limit cycle needs a position block of at least 2 dims")
+        m = layout.dim
+        self.plane = plane
+        A = torch.eye(m, dtype=torch.float64)
+        axes = torch.tensor(plane.axes, dtype=torch.float64)
+        scale = torch.tensor([1 / plane.radii[0], 1 / plane.radii[1], 1.0], dtype=torch.float64)
+        if pos.size == 2:  # planar (R²): axes' xy part, no normal
+            axes2 = axes[:2, :2]
+            A[pos.slice, pos.slice] = torch.diag(scale[:2]) @ axes2
+        else:
+            A[pos.start : pos.start + 3, pos.start : pos.start + 3] = torch.diag(scale) @ axes
+        # reorder so that the plane coordinates (u, v) come first
+        order = [pos.start, pos.start + 1, *[i for i in range(m) if i not in (pos.start, pos.start + 1)]]
+        A = A[order]
+        self.register_buffer("A", A.to(torch.get_default_dtype()))
+        self.register_buffer("A_inv", torch.linalg.inv(A).to(torch.get_default_dtype()))
+        self.direction = int(plane.direction)
+        self.beta_net = MLP(m, 1 + (m - 2), hidden_beta, activation)  # β and γ (thesis: one net)
+        self.omega_net = MLP(m, 1, hidden_omega, activation)
+
+    def forward(self, z: Tensor) -> Tensor:
+        """ż = A⁻¹ g(A z) with g of DESIGN §4."""
+        w = z @ self.A.t()
+        u, v = w[:, 0], w[:, 1]
+        d = torch.sqrt(u * u + v * v)
+        bg = self.beta_net(z)
+        beta, gamma = torch.exp(bg[:, 0]), torch.exp(bg[:, 1:])
+        omega = torch.exp(self.omega_net(z)[:, 0])
+        radial = -beta * torch.tanh(d - 1)
+        s = float(self.direction)
+        gu = radial * u - s * omega * v
+        gv = radial * v + s * omega * u
+        rest = -gamma * torch.tanh(w[:, 2:])
+        gw = torch.cat([gu[:, None], gv[:, None], rest], -1)
+        return gw @ self.A_inv.t()
+
+    def orbital_distance(self, z: Tensor) -> Tensor:
+        """Distance in plane coordinates from the limit set {d = 1, w_rest = 0} (N,)."""
+        w = z @ self.A.t()
+        d = torch.linalg.vector_norm(w[:, :2], dim=-1)
+        return torch.sqrt((d - 1) ** 2 + (w[:, 2:] ** 2).sum(-1))

@@ -1,0 +1,106 @@
+"""Skills on the group: chart, body twist, and fixed-Δt rollouts (thesis eq. 3.20, 3.21).
+
+A :class:`GroupField` couples a group G, a target x_H and a
+:class:`~lieskill.skill.field.StableVectorField`. Rollouts integrate on the group,
+``x_{t+1} = x_t · exp(Δt · ξ(x_t))`` with ξ the body twist, so states never leave
+it (no renormalisation drift).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+from torch import Tensor
+
+from lieskill.errors import ModelError
+from lieskill.skill.field import StableVectorField
+
+__all__ = ["Disturbance", "GroupField", "RolloutResult"]
+
+Disturbance = Callable[[int, Tensor], Tensor]
+"""``disturbance(t, x) -> x'``: pushes the (measured) state at step t."""
+
+
+@dataclass
+class RolloutResult:
+    """States of a rollout, (T+1, …, rep_dim) each, on the group.
+
+    Attributes:
+        desired: the desired states x_des the policy produced.
+        measured: the states the robot was measured at (x_des after disturbances).
+    """
+
+    desired: Tensor
+    measured: Tensor
+
+
+class GroupField:
+    """A stable vector field at a target on a Lie group.
+
+    Args:
+        group: a :mod:`lieskill.lie` group (SE3, SE3×Rᵏ, SO3, Rⁿ).
+        target: x_H in the group's storage layout.
+        field: the chart-level field.
+    """
+
+    def __init__(self, group: object, target: Tensor, field: StableVectorField) -> None:
+        self.group = group
+        self.target = target
+        self.field = field
+        if int(group.dim) != field.dim:  # type: ignore[attr-defined]
+            raise ModelError(f"group dim {group.dim} != field dim {field.dim}")  # type: ignore[attr-defined]
+
+    def chart(self, x: Tensor) -> Tensor:
+        """ŷ = Log_{x_H}(x)."""
+        return self.group.log_at(x, self.target.to(x.dtype))  # type: ignore[attr-defined, no-any-return]
+
+    def from_chart(self, y: Tensor) -> Tensor:
+        """x = Exp_{x_H}(ŷ)."""
+        return self.group.exp_at(y, self.target.to(y.dtype))  # type: ignore[attr-defined, no-any-return]
+
+    def chart_velocity(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """(ŷ, ẏ̂) at states x."""
+        y = self.chart(x)
+        return y, self.field(y)
+
+    def twist(self, x: Tensor) -> Tensor:
+        """The body twist ξ (ẋ = x·ξ^) of the field at states x."""
+        y, yd = self.chart_velocity(x)
+        return self.group.chart_to_body(y, yd)  # type: ignore[attr-defined, no-any-return]
+
+    def step(self, x: Tensor, dt: float) -> Tensor:
+        """One step ``x·exp(Δt·ξ(x))``."""
+        return self.group.compose(x, self.group.exp(dt * self.twist(x)))  # type: ignore[attr-defined, no-any-return]
+
+    def rollout(
+        self,
+        start: Tensor,
+        dt: float,
+        steps: int,
+        mode: Literal["open_loop", "reactive"] = "open_loop",
+        disturbance: Disturbance | None = None,
+    ) -> RolloutResult:
+        """Roll the policy out for ``steps`` steps of ``dt``.
+
+        ``open_loop`` (eq. 3.20): the desired state is integrated from itself,
+        ``x_des(t+1) = x_des(t)·exp(Δt·svf(x_des(t)))``; a disturbance moves the
+        measured robot state but not the plan. ``reactive`` (eq. 3.21): it is
+        integrated from the measured state, ``x_des(t+1) = x(t)·exp(Δt·svf(x(t)))``
+        with ``x(t) = disturbance(t, x_des(t))``, so a push is corrected.
+        """
+        if mode not in ("open_loop", "reactive"):
+            raise ModelError(f"rollout mode must be 'open_loop' or 'reactive', got {mode!r}")
+        if dt <= 0 or steps < 0:
+            raise ModelError(f"rollout needs dt > 0 and steps >= 0, got dt={dt}, steps={steps}")
+        with torch.no_grad():
+            des = [start]
+            meas = [start if disturbance is None else disturbance(0, start)]
+            for t in range(steps):
+                src = des[-1] if mode == "open_loop" else meas[-1]
+                nxt = self.step(src, dt)
+                des.append(nxt)
+                meas.append(nxt if disturbance is None else disturbance(t + 1, nxt))
+        return RolloutResult(torch.stack(des), torch.stack(meas))
