@@ -55,7 +55,9 @@ def quat_conjugate(q: Tensor) -> Tensor:
 
 
 def quat_multiply(a: Tensor, b: Tensor) -> Tensor:
-    """Hamilton product ``a ⊗ b`` of xyzw quaternions (rotation ``R(a) R(b)``)."""
+    """Hamilton product ``a ⊗ b`` of xyzw quaternions (``R(a) R(b)``); batches broadcast."""
+    shape = (*_bshape(a.shape[:-1], b.shape[:-1]), 4)
+    a, b = a.expand(shape), b.expand(shape)
     av, aw = a[..., :3], a[..., 3:]
     bv, bw = b[..., :3], b[..., 3:]
     v = aw * bv + bw * av + torch.linalg.cross(av, bv, dim=-1)
