@@ -88,7 +88,9 @@ def test_files_and_ground_truth(swipe: ExampleSet) -> None:
 
 
 def test_messages_round_trip(swipe: ExampleSet) -> None:
-    for bag, traj, demo in zip(swipe.files, swipe.trajectories, swipe.ground_truth.demos):
+    for bag, traj, demo in zip(
+        swipe.files, swipe.trajectories, swipe.ground_truth.demos, strict=True
+    ):
         got = read_poses(bag)
         assert len(got["stamps"]) == demo.n_samples == len(traj.stamps_ns)
         assert set(got["frames"]) == {"base_link"}
@@ -107,7 +109,7 @@ def test_messages_round_trip(swipe: ExampleSet) -> None:
 
 def test_steady_state_on_the_oval(swipe: ExampleSet) -> None:
     gt = swipe.ground_truth
-    for traj, demo in zip(swipe.trajectories, gt.demos):
+    for traj, demo in zip(swipe.trajectories, gt.demos, strict=True):
         on = traj.t > demo.t_converged_s
         assert on.sum() > 150
         dist_clean, _ = oval_coords(traj.true_position[on], swipe)
@@ -127,7 +129,7 @@ def test_steady_state_on_the_oval(swipe: ExampleSet) -> None:
 
 def test_laps_direction_and_period(swipe: ExampleSet) -> None:
     gt = swipe.ground_truth
-    for traj, demo in zip(swipe.trajectories, gt.demos):
+    for traj, demo in zip(swipe.trajectories, gt.demos, strict=True):
         on = traj.t > demo.t_converged_s
         _, theta = oval_coords(traj.true_position[on], swipe)
         unwrapped = np.unwrap(theta)
@@ -147,7 +149,7 @@ def test_laps_direction_and_period(swipe: ExampleSet) -> None:
 def test_approach_is_smooth_and_plausible(swipe: ExampleSet) -> None:
     gt = swipe.ground_truth
     nominal = Rotation.from_quat(gt.tool_quat_xyzw)
-    for traj, demo in zip(swipe.trajectories, gt.demos):
+    for traj, demo in zip(swipe.trajectories, gt.demos, strict=True):
         assert 0.10 - 1e-9 <= demo.start_distance_to_cycle_m <= 0.30 + 1e-9
         assert traj.true_position[0, 2] > gt.plane_height_m + 0.02  # above the table
         assert demo.start_angle_deg <= 40.0
