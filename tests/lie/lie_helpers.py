@@ -15,7 +15,7 @@ from lieskill.lie import SE3, SO3, LieGroup, ProductGroup, Rn
 BATCH_SHAPES: list[tuple[int, ...]] = [(), (3,), (2, 4)]
 batch_shapes = st.sampled_from(BATCH_SHAPES)
 seeds = st.integers(min_value=0, max_value=2**31 - 1)
-PROPERTY = settings(max_examples=20, deadline=None)
+PROPERTY = settings(max_examples=40, deadline=None)
 F64 = torch.float64
 
 

@@ -11,8 +11,8 @@ Thresholds were chosen by comparing both branches in float32 and float64 with
 a 50-digit mpmath reference on ``θ ∈ [1e-3, 3]`` and taking the crossover that
 minimises the worst relative error (float64 ≲ 8e-15, float32 ≲ 3e-7). Series
 coefficients are exact (sympy); references: Barfoot, *State Estimation for
-Robotics* (2017), eqs. 7.37 (SO(3) Jacobians), 7.86 (SE(3) Q matrix);
-Solà et al., *A micro Lie theory* (2018), App. B.
+Robotics* (2017), §7.1 (SO(3) Jacobians) and eq. 7.86 (SE(3) Q matrix);
+Solà et al., *A micro Lie theory* (2018), App. B (SO(3)) and D (SE(3)).
 """
 
 from __future__ import annotations
@@ -105,7 +105,7 @@ def one_minus_cos_over_sq(t: Tensor) -> Tensor:
 
 
 def theta_minus_sin_over_cube(t: Tensor) -> Tensor:
-    """Return ``(θ − sin θ)/θ³`` (Barfoot eq. 7.37 / 7.86 first coefficient)."""
+    """Return ``(θ − sin θ)/θ³`` (SO(3) ``J_l``; Barfoot eq. 7.86, first coefficient)."""
     return _branch(t, "C", _C, lambda th: (th - torch.sin(th)) / th**3)
 
 

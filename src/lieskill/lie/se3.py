@@ -1,10 +1,10 @@
 """SE(3) with ``[x, y, z, qx, qy, qz, qw]`` storage and tangent ``[ρ, ω]``.
 
-Group maps follow Barfoot, *State Estimation for Robotics* (2017): exp/log
-(eqs. 7.83–7.85, ``t = J_l(ω) ρ``), adjoint (eq. 7.49, ``[[R, t̂R], [0, R]]``),
-left Jacobian ``[[J_l(ω), Q(ρ, ω)], [0, J_l(ω)]]`` with ``Q`` from eq. 7.86 and
-its closed-form inverse (eq. 7.95). These are the true SE(3) maps regardless
-of the chart; the chart (DESIGN.md, "The method" 1) only changes
+Group maps follow Barfoot, *State Estimation for Robotics* (2017), §7.1, and
+Solà et al., *A micro Lie theory* (2018), App. D: exp/log (``t = J_l(ω) ρ``),
+adjoint ``[[R, t̂R], [0, R]]``, left Jacobian ``[[J_l(ω), Q(ρ, ω)], [0, J_l(ω)]]``
+with ``Q`` from Barfoot eq. 7.86, and its closed-form block inverse. These are
+the true SE(3) maps regardless of the chart; the chart (DESIGN.md, "The method" 1) only changes
 ``log_at``/``exp_at``/``chart_to_body``/``body_to_chart``:
 
 * ``"se3"``: ``v = log(x_H⁻¹ x)``, ``ξ = J_r(v) v̇``.
@@ -168,7 +168,7 @@ class SE3(LieGroup):
         return quat_rotate(a[..., 3:], points.expand((*shape, 3))) + a[..., :3]
 
     def exp(self, v: Tensor) -> Tensor:
-        """``exp([ρ, ω]) = (exp(ω̂), J_l(ω) ρ)`` (Barfoot eq. 7.83). See :meth:`LieGroup.exp`."""
+        """``exp([ρ, ω]) = (exp(ω̂), J_l(ω) ρ)`` (Barfoot §7.1). See :meth:`LieGroup.exp`."""
         rho, w = v[..., :3], v[..., 3:]
         return torch.cat([matvec(so3_jl(w), rho), so3_exp(w)], dim=-1)
 
@@ -178,18 +178,18 @@ class SE3(LieGroup):
         return torch.cat([matvec(so3_jl_inv(w), x[..., :3]), w], dim=-1)
 
     def adjoint(self, x: Tensor) -> Tensor:
-        """``Ad = [[R, t̂R], [0, R]]`` (Barfoot eq. 7.49). See :meth:`LieGroup.adjoint`."""
+        """``Ad = [[R, t̂R], [0, R]]`` (Barfoot §7.1). See :meth:`LieGroup.adjoint`."""
         R = quat_to_matrix(x[..., 3:])
         return _blocks(R, hat(x[..., :3]) @ R, R)
 
     def jl(self, v: Tensor) -> Tensor:
-        """``[[J_l(ω), Q(ρ, ω)], [0, J_l(ω)]]`` (Barfoot eq. 7.85). See :meth:`LieGroup.jl`."""
+        """``[[J_l(ω), Q(ρ, ω)], [0, J_l(ω)]]`` (Q: Barfoot eq. 7.86). See :meth:`LieGroup.jl`."""
         rho, w = v[..., :3], v[..., 3:]
         J = so3_jl(w)
         return _blocks(J, se3_q_matrix(rho, w), J)
 
     def jl_inv(self, v: Tensor) -> Tensor:
-        """``[[J⁻¹, −J⁻¹ Q J⁻¹], [0, J⁻¹]]`` (Barfoot eq. 7.95). See :meth:`LieGroup.jl_inv`."""
+        """``[[J⁻¹, −J⁻¹ Q J⁻¹], [0, J⁻¹]]`` (block inverse). See :meth:`LieGroup.jl_inv`."""
         rho, w = v[..., :3], v[..., 3:]
         Ji = so3_jl_inv(w)
         return _blocks(Ji, -Ji @ se3_q_matrix(rho, w) @ Ji, Ji)

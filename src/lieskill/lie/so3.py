@@ -1,8 +1,8 @@
 """SO(3) with unit-quaternion (xyzw) storage.
 
-Formulas: Solà et al., *A micro Lie theory* (2018), eqs. 143–146 (Jacobians),
-Barfoot, *State Estimation for Robotics* (2017), eqs. 7.37 and 7.18 (``J_l`` and
-its inverse). The coefficient functions in :mod:`lieskill.lie._coeffs` have
+Formulas: Solà et al., *A micro Lie theory* (2018), App. B (exp, log, Jacobians),
+Barfoot, *State Estimation for Robotics* (2017), §7.1 (``J_l`` and its inverse).
+The coefficient functions in :mod:`lieskill.lie._coeffs` have
 Taylor branches near 0 and are finite at π; the quaternion log uses
 ``θ = 2·atan2(‖v‖, w)`` after flipping to ``w ≥ 0``, which is accurate and
 NaN-free (values and gradients) at 0 and at π, and keeps angles ≤ 1e-5 exact in
@@ -96,7 +96,7 @@ def _eye_like(w: Tensor) -> Tensor:
 
 
 def so3_jl(w: Tensor) -> Tensor:
-    """Left Jacobian ``J_l(ω) = I + (1−cos θ)/θ² ω̂ + (θ−sin θ)/θ³ ω̂²`` (Barfoot eq. 7.37)."""
+    """Left Jacobian ``J_l(ω) = I + (1−cos θ)/θ² ω̂ + (θ−sin θ)/θ³ ω̂²`` (Barfoot §7.1)."""
     t = _sq(w)
     W = hat(w)
     b = C.one_minus_cos_over_sq(t)[..., None, None]
@@ -105,7 +105,7 @@ def so3_jl(w: Tensor) -> Tensor:
 
 
 def so3_jl_inv(w: Tensor) -> Tensor:
-    """Inverse left Jacobian ``J_l⁻¹ = I − ½ω̂ + (1/θ² − cot(θ/2)/(2θ)) ω̂²`` (Barfoot eq. 7.18)."""
+    """Inverse left Jacobian ``J_l⁻¹ = I − ½ω̂ + (1/θ² − cot(θ/2)/(2θ)) ω̂²`` (Barfoot §7.1)."""
     t = _sq(w)
     W = hat(w)
     d = C.jl_inv_coef(t)[..., None, None]
