@@ -99,6 +99,7 @@ def test_counts_rates_and_static_frames(door: ExampleSet, bags: list[dict[str, A
         assert set(bag["dynamic"]) == {("base_link", "arm_link"), ("arm_link", "gripper_link")}
         stamps = np.array([s for s, _, _ in bag["dynamic"][("arm_link", "gripper_link")]])
         np.testing.assert_array_equal(stamps, traj.stamps_ns)
+        assert stamps[0] == gt.demos[door.trajectories.index(traj)].start_stamp_ns
         dt = np.diff(stamps) * 1e-9
         assert dt.min() > 0 and np.median(dt) == pytest.approx(0.01, rel=0.02)
         for _, _, q in bag["dynamic"][("arm_link", "gripper_link")]:

@@ -95,6 +95,7 @@ def test_messages_round_trip(swipe: ExampleSet) -> None:
         assert len(got["stamps"]) == demo.n_samples == len(traj.stamps_ns)
         assert set(got["frames"]) == {"base_link"}
         np.testing.assert_array_equal(got["stamps"], traj.stamps_ns)
+        assert got["stamps"][0] == demo.start_stamp_ns
         np.testing.assert_array_equal(got["position"], traj.position)
         np.testing.assert_array_equal(got["quat"], traj.quat)
         dt = np.diff(got["stamps"]) * 1e-9

@@ -220,6 +220,7 @@ def synthesise(
         name=name,
         file=f"{name}.bag" if fmt == "bag" else f"{name}.csv",
         n_samples=n,
+        start_stamp_ns=int(stamps[0]),
         duration_s=float(t[-1]),
         t_motion_start_s=tm["motion_start"],
         t_open_start_s=tm["open_start"],

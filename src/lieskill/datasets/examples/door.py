@@ -56,6 +56,13 @@ from .writers import JointStates, StaticTransform, TfTrack, write_tf_bag_ros1
 
 __all__ = ["DoorDemoTruth", "DoorParams", "DoorTruth", "door_trajectories", "generate_door"]
 
+_CONVENTIONS = (
+    "positions in m in base_link; quaternions xyzw; demo times in s from the demo's first "
+    "sample (start_stamp_ns; Motive frame k is at k/rate_hz); the door opens by +door_angle "
+    "about hinge_axis through hinge_point, the lever twists by +twist about handle_axis "
+    "through handle_pivot; Motive position = R(motive_from_base)·p + translation"
+)
+
 _WORLD_FROM_BASE = StaticTransform(
     "world",
     "base_link",
@@ -87,6 +94,7 @@ def _truth(
     motive_q = Rotation.from_matrix(MOTIVE_R).as_quat(canonical=True)
     return DoorTruth(
         example="door",
+        conventions=_CONVENTIONS,
         seed=seed,
         rate_hz=rate_hz,
         noise=noise,

@@ -60,6 +60,7 @@ class DoorDemoTruth:
     name: str
     file: str
     n_samples: int
+    start_stamp_ns: int
     duration_s: float
     t_motion_start_s: float
     t_open_start_s: float
@@ -90,6 +91,7 @@ class DoorTruth:
     """
 
     example: str
+    conventions: str
     seed: int
     rate_hz: int
     noise: bool

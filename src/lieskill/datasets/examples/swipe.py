@@ -38,6 +38,11 @@ __all__ = ["SwipeDemoTruth", "SwipeParams", "SwipeTruth", "generate_swipe", "swi
 
 _EPOCH_NS = 1_717_000_000 * 1_000_000_000  # 2024-05-29T16:26:40Z, first demo's start
 _DEMO_SPACING_NS = 120 * 1_000_000_000  # demos recorded two minutes apart
+_CONVENTIONS = (
+    "positions in m in frame_id; quaternions xyzw; demo times in s from the demo's first "
+    "sample (start_stamp_ns); cycle(θ) = center + a·cos θ·major_axis + b·sin θ·minor_axis, "
+    "θ advancing with direction_sign (+1 = counter-clockwise seen from +z)"
+)
 
 
 @dataclass(frozen=True)
@@ -88,6 +93,7 @@ class SwipeDemoTruth:
     name: str
     file: str
     n_samples: int
+    start_stamp_ns: int
     duration_s: float
     t_motion_start_s: float
     t_converged_s: float
@@ -113,6 +119,7 @@ class SwipeTruth:
     """
 
     example: str
+    conventions: str
     seed: int
     rate_hz: int
     noise: bool
@@ -302,6 +309,7 @@ def swipe_trajectories(
     major, minor = oval.u, oval.v
     truth = SwipeTruth(
         example="swipe",
+        conventions=_CONVENTIONS,
         seed=seed,
         rate_hz=rate_hz,
         noise=noise,
@@ -349,6 +357,7 @@ def swipe_trajectories(
                 name=name,
                 file=name,
                 n_samples=n,
+                start_stamp_ns=int(stamps[0]),
                 duration_s=float(t[-1]),
                 t_motion_start_s=plan.t_rest,
                 t_converged_s=plan.t_rest + plan.t_conv,
