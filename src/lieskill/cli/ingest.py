@@ -1,7 +1,218 @@
-"""`lieskill` commands of the ingest area (registered on the root app)."""
+"""`lieskill` commands of the ingest area: ``inspect`` and ``ingest``."""
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from pydantic import ValidationError
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
 from lieskill.cli.app import app
+from lieskill.errors import ConfigError, IngestError, InputError, LieskillError
+from lieskill.schemas.ingest import SOURCE_FORMATS, IngestOptions, LeRobotMapping, TableMapping
+from lieskill.stages.ingest import IngestReport, SourceSummary, ingest_sources, inspect_source
 
 __all__ = ["app"]
+
+_SOURCES_HELP = "Bags, MCAP, CSV, Parquet files or LeRobot folders."
+_FORMAT_HELP = "Source format: " + ", ".join(SOURCE_FORMATS) + "."
+
+
+def _split(value: str | None) -> tuple[str, ...] | None:
+    if value is None:
+        return None
+    return tuple(v.strip() for v in value.split(",") if v.strip())
+
+
+def _check_format(value: str) -> str:
+    if value not in SOURCE_FORMATS:
+        raise ConfigError(f"--format {value!r} is not one of {', '.join(SOURCE_FORMATS)}")
+    return value
+
+
+@contextmanager
+def _guard(what: str) -> Iterator[None]:
+    """Turn anything but a LieskillError into one (no traceback reaches the user)."""
+    try:
+        yield
+    except LieskillError:
+        raise
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        loc = ".".join(str(p) for p in err.get("loc", ())) or "options"
+        raise ConfigError(f"invalid {loc}: {err.get('msg', exc)}") from None
+    except OSError as exc:
+        raise InputError(f"{what}: {exc}") from None
+    except (typer.Exit, typer.Abort, KeyboardInterrupt):
+        raise
+    except Exception as exc:
+        raise IngestError(
+            f"{what}: unexpected {type(exc).__name__}: {exc} (please report this with the file)"
+        ) from None
+
+
+def _print_summary(console: Console, s: SourceSummary) -> None:
+    console.print(f"[bold]{s.path}[/bold]  ({s.fmt})")
+    for key, value in s.facts:
+        console.print(f"  {key}: {value}")
+    for t in s.tables:
+        table = Table(title=t.title, title_justify="left")
+        for c in t.columns:
+            table.add_column(c)
+        for row in t.rows:
+            table.add_row(*row)
+        console.print(table)
+    if s.tree:
+        console.print("TF tree:")
+        for line in s.tree:
+            console.print(f"  {line}", markup=False, highlight=False)
+
+
+@app.command("inspect")
+def inspect_command(
+    sources: Annotated[list[Path], typer.Argument(help=_SOURCES_HELP)],
+    fmt: str = typer.Option("auto", "--format", help=_FORMAT_HELP),
+) -> None:
+    """List what sources hold: topics, TF frames, rigid bodies, columns, features."""
+    console = Console()
+    fmt = _check_format(fmt)
+    for src in sources:
+        with _guard(str(src)):
+            summary = inspect_source(src, fmt)
+        _print_summary(console, summary)
+
+
+def _report_table(report: IngestReport) -> Table:
+    table = Table(title="ingested demos", title_justify="left")
+    for col in ("demo", "source", "selector", "frames", "duration s", "source Hz", "fps"):
+        table.add_column(col, justify="right" if col[0] in "fdsp" and col != "source" else "left")
+    table.add_column("fixes")
+    for d in report.demos:
+        table.add_row(
+            d.name,
+            Path(d.source).name,
+            d.selector,
+            str(d.frames),
+            f"{d.duration_s:.2f}",
+            f"{d.original_rate_hz:.2f}",
+            str(d.fps),
+            "; ".join(d.fixes) or "-",
+        )
+    return table
+
+
+def _progress_callback(progress: Progress) -> Callable[[str, int, int | None], None]:
+    tasks: dict[str, Any] = {}
+
+    def update(source: str, done: int, total: int | None) -> None:
+        if source not in tasks:
+            tasks[source] = progress.add_task(Path(source).name, total=total)
+        progress.update(tasks[source], completed=done, total=total)
+
+    return update
+
+
+@app.command("ingest")
+def ingest_command(
+    sources: Annotated[list[Path], typer.Argument(help=_SOURCES_HELP)],
+    out: Annotated[Path, typer.Option("--out", help="Demo store folder to write (LeRobot v3.0).")],
+    topic: str | None = typer.Option(None, "--topic", help="Pose topic / channel."),
+    frame: tuple[str, str] | None = typer.Option(
+        None, "--frame", metavar="PARENT CHILD", help="Pose of CHILD in PARENT through TF."
+    ),
+    rigid_body: str | None = typer.Option(None, "--rigid-body", help="Motive rigid body."),
+    gripper_topic: str | None = typer.Option(None, "--gripper-topic", help="Gripper topic."),
+    gripper_joint: Annotated[
+        list[str] | None,
+        typer.Option("--gripper-joint", help="JointState joint of the gripper (repeatable)."),
+    ] = None,
+    fps: int | None = typer.Option(None, "--fps", help="Output rate (default: median rate)."),
+    length_unit: str | None = typer.Option(None, "--length-unit", help="Source unit: m or mm."),
+    fmt: str = typer.Option("auto", "--format", help=_FORMAT_HELP),
+    task: str | None = typer.Option(None, "--task", help="Task text of the demos."),
+    time_source: str = typer.Option("header", "--time-source", help="header or log time."),
+    gap: float | None = typer.Option(None, "--gap", help="Largest tolerated gap in seconds."),
+    on_gap: str = typer.Option("fail", "--on-gap", help="fail, or split demos at gaps."),
+    time_window: tuple[float, float] | None = typer.Option(
+        None, "--time-window", metavar="START END", help="Seconds after the first sample."
+    ),
+    time_column: str = typer.Option("time", "--time-column", help="Table: time column."),
+    time_unit: str = typer.Option("s", "--time-unit", help="Table: s, ms, us or ns."),
+    position_columns: str = typer.Option("x,y,z", "--position-columns", help="Table: x,y,z."),
+    quaternion_columns: str | None = typer.Option(
+        None, "--quaternion-columns", help="Table: four columns (default qx,qy,qz,qw)."
+    ),
+    quaternion_order: str = typer.Option("xyzw", "--quaternion-order", help="xyzw or wxyz."),
+    euler_columns: str | None = typer.Option(None, "--euler-columns", help="Table: 3 columns."),
+    euler_convention: str = typer.Option("xyz", "--euler-convention", help="scipy convention."),
+    euler_unit: str = typer.Option("rad", "--euler-unit", help="rad or deg."),
+    gripper_columns: str | None = typer.Option(None, "--gripper-columns", help="Table columns."),
+    state_feature: str = typer.Option(
+        "observation.state", "--state-feature", help="LeRobot: feature holding the pose."
+    ),
+    pose_offset: int = typer.Option(0, "--pose-offset", help="LeRobot: index of x."),
+    gripper_indices: str | None = typer.Option(
+        None, "--gripper-indices", help="LeRobot: comma-separated state indices."
+    ),
+) -> None:
+    """Ingest demonstrations into a LeRobotDataset v3.0 demo store."""
+    console = Console(stderr=True)
+    with _guard("options"):
+        table = {
+            "time_column": time_column,
+            "time_unit": time_unit,
+            "position_columns": _split(position_columns),
+            "quaternion_columns": _split(quaternion_columns),
+            "quaternion_order": quaternion_order,
+            "euler_columns": _split(euler_columns),
+            "euler_convention": euler_convention,
+            "euler_unit": euler_unit,
+            "gripper_columns": _split(gripper_columns) or (),
+        }
+        lerobot = {
+            "state_feature": state_feature,
+            "pose_offset": pose_offset,
+            "quaternion_order": quaternion_order,
+            "gripper_indices": tuple(int(i) for i in (_split(gripper_indices) or ())),
+        }
+        options = IngestOptions.model_validate(
+            {
+                "format": _check_format(fmt),
+                "topic": topic,
+                "frame": frame,
+                "rigid_body": rigid_body,
+                "gripper_topic": gripper_topic,
+                "gripper_joints": tuple(gripper_joint or ()),
+                "time_source": time_source,
+                "fps": fps,
+                "length_unit": length_unit,
+                "task": task,
+                "gap_s": gap,
+                "on_gap": on_gap,
+                "time_window": time_window,
+                "table": TableMapping.model_validate(table),
+                "lerobot": LeRobotMapping.model_validate(lerobot),
+            }
+        )
+    columns = (
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+    )
+    with (
+        Progress(*columns, console=console, transient=True) as progress,
+        _guard(", ".join(str(s) for s in sources)),
+    ):
+        report = ingest_sources(sources, options, out, progress=_progress_callback(progress))
+    Console().print(_report_table(report))
+    frames = sum(d.frames for d in report.demos)
+    console.print(
+        f"wrote {len(report.demos)} demos ({frames} frames) at {report.fps} fps to {report.out}"
+    )

@@ -1,0 +1,261 @@
+"""OptiTrack Motive CSV exports (format 1.2x), one rigid body at a time.
+
+Layout: the first row holds ``key,value`` pairs (``Export Frame Rate``,
+``Rotation Type``, ``Length Units`` …); then come ``Type`` / ``Name`` / ``ID``
+(/ ``Parent``) rows, a component row (``Rotation`` / ``Position``) and the axis
+row, found by its ``Frame,`` prefix; data rows follow. A rigid body has
+``Rotation X, Y, Z, W`` and ``Position X, Y, Z`` columns; occluded samples are
+empty cells and are dropped (the gap is then bridged by resampling, or split /
+refused by the gap rule).
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO, Any
+
+from lieskill.errors import IngestError
+from lieskill.schemas.ingest import IngestOptions
+from lieskill.stages.ingest.summary import SourceSummary, SummaryTable
+from lieskill.stages.ingest.track import PoseBuffer, ProgressFn, RawTrack
+
+__all__ = ["inspect_motive", "is_motive", "read_motive"]
+
+_UNITS = {"meters": 1.0, "millimeters": 1e-3, "centimeters": 1e-2}
+_HEADER_ROWS_MAX = 64
+_AXES: tuple[tuple[str, str], ...] = (
+    ("Position", "X"),
+    ("Position", "Y"),
+    ("Position", "Z"),
+    ("Rotation", "X"),
+    ("Rotation", "Y"),
+    ("Rotation", "Z"),
+    ("Rotation", "W"),
+)
+
+
+def is_motive(first_line: str) -> bool:
+    """Whether a CSV's first line is a Motive export header."""
+    return first_line.lstrip("\ufeff").startswith("Format Version,")
+
+
+class _Header:
+    def __init__(self, path: Path, rows: Iterator[list[str]]) -> None:
+        self.path = path
+        try:
+            first = next(rows)
+        except StopIteration:
+            raise IngestError(f"{path}: empty file") from None
+        first = [c.strip() for c in first]
+        if first:
+            first[0] = first[0].lstrip("\ufeff")
+        self.meta = {first[i]: first[i + 1] for i in range(0, len(first) - 1, 2) if first[i]}
+        self.rows: dict[str, list[str]] = {}
+        previous: list[str] = []
+        for _ in range(_HEADER_ROWS_MAX):
+            try:
+                row = next(rows)
+            except StopIteration:
+                raise IngestError(
+                    f"{path}: no axis row starting with 'Frame,'; the Motive export is truncated"
+                ) from None
+            if row and row[0].strip() == "Frame":
+                self.axis = [c.strip() for c in row]
+                self.component = [c.strip() for c in previous]
+                break
+            if len(row) > 1 and row[1].strip():
+                self.rows[row[1].strip()] = [c.strip() for c in row]
+            previous = row
+        else:
+            raise IngestError(f"{path}: no axis row starting with 'Frame,' in the first rows")
+        self.types = self.rows.get("Type", [])
+        self.names = self.rows.get("Name", [])
+
+    def bodies(self) -> list[str]:
+        out: list[str] = []
+        for i, typ in enumerate(self.types):
+            if typ == "Rigid Body" and i < len(self.names) and self.names[i] not in out:
+                out.append(self.names[i])
+        return out
+
+    def column(self, body: str, component: str, axis: str) -> int | None:
+        for i, typ in enumerate(self.types):
+            if (
+                typ == "Rigid Body"
+                and i < len(self.names)
+                and self.names[i] == body
+                and i < len(self.component)
+                and self.component[i] == component
+                and i < len(self.axis)
+                and self.axis[i] == axis
+            ):
+                return i
+        return None
+
+    def time_column(self) -> int:
+        for i, a in enumerate(self.axis):
+            if a.startswith("Time"):
+                return i
+        raise IngestError(f"{self.path}: the axis row has no 'Time (Seconds)' column")
+
+
+def _open_rows(path: Path) -> tuple[Any, IO[str]]:
+    try:
+        fh = path.open(newline="", encoding="utf-8-sig")
+    except OSError as exc:
+        raise IngestError(f"{path}: cannot open ({exc})") from None
+    return csv.reader(fh), fh
+
+
+def read_motive(
+    path: Path, opts: IngestOptions, progress: ProgressFn | None = None
+) -> list[RawTrack]:
+    """Read one rigid body of a Motive CSV export.
+
+    Args:
+        path: The CSV file.
+        opts: ``rigid_body``, ``length_unit`` (overrides the header's ``Length Units``).
+        progress: Optional progress callback (rows).
+
+    Returns:
+        One raw track (occluded frames dropped).
+
+    Raises:
+        IngestError: Not a quaternion export, unknown units, missing rigid body (the
+            message lists those present) or a malformed cell (naming the line).
+    """
+    reader, fh = _open_rows(path)
+    try:
+        rows = iter(reader)
+        header = _Header(path, rows)
+        rot = header.meta.get("Rotation Type", "Quaternion")
+        if rot.lower() != "quaternion":
+            raise IngestError(
+                f"{path}: Rotation Type {rot!r} (Euler angles) is not supported; re-export from "
+                "Motive with Rotation Type = Quaternion"
+            )
+        if opts.length_unit is not None:
+            scale = 1.0 if opts.length_unit == "m" else 1e-3
+        else:
+            unit = header.meta.get("Length Units", "Meters")
+            if unit.lower() not in _UNITS:
+                raise IngestError(
+                    f"{path}: Length Units {unit!r} not understood; pass --length-unit m|mm"
+                )
+            scale = _UNITS[unit.lower()]
+        bodies = header.bodies()
+        if not bodies:
+            raise IngestError(f"{path}: the export holds no rigid bodies (Type 'Rigid Body')")
+        body = opts.rigid_body
+        if body is None:
+            if len(bodies) > 1:
+                raise IngestError(
+                    f"{path}: several rigid bodies; choose one with --rigid-body: "
+                    f"{', '.join(bodies)}"
+                )
+            body = bodies[0]
+        elif body not in bodies:
+            raise IngestError(f"{path}: no rigid body {body!r}; rigid bodies: {', '.join(bodies)}")
+        cols = []
+        for comp, axis in _AXES:
+            c = header.column(body, comp, axis)
+            if c is None:
+                raise IngestError(
+                    f"{path}: rigid body {body!r} has no {comp} {axis} column; export "
+                    "rigid bodies with quaternion rotations"
+                )
+            cols.append(c)
+        tcol = header.time_column()
+        buf = PoseBuffer()
+        occluded = 0
+        need = max([*cols, tcol]) + 1
+        for row in rows:
+            line = reader.line_num
+            if not row or all(not c.strip() for c in row):
+                continue
+            if len(row) < need:
+                row = row + [""] * (need - len(row))
+            cells = [row[c].strip() for c in cols]
+            if any(not c for c in cells):
+                occluded += 1
+                continue
+            try:
+                values = [float(c) for c in cells]
+                t = float(row[tcol])
+            except ValueError:
+                raise IngestError(
+                    f"{path}: line {line}: a cell of rigid body {body!r} or the time is not a "
+                    "number; the file is corrupted"
+                ) from None
+            for k in range(3):
+                values[k] *= scale
+            buf.append(round(t * 1e9), values, line)
+            if progress is not None and len(buf) % 8192 == 0:
+                progress(str(path), len(buf), None)
+    except csv.Error as exc:
+        raise IngestError(f"{path}: line {reader.line_num}: malformed CSV ({exc})") from None
+    except UnicodeDecodeError:
+        raise IngestError(f"{path}: not a UTF-8 text file; is it really a Motive CSV?") from None
+    finally:
+        fh.close()
+    t_ns, poses, lines = buf.arrays()
+    fixes = [f"dropped {occluded} occluded frames"] if occluded else []
+    return [
+        RawTrack(
+            source=path,
+            fmt="motive",
+            selector=f"rigid body {body!r}",
+            t_ns=t_ns,
+            poses=poses,
+            rows=lines,
+            row_label="line",
+            fixes=fixes,
+            name=path.stem,
+        )
+    ]
+
+
+def inspect_motive(path: Path) -> SourceSummary:
+    """Header facts and rigid bodies of a Motive CSV export.
+
+    Args:
+        path: The CSV file.
+
+    Returns:
+        The summary.
+
+    Raises:
+        IngestError: The header cannot be parsed.
+    """
+    reader, fh = _open_rows(path)
+    try:
+        rows = iter(reader)
+        header = _Header(path, rows)
+        n = sum(1 for r in rows if r)
+    except (csv.Error, UnicodeDecodeError) as exc:
+        raise IngestError(f"{path}: malformed CSV ({exc})") from None
+    finally:
+        fh.close()
+    summary = SourceSummary(path=path, fmt="motive")
+    for key in (
+        "Format Version",
+        "Take Name",
+        "Export Frame Rate",
+        "Rotation Type",
+        "Length Units",
+    ):
+        if key in header.meta:
+            summary.facts.append((key, header.meta[key]))
+    summary.facts.append(("data rows", str(n)))
+    table = SummaryTable("rigid bodies", ("name", "columns"))
+    for body in header.bodies():
+        k = sum(
+            1
+            for i, typ in enumerate(header.types)
+            if typ == "Rigid Body" and i < len(header.names) and header.names[i] == body
+        )
+        table.rows.append((body, str(k)))
+    summary.tables.append(table)
+    return summary
