@@ -142,6 +142,10 @@ def ingest_command(
     time_window: tuple[float, float] | None = typer.Option(
         None, "--time-window", metavar="START END", help="Seconds after the first sample."
     ),
+    max_reorder: float = typer.Option(
+        0.05, "--max-reorder", help="Sort samples out of order by at most this (s)."
+    ),
+    min_frames: int = typer.Option(25, "--min-frames", help="Shortest accepted demo (frames)."),
     time_column: str = typer.Option("time", "--time-column", help="Table: time column."),
     time_unit: str = typer.Option("s", "--time-unit", help="Table: s, ms, us or ns."),
     position_columns: str = typer.Option("x,y,z", "--position-columns", help="Table: x,y,z."),
@@ -196,6 +200,8 @@ def ingest_command(
                 "gap_s": gap,
                 "on_gap": on_gap,
                 "time_window": time_window,
+                "max_reorder_s": max_reorder,
+                "min_frames": min_frames,
                 "table": TableMapping.model_validate(table),
                 "lerobot": LeRobotMapping.model_validate(lerobot),
             }

@@ -93,6 +93,14 @@ def detect_format(path: Path, forced: str = "auto") -> str:
         return "table"
     if suffix == ".parquet":
         return "table"
+    head = _head(path, 16)
+    for magic, kind, ext in (
+        (_ROSBAG1_MAGIC, "a ROS1 bag", ".bag"),
+        (_SQLITE_MAGIC, "a ROS2 sqlite3 bag", ".db3"),
+        (b"\x89MCAP0\r\n", "an MCAP file", ".mcap"),
+    ):
+        if head.startswith(magic):
+            raise IngestError(f"{path}: looks like {kind}; rename it to end in {ext}")
     raise IngestError(
         f"{path}: unknown format (suffix {suffix or '(none)'!r}); supported: {_SUPPORTED}; "
         "or pass --format"

@@ -174,7 +174,7 @@ def load_demos(
                     raise DataError(
                         f"{track.where}: demo {name!r} has {n} frames ({(n - 1) / fps:.2f} s at "
                         f"{fps} fps), fewer than the {options.min_frames}-sample filter window; "
-                        "record a longer demo, raise --fps or lower min_frames"
+                        "record a longer demo, raise --fps or lower --min-frames"
                     )
                 sig = track.gripper
                 prov = DemoProvenance(

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from lieskill.datasets.lerobot_v3 import open_v3
 from lieskill.errors import IngestError
@@ -13,6 +15,18 @@ from lieskill.stages.ingest.summary import SourceSummary, SummaryTable
 from lieskill.stages.ingest.track import ProgressFn, RawTrack, Signal
 
 __all__ = ["inspect_lerobot", "read_lerobot"]
+
+
+#: LeRobot's own tolerance between ``timestamp`` and ``frame_index / fps``.
+_SYNC_TOLERANCE_S = 1e-4
+
+
+def _times_ns(timestamp: NDArray[Any], frame_index: NDArray[Any], fps: int) -> NDArray[np.int64]:
+    """Sample times; ``frame_index / fps`` exactly when the float32 timestamps agree with it."""
+    ts = np.asarray(timestamp, dtype=np.float64)
+    ideal = np.asarray(frame_index, dtype=np.float64) / fps
+    use = ideal if np.abs(ts - ideal).max(initial=0.0) < _SYNC_TOLERANCE_S else ts
+    return np.round(use * 1e9).astype(np.int64)
 
 
 def read_lerobot(
@@ -52,10 +66,12 @@ def read_lerobot(
     scale = 1e-3 if opts.length_unit == "mm" else 1.0
     tracks: list[RawTrack] = []
     total = len(ds.episodes)
-    for k, (row, cols) in enumerate(ds.iter_episodes([m.state_feature, "timestamp", "task_index"])):
+    for k, (row, cols) in enumerate(
+        ds.iter_episodes([m.state_feature, "timestamp", "frame_index", "task_index"])
+    ):
         state = np.asarray(cols[m.state_feature], dtype=np.float64).reshape(-1, dim)
         ep = int(row["episode_index"])
-        t_ns = np.round(np.asarray(cols["timestamp"], dtype=np.float64) * 1e9).astype(np.int64)
+        t_ns = _times_ns(cols["timestamp"], cols["frame_index"], ds.fps)
         o = m.pose_offset
         pos = state[:, o : o + 3] * scale
         quat = state[:, o + 3 : o + 7]

@@ -60,6 +60,8 @@ def _channels(reader: McapReader, path: Path) -> dict[str, tuple[str, str, int]]
         name = schema.name if schema is not None else ""
         _, _, prev = out.get(ch.topic, (name, ch.message_encoding, 0))
         out[ch.topic] = (name, ch.message_encoding, prev + counts.get(cid, 0))
+    if not out:
+        raise IngestError(f"{path}: the MCAP file lists no channels; it is empty or corrupted")
     return out
 
 

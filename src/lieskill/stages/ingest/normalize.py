@@ -91,7 +91,7 @@ def _order(
             raise DataError(
                 f"{_row(track, rows, i)}: time goes back by {back[i - 1] / 1e9:.6f} s; "
                 f"out-of-order samples are only sorted within {opts.max_reorder_s} s "
-                "(fix the recording's clock, cut it with --time-window, or raise max_reorder_s)"
+                "(fix the recording's clock, cut it with --time-window, or raise --max-reorder)"
             )
         order = np.argsort(t, kind="stable")
         return order, int((back > 0).sum())
@@ -227,7 +227,8 @@ def resample_piece(clean: CleanTrack, piece: tuple[int, int], fps: int) -> Piece
     t_ns = clean.t_ns[lo:hi]
     start = int(t_ns[0])
     t = (t_ns - start) / 1e9
-    n_out = math.floor(float(t[-1]) * fps + 1e-6) + 1
+    # a last sample within 1e-3 frame of a grid point (float32 times) still counts
+    n_out = math.floor(float(t[-1]) * fps + 1e-3) + 1
     tk = np.arange(n_out, dtype=np.float64) / fps
     poses = _slerp_lerp(t, clean.poses[lo:hi], tk)
     fixes = list(clean.fixes)

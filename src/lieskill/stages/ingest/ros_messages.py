@@ -13,7 +13,7 @@ from typing import Any
 __all__ = [
     "GRIPPER_TYPES",
     "POSE_TYPES",
-    "TF_TYPE",
+    "TF_TYPES",
     "PoseValues",
     "fast_pose_decoder",
     "pose_of",
@@ -22,7 +22,8 @@ __all__ = [
 
 PoseValues = tuple[float, float, float, float, float, float, float]
 
-TF_TYPE = "tf2_msgs/msg/TFMessage"
+#: Message types of TF topics (ROS2 / ROS1 tf2, and ROS1's legacy ``tf/tfMessage``).
+TF_TYPES: tuple[str, ...] = ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage")
 #: Message types a pose topic may have (``pkg/msg/Type``), with a description.
 POSE_TYPES: dict[str, str] = {
     "geometry_msgs/msg/PoseStamped": "pose",

@@ -25,7 +25,7 @@ from lieskill.schemas.ingest import IngestOptions
 from lieskill.stages.ingest.ros_messages import (
     GRIPPER_TYPES,
     POSE_TYPES,
-    TF_TYPE,
+    TF_TYPES,
     fast_pose_decoder,
     pose_of,
     stamp_ns,
@@ -105,7 +105,7 @@ def _pose_topic(
         if len(candidates) == 1:
             return candidates.pop()
         if not candidates:
-            tf = [t for t, (m, _, _) in topics.items() if m == TF_TYPE]
+            tf = [t for t, (m, _, _) in topics.items() if m in TF_TYPES]
             hint = " it has TF: pass --frame PARENT CHILD" if tf else ""
             raise IngestError(
                 f"{path}: no pose topic (PoseStamped, PoseWithCovarianceStamped, "
@@ -120,7 +120,7 @@ def _pose_topic(
             f"all topics: {_listing(topics)}"
         )
     msgtype = topics[opts.topic][0]
-    if msgtype == TF_TYPE:
+    if msgtype in TF_TYPES:
         raise IngestError(
             f"{path}: topic {opts.topic!r} is {msgtype}; use --frame PARENT CHILD to pick a "
             "frame pair"
@@ -219,7 +219,7 @@ def read_rosbag(
         use_log = opts.time_source == "log"
         grip_topic = _gripper_topic(path, topics, opts)
         if opts.frame is not None:
-            tf_topics = [t for t, (m, _, _) in topics.items() if m == TF_TYPE]
+            tf_topics = [t for t, (m, _, _) in topics.items() if m in TF_TYPES]
             if not tf_topics:
                 raise IngestError(
                     f"{path}: no TF topic (tf2_msgs/TFMessage) to resolve --frame; "
@@ -253,7 +253,7 @@ def read_rosbag(
                 if gripper is not None and topic == grip_topic:
                     gripper.add(reader.deserialize(raw, msgtype), log_ns, use_log)
                     continue
-                if msgtype == TF_TYPE:
+                if msgtype in TF_TYPES:
                     static = topic.endswith("tf_static")
                     for tf in reader.deserialize(raw, msgtype).transforms:  # type: ignore[attr-defined]
                         st = stamp_ns(tf)
@@ -343,13 +343,13 @@ def inspect_rosbag(path: Path) -> SourceSummary:
         for topic, (msgtype, count, _) in sorted(topics.items()):
             use = (
                 "--topic" if msgtype in POSE_TYPES
-                else "--frame" if msgtype == TF_TYPE
+                else "--frame" if msgtype in TF_TYPES
                 else "--gripper-topic" if msgtype in GRIPPER_TYPES
                 else ""
             )  # fmt: skip
             table.rows.append((topic, msgtype, str(count), use))
         summary.tables.append(table)
-        tf_conns = [c for t, (m, _, cs) in topics.items() if m == TF_TYPE for c in cs]
+        tf_conns = [c for t, (m, _, cs) in topics.items() if m in TF_TYPES for c in cs]
         js_conns = {t: cs for t, (m, _, cs) in topics.items() if m == "sensor_msgs/msg/JointState"}
         tree = TfTree(str(path))
         joints = SummaryTable("joint states", ("topic", "joints"))
