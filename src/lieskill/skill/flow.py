@@ -114,18 +114,28 @@ class EulerFlow(nn.Module):
                 out.append(xb)
         return out
 
-    def _origin_psi(self, like: Tensor) -> Tensor:
-        return self.psi(torch.zeros(1, self.layout.dim, dtype=like.dtype, device=like.device))
+    def _needs_origin(self) -> bool:
+        return not all(self.constraint.pinned(b) for b in self.layout.blocks)
 
     def velocity(self, y: Tensor) -> Tensor:
-        """The step's vector field ``v(y) = α(y) ⊙ (ψ(y) − ψ(a(y)))`` for y (N, m)."""
+        """The step's vector field ``v(y) = α(y) ⊙ (ψ(y) − ψ(a(y)))`` for y (N, m).
+
+        The anchors go through ψ in the same call as y, so that v(0) is exactly 0.
+        """
+        n = y.shape[0]
         pts = [y, *self._anchor_points(y)]
-        out = self.psi(torch.cat(pts, 0)).split(y.shape[0], 0)
-        psi_y, anchors = out[0], list(out[1:])
-        origin = None if all(self.constraint.pinned(b) for b in self.layout.blocks) else self._origin_psi(y)
+        if self._needs_origin():
+            pts.append(torch.zeros_like(y[:1]))
+        out = self.psi(torch.cat(pts, 0))
+        psi_y = out[:n]
         cols = []
+        k = 1
         for b in self.layout.blocks:
-            ref = anchors.pop(0)[:, b.slice] if self.constraint.pinned(b) else origin[:, b.slice]  # type: ignore[index]
+            if self.constraint.pinned(b):
+                ref = out[k * n : (k + 1) * n, b.slice]
+                k += 1
+            else:
+                ref = out[-1:, b.slice]
             a, _ = self.constraint.factor(b, y[:, b.slice])
             cols.append(a[:, None] * (psi_y[:, b.slice] - ref))
         return torch.cat(cols, -1)
@@ -134,17 +144,19 @@ class EulerFlow(nn.Module):
         """Value and tangents of v: x (N, c+1, m) → (N, c+1, m) (row 0 value)."""
         n = x.shape[0]
         pts = [x, *self._anchor_points(x)]
-        out = self.psi.forward_tangent(torch.cat(pts, 0)).split(n, 0)
-        psi_x, anchors = out[0], list(out[1:])
-        origin = None if all(self.constraint.pinned(b) for b in self.layout.blocks) else self._origin_psi(x)
+        if self._needs_origin():
+            pts.append(torch.zeros_like(x[:1]))  # ψ(0): zero value and zero tangents
+        out = self.psi.forward_tangent(torch.cat(pts, 0))
+        psi_x = out[:n]
         y, tang = x[:, 0], x[:, 1:]
         cols = []
+        k = 1
         for b in self.layout.blocks:
-            d = psi_x[:, :, b.slice]
             if self.constraint.pinned(b):
-                d = d - anchors.pop(0)[:, :, b.slice]
+                d = psi_x[:, :, b.slice] - out[k * n : (k + 1) * n, :, b.slice]
+                k += 1
             else:
-                d = torch.cat([d[:, :1] - origin[:, None, b.slice], d[:, 1:]], 1)  # type: ignore[index]
+                d = psi_x[:, :, b.slice] - out[-1:, :, b.slice]
             a, g = self.constraint.factor(b, y[:, b.slice])
             da = torch.einsum("ncj,nj->nc", tang[:, :, b.slice], g)  # (N, c)
             val = a[:, None] * d[:, 0]
