@@ -42,7 +42,7 @@ def test_ingest_writes_a_store_and_prints_a_summary(tmp_path, capsys):
         capsys,
     )  # fmt: skip
     assert code == 0, err
-    assert "ingested demos" in stdout and "a.bag" in stdout and "60" in stdout
+    assert "ingested demos" in stdout and "/pose" in stdout and "60" in stdout
     assert "wrote 1 demos (60 frames) at 50 fps" in err
     demo = read_store(out)[0]
     assert close(demo.poses, p) and close(demo.gripper[:, 0], g)

@@ -89,19 +89,20 @@ def inspect_command(
 
 
 def _report_table(report: IngestReport) -> Table:
-    table = Table(title="ingested demos", title_justify="left")
-    for col in ("demo", "source", "selector", "frames", "duration s", "source Hz", "fps"):
-        table.add_column(col, justify="right" if col[0] in "fdsp" and col != "source" else "left")
-    table.add_column("fixes")
+    table = Table(title="ingested demos", title_justify="left", expand=False)
+    table.add_column("demo", no_wrap=True)
+    table.add_column("selector", overflow="fold")
+    table.add_column("frames", justify="right")
+    table.add_column("s", justify="right")
+    table.add_column("src Hz", justify="right")
+    table.add_column("fixes (dropped / repaired, why)", overflow="fold")
     for d in report.demos:
         table.add_row(
             d.name,
-            Path(d.source).name,
             d.selector,
             str(d.frames),
             f"{d.duration_s:.2f}",
             f"{d.original_rate_hz:.2f}",
-            str(d.fps),
             "; ".join(d.fixes) or "-",
         )
     return table

@@ -30,7 +30,8 @@ from lieskill.stages.ingest.track import RawTrack
 
 __all__ = ["CleanTrack", "Piece", "clean_track", "resample_piece"]
 
-_RENORM_COUNT_THRESHOLD = 1e-9
+# deviations below this are text rounding (Motive writes 6 decimals): renormalised silently
+_RENORM_COUNT_THRESHOLD = 1e-5
 
 
 @dataclass
