@@ -1,7 +1,129 @@
-"""`lieskill` commands of the pipeline area (registered on the root app)."""
+"""`lieskill` commands of the pipeline area: init, schema, run, prepare, segment, train, demo."""
 
 from __future__ import annotations
 
+import json
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
 from lieskill.cli.app import app
+from lieskill.errors import ConfigError
 
 __all__ = ["app"]
+
+Workspace_ = Annotated[Path, typer.Argument(help="Workspace folder.")]
+Force = Annotated[bool, typer.Option("--force", help="Rerun even if up to date.")]
+
+
+def _echo(msg: str) -> None:
+    typer.echo(msg)
+
+
+def _run(workspace: Path, only: set[str] | None, force: bool, prefix: str | None = None) -> None:
+    from lieskill.pipeline import Workspace, build_stages, run_stages
+
+    ws = Workspace.open(workspace)
+    cfg = ws.config()
+    stages = build_stages(ws, cfg, _echo)
+    if prefix is not None:
+        only = {s.name for s in stages if s.name == prefix or s.name.startswith(prefix + ":")}
+    t0 = time.perf_counter()
+    outcomes = run_stages(stages, ws.lock_path, _echo, force=force, only=only)
+    ran = sum(o.ran for o in outcomes)
+    took = time.perf_counter() - t0
+    _echo(f"{ran} of {len(outcomes)} stages ran in {took:.1f} s; lock: {ws.lock_path}")
+
+
+@app.command("init")
+def init_command(
+    directory: Annotated[Path, typer.Argument(help="Workspace folder to create.")],
+    example: Annotated[
+        str | None, typer.Option("--example", help="Embedded example: swipe or door.")
+    ] = None,
+    demos: Annotated[int | None, typer.Option("--demos", min=1, help="Example demos.")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite lieskill.yaml.")] = False,
+) -> None:
+    """Create a workspace: lieskill.yaml (and the example's demo files in sources/)."""
+    from lieskill.pipeline.examples import init_workspace
+
+    path = init_workspace(directory, example, demos, overwrite=force)
+    extra = f" and the {example} demos in {directory / 'sources'}" if example else ""
+    _echo(f"wrote {path}{extra}")
+
+
+@app.command("schema")
+def schema_command() -> None:
+    """Print the JSON schema of lieskill.yaml (for editors)."""
+    from lieskill.schemas.config import config_schema
+
+    typer.echo(json.dumps(config_schema(), indent=2))
+
+
+@app.command("run")
+def run_command(
+    workspace: Workspace_ = Path("."),
+    force: Annotated[bool, typer.Option("--force", help="Rerun every stage.")] = False,
+    stage: Annotated[
+        list[str] | None, typer.Option("--stage", help="Only these stages (repeatable).")
+    ] = None,
+) -> None:
+    """Run the stale stages in order; say for each why it runs or that it is up to date."""
+    _run(workspace, set(stage) if stage else None, force)
+
+
+@app.command("prepare")
+def prepare_command(workspace: Workspace_ = Path("."), force: Force = False) -> None:
+    """Savitzky-Golay smoothing and velocities of the demo store (prepared/)."""
+    _run(workspace, None, force, "prepare")
+
+
+@app.command("segment")
+def segment_command(workspace: Workspace_ = Path("."), force: Force = False) -> None:
+    """Cut the prepared demos into skills; write proposals and skill data (segments/)."""
+    _run(workspace, None, force, "segment")
+
+
+@app.command("train")
+def train_command(
+    workspace: Workspace_ = Path("."),
+    skill: Annotated[str | None, typer.Option("--skill", help="Only this skill.")] = None,
+    force: Force = False,
+) -> None:
+    """Train the workspace's skills (skills/<name>/), one after another."""
+    if skill is not None:
+        _run(workspace, {f"train:{skill}"}, force)
+    else:
+        _run(workspace, None, force, "train")
+
+
+@app.command("demo")
+def demo_command(
+    example: Annotated[str, typer.Option("--example", help="swipe or door.")] = "swipe",
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Workspace folder (default ./lieskill-<example>).")
+    ] = None,
+    demos: Annotated[int | None, typer.Option("--demos", min=1, help="Number of demos.")] = None,
+    budget: Annotated[
+        float | None, typer.Option("--budget", min=1.0, help="Training seconds per skill.")
+    ] = None,
+    epochs: Annotated[int | None, typer.Option("--epochs", min=1, help="Epochs per skill.")] = None,
+) -> None:
+    """Init + generate the example's demos + run every stage, with progress output."""
+    from lieskill.pipeline.examples import EXAMPLE_NAMES, example_config, init_workspace
+    from lieskill.pipeline.workspace import CONFIG_FILE
+
+    if example not in EXAMPLE_NAMES:
+        raise ConfigError(f"--example: got {example!r}; allowed: {list(EXAMPLE_NAMES)}")
+    root = out or Path(f"lieskill-{example}")
+    t0 = time.perf_counter()
+    if not (root / CONFIG_FILE).exists():
+        _echo(f"demo: generating the {example} example in {root / 'sources'} ...")
+        init_workspace(root, example, demos, config=example_config(example, budget, epochs))
+        _echo(f"demo: wrote {root / CONFIG_FILE} ({time.perf_counter() - t0:.1f} s)")
+    else:
+        _echo(f"demo: reusing the workspace {root}")
+    _run(root, None, False)
+    _echo(f"demo: done in {time.perf_counter() - t0:.1f} s; skills in {root / 'skills'}")

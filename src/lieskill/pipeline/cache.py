@@ -1,0 +1,122 @@
+"""Content hashes, stage keys, atomic output folders and the lock file."""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import shutil
+import uuid
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+from lieskill.errors import PipelineError
+
+__all__ = ["atomic_dir", "content_hash", "flatten", "read_lock", "stage_key", "write_lock"]
+
+_CHUNK = 1 << 20
+
+
+def _file_digest(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as f:
+        while chunk := f.read(_CHUNK):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def content_hash(path: Path) -> str:
+    """SHA-256 of a file, or of a folder's sorted (relative path, file digest) pairs.
+
+    Hidden entries (names starting with ``.``) are ignored. A missing path hashes
+    to ``"missing"``.
+    """
+    path = Path(path)
+    if path.is_file():
+        return _file_digest(path)
+    if not path.is_dir():
+        return "missing"
+    h = hashlib.sha256()
+    for p in sorted(path.rglob("*")):
+        rel = p.relative_to(path)
+        if any(part.startswith(".") for part in rel.parts) or not p.is_file():
+            continue
+        h.update(rel.as_posix().encode())
+        h.update(b"\0")
+        h.update(_file_digest(p).encode())
+        h.update(b"\n")
+    return h.hexdigest()
+
+
+def flatten(value: Any, prefix: str = "") -> dict[str, Any]:
+    """Flatten nested mappings into dotted key paths (lists stay values)."""
+    if isinstance(value, Mapping):
+        out: dict[str, Any] = {}
+        for k in sorted(value):
+            out.update(flatten(value[k], f"{prefix}.{k}" if prefix else str(k)))
+        if not value and prefix:
+            out[prefix] = {}
+        return out
+    return {prefix: value}
+
+
+def stage_key(name: str, version: str, config: Mapping[str, Any], inputs: Mapping[str, str]) -> str:
+    """sha256 of (stage name, lieskill version, config subset, input content hashes)."""
+    blob = json.dumps(
+        {"stage": name, "version": version, "config": dict(config), "inputs": dict(inputs)},
+        sort_keys=True,
+        default=str,
+    )
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+@contextlib.contextmanager
+def atomic_dir(target: Path) -> Iterator[Path]:
+    """Yield a hidden temporary sibling of ``target`` that replaces it when the block succeeds.
+
+    On an exception (or interruption) the temporary folder is removed and the
+    previous ``target`` stays as it was.
+    """
+    target = Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tag = uuid.uuid4().hex[:8]
+    tmp = target.parent / f".{target.name}.tmp-{tag}"
+    tmp.mkdir()
+    try:
+        yield tmp
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    old = target.parent / f".{target.name}.old-{tag}"
+    if target.exists():
+        os.replace(target, old)
+    os.replace(tmp, target)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def read_lock(path: Path) -> dict[str, Any]:
+    """Read ``lieskill.lock`` (an empty record if it does not exist).
+
+    Raises:
+        PipelineError: The file is not a lieskill lock file.
+    """
+    if not path.is_file():
+        return {"version": 1, "stages": {}}
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise PipelineError(
+            f"{path}: unreadable lock file ({exc}); delete it to rebuild everything"
+        ) from None
+    if not isinstance(data, dict) or not isinstance(data.get("stages"), dict):
+        raise PipelineError(f"{path}: not a lieskill lock file; delete it to rebuild everything")
+    return data
+
+
+def write_lock(path: Path, data: Mapping[str, Any]) -> None:
+    """Write the lock file atomically (temp file, then rename)."""
+    tmp = path.with_name(f".{path.name}.tmp-{uuid.uuid4().hex[:8]}")
+    tmp.write_text(json.dumps(dict(data), indent=2, sort_keys=True, default=str) + "\n")
+    os.replace(tmp, path)

@@ -1,0 +1,159 @@
+"""Configurations of the embedded examples and ``init``/``demo`` helpers.
+
+Example settings are scaled so that ``lieskill demo`` trains on 2 CPU cores in
+well under 10 minutes: ψ 2×64 with K = 5 Euler steps, β/ω/γ nets 2×32, Adamax
+lr 3e-3 (the thesis' 1e-4 is for 40 000 epochs), batch 1024, a per-skill
+wall-clock budget (``train.max_seconds``) and early stopping (``patience``);
+every 2nd (swipe: 3rd) sample is used for training.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from lieskill.errors import ConfigError, InputError
+from lieskill.pipeline.workspace import CONFIG_FILE
+from lieskill.schemas.config import WorkspaceConfig, dump_config, parse_config
+
+__all__ = ["EXAMPLE_NAMES", "example_config", "generate_example", "init_workspace"]
+
+EXAMPLE_NAMES = ("swipe", "door")
+
+
+def _model(primitive: str, group: str) -> dict[str, Any]:
+    return {
+        "group": group,
+        "chart": "decoupled",
+        "flow": {"hidden": [64, 64], "steps": 5},
+        "primitive": {"kind": primitive, "hidden": [32, 32], "omega_hidden": [32, 32]},
+    }
+
+
+def _train(max_seconds: float, epochs: int) -> dict[str, Any]:
+    return {
+        "epochs": epochs,
+        "batch_size": 1024,
+        "lr": 3e-3,
+        "patience": 30,
+        "max_seconds": max_seconds,
+        "threads": 2,
+        "seed": 0,
+    }
+
+
+def example_config(
+    example: str | None, budget_s: float | None = None, epochs: int | None = None
+) -> WorkspaceConfig:
+    """The workspace config of an example (``None``: a generic template).
+
+    Args:
+        example: ``"swipe"``, ``"door"`` or ``None``.
+        budget_s: Override of every skill's ``train.max_seconds``.
+        epochs: Override of every skill's ``train.epochs``.
+
+    Raises:
+        ConfigError: Unknown example.
+    """
+    data: dict[str, Any]
+    if example is None:
+        data = {"skills": [{"name": "skill"}]}
+    elif example == "swipe":
+        data = {
+            "sources": {"paths": ["sources/swipe_*"], "ingest": {"topic": "/ee_pose"}},
+            "skills": [
+                {
+                    "name": "swipe",
+                    "target": {"kind": "cycle_mean", "tail_fraction": 0.5},
+                    "stride": 3,
+                    "model": _model("limit_cycle", "se3"),
+                    "train": _train(budget_s or 300.0, epochs or 400),
+                }
+            ],
+            "tasks": [{"name": "swipe", "skills": ["swipe"]}],
+        }
+    elif example == "door":
+        data = {
+            "sources": {
+                "paths": ["sources/*.bag"],
+                "ingest": {
+                    "frame": ["base_link", "gripper_link"],
+                    "gripper_topic": "/joint_states",
+                    "gripper_joints": ["gripper_finger_joint"],
+                },
+            },
+            "segment": {"apply": ["gripper_close"]},
+            "skills": [
+                {
+                    "name": "approach",
+                    "segment": 0,
+                    "stride": 2,
+                    "model": _model("tanh", "se3xr"),
+                    "train": _train(budget_s or 150.0, epochs or 400),
+                },
+                {
+                    "name": "grasp_twist_pull",
+                    "segment": 1,
+                    "stride": 2,
+                    "model": _model("tanh", "se3xr"),
+                    "train": _train(budget_s or 150.0, epochs or 400),
+                },
+            ],
+            "tasks": [{"name": "open_door", "skills": ["approach", "grasp_twist_pull"]}],
+        }
+    else:
+        raise ConfigError(f"--example: got {example!r}; allowed: {list(EXAMPLE_NAMES)}")
+    return parse_config(data, f"example {example}")
+
+
+def generate_example(example: str, sources: Path, n_demos: int | None = None, **kw: Any) -> int:
+    """Write an example's demo files into ``sources`` (returns the number of demos)."""
+    from lieskill.datasets.examples import EXAMPLES
+
+    if example not in EXAMPLES:
+        raise ConfigError(f"--example: got {example!r}; allowed: {sorted(EXAMPLES)}")
+    args: dict[str, Any] = dict(kw)
+    if n_demos is not None:
+        args["n_demos"] = n_demos
+    result = EXAMPLES[example](sources, overwrite=True, **args)
+    return len(result.files)
+
+
+def init_workspace(
+    root: Path,
+    example: str | None = None,
+    n_demos: int | None = None,
+    overwrite: bool = False,
+    config: WorkspaceConfig | None = None,
+    **gen_kw: Any,
+) -> Path:
+    """Create a workspace: ``lieskill.yaml`` and, for an example, its demo files in ``sources/``.
+
+    Args:
+        root: Workspace folder (created).
+        example: Example name or ``None``.
+        n_demos: Number of example demos (the generator's default if ``None``).
+        overwrite: Replace an existing ``lieskill.yaml``.
+        config: Config to write instead of the example's.
+        **gen_kw: Passed to the example generator (``laps``, ``seed`` …).
+
+    Returns:
+        The config path.
+
+    Raises:
+        InputError: ``lieskill.yaml`` exists and ``overwrite`` is false.
+    """
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    path = root / CONFIG_FILE
+    if path.exists() and not overwrite:
+        raise InputError(f"{path}: exists; pass --force to overwrite it")
+    cfg = config or example_config(example)
+    (root / "sources").mkdir(exist_ok=True)
+    if example is not None:
+        generate_example(example, root / "sources", n_demos, **gen_kw)
+    path.write_text(
+        f"# lieskill workspace ({example or 'template'}); schema: `lieskill schema`\n"
+        + dump_config(cfg)
+    )
+    return path

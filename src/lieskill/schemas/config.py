@@ -1,0 +1,381 @@
+"""The workspace configuration ``lieskill.yaml`` (pydantic, strict keys).
+
+A workspace holds its sources, the options of every stage and the skills and
+tasks to build. Every section is a strict model (unknown keys are errors); a
+bad key or value is reported by :func:`load_config` / :func:`parse_config` as
+one :class:`~lieskill.errors.ConfigError` line naming the key path, the bad
+value and the allowed values.
+
+Sections:
+
+* ``sources``: file paths or glob patterns (relative to the workspace) and the
+  embedded :class:`~lieskill.schemas.ingest.IngestOptions`;
+* ``prepare``: Savitzky–Golay window and order (thesis §5.1: 25, 3);
+* ``segment``: a manual segments file, automatic proposals (gripper events,
+  dwell phases, velocity conflicts) and which proposals are applied as cuts;
+* ``skills``: per skill the segment it is made of, its target, sample stride,
+  the :class:`~lieskill.schemas.skill.ModelConfig` (group, chart, constraint,
+  flow, primitive) and :class:`~lieskill.schemas.skill.TrainConfig`;
+* ``tasks``: ordered lists of skills;
+* ``report`` / ``package``: option sections of the later stages (free-form
+  mappings until those stages define them).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from lieskill.errors import ConfigError
+from lieskill.schemas.ingest import IngestOptions
+from lieskill.schemas.skill import ModelConfig, TrainConfig
+
+__all__ = [
+    "CONFIG_VERSION",
+    "AutoSegmentConfig",
+    "PrepareConfig",
+    "SegmentConfig",
+    "SkillConfig",
+    "SourcesConfig",
+    "TargetConfig",
+    "TaskConfig",
+    "WorkspaceConfig",
+    "config_schema",
+    "dump_config",
+    "format_validation_error",
+    "load_config",
+    "parse_config",
+]
+
+#: Version of the ``lieskill.yaml`` layout.
+CONFIG_VERSION = 1
+
+CutKind = Literal["gripper_open", "gripper_close", "dwell", "conflict"]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class SourcesConfig(_Strict):
+    """Where the demonstrations are and how to read them.
+
+    Attributes:
+        paths: Files, folders or glob patterns, relative to the workspace; a
+            pattern expands to its sorted matches.
+        ingest: Options of the ingest stage.
+    """
+
+    paths: list[str] = Field(default_factory=lambda: ["sources/*"], min_length=1)
+    ingest: IngestOptions = IngestOptions()
+
+
+class PrepareConfig(_Strict):
+    """Savitzky–Golay smoothing and velocities in a chart (thesis §5.1).
+
+    Attributes:
+        window: Filter window in samples (odd, > order).
+        order: Polynomial order.
+        reference: Chart centre of each demo: its Karcher mean or its last pose.
+        gripper: Filter the gripper values too (else they are kept raw and
+            differentiated with the same filter).
+    """
+
+    window: int = Field(25, ge=3, description="Savitzky-Golay window (odd)")
+    order: int = Field(3, ge=1, le=7, description="Savitzky-Golay polynomial order")
+    reference: Literal["mean", "last"] = "mean"
+    gripper: bool = True
+
+    @model_validator(mode="after")
+    def _odd(self) -> PrepareConfig:
+        if self.window % 2 == 0:
+            raise ValueError(f"window must be odd, got {self.window}")
+        if self.order >= self.window:
+            raise ValueError(f"order ({self.order}) must be smaller than window ({self.window})")
+        return self
+
+
+class AutoSegmentConfig(_Strict):
+    """Automatic cut proposals (thesis §3.3.4).
+
+    Attributes:
+        gripper_threshold: A gripper event is a run of frames whose gripper
+            speed exceeds this share of the gripper range per second.
+        dwell_speed: Linear speed (m/s) below which the hand dwells.
+        dwell_angular_speed: Angular speed (rad/s) below which the hand dwells.
+        dwell_min_s: Shortest dwell phase (s).
+        conflict_radius: Neighbour radius in normalised chart coordinates.
+        conflict_angle_deg: Velocity directions differing by more than this conflict.
+        conflict_min_speed: Only samples faster than this share of the median speed count.
+        conflict_max_points: Samples used for the neighbour search (evenly strided).
+    """
+
+    gripper_threshold: float = Field(0.1, gt=0.0)
+    dwell_speed: float = Field(0.01, gt=0.0)
+    dwell_angular_speed: float = Field(0.15, gt=0.0)
+    dwell_min_s: float = Field(0.2, gt=0.0)
+    conflict_radius: float = Field(0.05, gt=0.0)
+    conflict_angle_deg: float = Field(90.0, gt=0.0, lt=180.0)
+    conflict_min_speed: float = Field(0.3, ge=0.0)
+    conflict_max_points: int = Field(20000, ge=10)
+
+
+class SegmentConfig(_Strict):
+    """How demonstrations are cut into segments (one skill per segment index).
+
+    Attributes:
+        segments_file: Manual cuts (YAML, relative to the workspace): per demo
+            name a list of cuts, each ``{t: seconds}`` or ``{frame: index}``; a
+            demo listed there uses only its manual cuts.
+        apply: Proposal kinds applied as cuts to the other demos
+            (``gripper_open``, ``gripper_close``, ``dwell``, ``conflict``).
+        trim_start_dwell: Drop a demo's initial rest (zero velocity away from the target).
+        auto: Thresholds of the automatic proposals.
+    """
+
+    segments_file: str | None = None
+    apply: list[CutKind] = Field(default_factory=list)
+    trim_start_dwell: bool = True
+    auto: AutoSegmentConfig = AutoSegmentConfig()
+
+
+class TargetConfig(_Strict):
+    """The skill's target x_H.
+
+    Attributes:
+        kind: ``end_mean``: Karcher mean on the group of the segments' end poses
+            (point attractors); ``cycle_mean``: Karcher mean of the on-cycle
+            poses, taken as the last ``tail_fraction`` of every segment (limit
+            cycles: the cycle's centre in position, its mean orientation);
+            ``given``: ``pose`` (and ``gripper``).
+        tail_fraction: Share of each segment counted as on-cycle.
+        pose: ``[x, y, z, qx, qy, qz, qw]`` for ``kind: given``.
+        gripper: Gripper values of a given target.
+    """
+
+    kind: Literal["end_mean", "cycle_mean", "given"] = "end_mean"
+    tail_fraction: float = Field(0.5, gt=0.0, le=1.0)
+    pose: tuple[float, float, float, float, float, float, float] | None = None
+    gripper: tuple[float, ...] = ()
+
+    @model_validator(mode="after")
+    def _given(self) -> TargetConfig:
+        if self.kind == "given" and self.pose is None:
+            raise ValueError("kind 'given' needs pose: [x, y, z, qx, qy, qz, qw]")
+        return self
+
+
+class SkillConfig(_Strict):
+    """One skill: a segment of the demonstrations and its model.
+
+    Attributes:
+        name: Skill name (a folder name: letters, digits, ``_`` and ``-``).
+        segment: Index of the segment (after cuts) every demo contributes; -1 is the last.
+        target: The skill's target x_H.
+        stride: Use every ``stride``-th sample for training.
+        model: Group, chart, constraint, flow and primitive.
+        train: Training hyperparameters and seed.
+    """
+
+    name: str = Field(pattern=r"^[A-Za-z0-9_-]+$")
+    segment: int = 0
+    target: TargetConfig = TargetConfig()
+    stride: int = Field(1, ge=1)
+    model: ModelConfig = ModelConfig()
+    train: TrainConfig = TrainConfig()
+
+
+class TaskConfig(_Strict):
+    """A task: its skills, executed in order.
+
+    Attributes:
+        name: Task name.
+        skills: Skill names in execution order.
+    """
+
+    name: str = Field(pattern=r"^[A-Za-z0-9_-]+$")
+    skills: list[str] = Field(min_length=1)
+
+
+class WorkspaceConfig(_Strict):
+    """The whole ``lieskill.yaml``.
+
+    Attributes:
+        version: Config layout version (1).
+        sources: Sources and ingest options.
+        prepare: Filter options.
+        segment: Cut options.
+        skills: The skills to build (at least one).
+        tasks: Ordered skill lists.
+        report: Options of the report stage (free-form until it lands).
+        package: Options of the package stage (free-form until it lands).
+    """
+
+    version: Literal[1] = 1
+    sources: SourcesConfig = SourcesConfig()
+    prepare: PrepareConfig = PrepareConfig()
+    segment: SegmentConfig = SegmentConfig()
+    skills: list[SkillConfig] = Field(min_length=1)
+    tasks: list[TaskConfig] = Field(default_factory=list)
+    report: dict[str, Any] = Field(default_factory=dict)
+    package: dict[str, Any] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _names(self) -> WorkspaceConfig:
+        names = [s.name for s in self.skills]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"skill names must be unique, repeated: {dup}")
+        for t in self.tasks:
+            unknown = [s for s in t.skills if s not in names]
+            if unknown:
+                raise ValueError(f"task {t.name!r} names unknown skills {unknown}; known: {names}")
+        return self
+
+    def skill(self, name: str) -> SkillConfig:
+        """Return the skill called ``name``.
+
+        Raises:
+            ConfigError: No such skill.
+        """
+        for s in self.skills:
+            if s.name == name:
+                return s
+        raise ConfigError(
+            f"no skill {name!r} in the config; skills: {[s.name for s in self.skills]}"
+        )
+
+
+def _allowed(err: Any) -> str:
+    ctx = err.get("ctx") or {}
+    typ = str(err.get("type", ""))
+    if "expected" in ctx:
+        return f"; allowed: {ctx['expected']}"
+    if typ == "extra_forbidden":
+        return ""
+    for key, word in (("ge", ">="), ("gt", ">"), ("le", "<="), ("lt", "<")):
+        if key in ctx:
+            return f"; allowed: {word} {ctx[key]}"
+    if "pattern" in ctx:
+        return f"; allowed: strings matching {ctx['pattern']}"
+    return ""
+
+
+def _loc(loc: tuple[Any, ...]) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            # pydantic adds union-member / function tags to the path; keep only real keys
+            text = str(part)
+            if text.startswith(("function-", "literal[", "union[")) or text in {
+                "float",
+                "int",
+                "str",
+                "bool",
+                "list",
+                "tuple",
+                "dict",
+                "constrained-float",
+                "PlaneConfig",
+                "BoxConfig",
+            }:
+                continue
+            out += f".{text}" if out else text
+    return out or "<root>"
+
+
+def format_validation_error(exc: ValidationError, where: str = "lieskill.yaml") -> str:
+    """Format a pydantic error as one line: key path, bad value, allowed values.
+
+    Args:
+        exc: The validation error.
+        where: The config file's name, prefixed to the message.
+
+    Returns:
+        One line (several errors are joined with ``"; "``, the first three shown).
+    """
+    parts: list[str] = []
+    seen: set[str] = set()
+    errors = exc.errors()
+    for err in errors:
+        path = _loc(tuple(err.get("loc", ())))
+        if path in seen:
+            continue
+        seen.add(path)
+        value = err.get("input")
+        shown = json.dumps(value, default=str) if not isinstance(value, dict) else "{…}"
+        if len(shown) > 60:
+            shown = shown[:57] + "..."
+        msg = str(err.get("msg", "invalid"))
+        if err.get("type") == "extra_forbidden":
+            msg = "unknown key"
+        parts.append(f"{path}: {msg} (got {shown}{_allowed(err)})")
+    more = f" (+{len(parts) - 3} more)" if len(parts) > 3 else ""
+    return f"{where}: " + "; ".join(parts[:3]) + more
+
+
+def parse_config(data: Any, where: str = "lieskill.yaml") -> WorkspaceConfig:
+    """Validate a parsed YAML/JSON mapping as a :class:`WorkspaceConfig`.
+
+    Args:
+        data: The mapping.
+        where: Name used in error messages.
+
+    Returns:
+        The validated config.
+
+    Raises:
+        ConfigError: A key or value is invalid (one line: key path, value, allowed values).
+    """
+    if not isinstance(data, dict):
+        raise ConfigError(
+            f"{where}: the top level must be a mapping of sections, got {type(data).__name__}"
+        )
+    try:
+        return WorkspaceConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error(exc, where)) from None
+
+
+def load_config(path: Path) -> WorkspaceConfig:
+    """Read and validate a ``lieskill.yaml``.
+
+    Args:
+        path: The file.
+
+    Returns:
+        The validated config.
+
+    Raises:
+        ConfigError: Missing file, YAML syntax error or invalid key/value.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(
+            f"{path}: cannot read the workspace config ({exc.strerror}); "
+            "create one with `lieskill init`"
+        ) from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    return parse_config(data, str(path))
+
+
+def dump_config(cfg: WorkspaceConfig) -> str:
+    """Return the YAML text of a config (every key, defaults included)."""
+    data = cfg.model_dump(mode="json")
+    return yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100)
+
+
+def config_schema() -> dict[str, Any]:
+    """Return the JSON schema of ``lieskill.yaml`` (for editors)."""
+    return WorkspaceConfig.model_json_schema()
