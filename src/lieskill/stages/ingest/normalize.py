@@ -24,7 +24,7 @@ import torch
 from numpy.typing import NDArray
 
 from lieskill.errors import DataError, IngestError
-from lieskill.lie.quaternion import quat_continuous, quat_slerp
+from lieskill.lie.quaternion import quat_slerp
 from lieskill.schemas.ingest import IngestOptions
 from lieskill.stages.ingest.track import RawTrack
 
@@ -186,25 +186,34 @@ def clean_track(track: RawTrack, opts: IngestOptions) -> CleanTrack:
     return CleanTrack(track, t, poses, rows, rate, pieces, fixes)
 
 
+_BLOCK = 1 << 16  # grid points interpolated at once: bounds the temporaries
+
+
 def _slerp_lerp(
     t: NDArray[np.float64], poses: NDArray[np.float64], tk: NDArray[np.float64]
 ) -> NDArray[np.float64]:
     n = t.size
     if n == 1:
         return np.repeat(poses, tk.size, axis=0)
-    idx = np.clip(np.searchsorted(t, tk, side="right") - 1, 0, n - 2)
-    w = np.clip((tk - t[idx]) / (t[idx + 1] - t[idx]), 0.0, 1.0)
-    p0, p1 = poses[idx], poses[idx + 1]
     out = np.empty((tk.size, 7))
-    out[:, :3] = p0[:, :3] + w[:, None] * (p1[:, :3] - p0[:, :3])
-    q = quat_slerp(torch.from_numpy(p0[:, 3:]), torch.from_numpy(p1[:, 3:]), torch.from_numpy(w))
-    out[:, 3:] = quat_continuous(q, dim=-2).numpy()
-    exact = w == 0.0  # keep exact samples bit-identical
-    out[exact] = p0[exact]
-    exact1 = w == 1.0
-    out[exact1] = p1[exact1]
+    for start in range(0, tk.size, _BLOCK):
+        g = tk[start : start + _BLOCK]
+        idx = np.clip(np.searchsorted(t, g, side="right") - 1, 0, n - 2)
+        w = np.clip((g - t[idx]) / (t[idx + 1] - t[idx]), 0.0, 1.0)
+        p0, p1 = poses[idx], poses[idx + 1]
+        blk = out[start : start + g.size]
+        blk[:, :3] = p0[:, :3] + w[:, None] * (p1[:, :3] - p0[:, :3])
+        q = quat_slerp(
+            torch.from_numpy(p0[:, 3:]), torch.from_numpy(p1[:, 3:]), torch.from_numpy(w)
+        )
+        blk[:, 3:] = q.numpy()
+        exact0, exact1 = w == 0.0, w == 1.0  # keep exact samples bit-identical
+        blk[exact0] = p0[exact0]
+        blk[exact1] = p1[exact1]
+    # slerp stays on the short arc of continuous inputs; enforce continuity anyway
     signs = np.where((out[1:, 3:] * out[:-1, 3:]).sum(1) < 0, -1.0, 1.0)
-    out[1:, 3:] *= np.cumprod(signs)[:, None]
+    if (signs < 0).any():
+        out[1:, 3:] *= np.cumprod(signs)[:, None]
     return out
 
 
