@@ -102,6 +102,11 @@ def _truncated_mcap(tmp):
     return tmp / "short.mcap", [], "short.mcap: "
 
 
+def _corrupted_db3(tmp):
+    (tmp / "c.db3").write_bytes(b"SQLite format 3\x00" + bytes(range(256)) * 8)
+    return tmp / "c.db3", [], "c.db3: cannot read the bag"
+
+
 def _unknown(tmp):
     (tmp / "x.xyz").write_text("hello")
     return tmp / "x.xyz", [], "x.xyz: unknown format"
@@ -154,6 +159,7 @@ CASES = {
     "truncated": (_truncated, 3),
     "corrupted": (_corrupted, 3),
     "truncated-mcap": (_truncated_mcap, 3),
+    "corrupted-db3": (_corrupted_db3, 3),
     "unknown": (_unknown, 3),
     "missing-topic": (_missing_topic, 3),
     "missing-frame": (_missing_frame, 3),

@@ -7,6 +7,7 @@ is appended to a compact buffer, so memory grows with the demo, not the bag.
 from __future__ import annotations
 
 import contextlib
+import sqlite3
 import struct
 from collections.abc import Iterator
 from pathlib import Path
@@ -50,6 +51,7 @@ _READ_ERRORS = (
     EOFError,
     OSError,
     AssertionError,
+    sqlite3.Error,
 )
 
 
