@@ -1,0 +1,110 @@
+"""CLI of the pipeline: init, schema, run, bad configs (one line, exit 2), demo end to end."""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+import yaml
+
+from lieskill.cli import main
+from lieskill.pipeline.examples import init_workspace
+
+
+@pytest.fixture(scope="module")
+def door_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("door_cli")
+    init_workspace(root, "door", n_demos=2)
+    return root
+
+
+@pytest.fixture
+def door_ws(door_template: Path, tmp_path: Path) -> Path:
+    root = tmp_path / "ws"
+    shutil.copytree(door_template, root)
+    return root
+
+
+def _cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    with pytest.raises(SystemExit) as exc:
+        main(args)
+    out = capsys.readouterr()
+    code = exc.value.code
+    return (code if isinstance(code, int) else 0), out.out, out.err
+
+
+def test_schema_prints_json(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = _cli(["schema"], capsys)
+    assert code == 0
+    assert json.loads(out)["title"] == "WorkspaceConfig"
+
+
+def test_init_template_and_refuse_overwrite(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, out, _ = _cli(["init", str(tmp_path / "w")], capsys)
+    assert code == 0 and (tmp_path / "w" / "lieskill.yaml").is_file()
+    code, _, err = _cli(["init", str(tmp_path / "w")], capsys)
+    assert code == 3 and "--force" in err
+
+
+def test_bad_config_is_one_line_with_key_path(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _cli(["init", str(tmp_path / "w")], capsys)
+    cfg = tmp_path / "w" / "lieskill.yaml"
+    data = yaml.safe_load(cfg.read_text())
+    data["skills"][0]["model"]["constraint"]["kind"] = "box"
+    cfg.write_text(yaml.safe_dump(data))
+    code, _, err = _cli(["run", str(tmp_path / "w")], capsys)
+    assert code == 2
+    assert err.count("\n") == 1
+    assert "skills[0].model.constraint.kind" in err and '"box"' in err and "'poly'" in err
+
+
+def test_run_without_workspace(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code, _, err = _cli(["run", str(tmp_path)], capsys)
+    assert code == 2 and "lieskill init" in err
+
+
+def test_stage_commands_with_cache(door_ws: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code, _, err = _cli(["segment", str(door_ws)], capsys)
+    assert code == 7 and "input prepared does not exist" in err
+    code, out, _ = _cli(["run", str(door_ws), "--stage", "ingest", "--stage", "prepare"], capsys)
+    assert code == 0 and "ingest: running (never run)" in out and "prepare: running" in out
+    code, out, _ = _cli(["segment", str(door_ws)], capsys)
+    assert code == 0 and "segment: running (never run)" in out
+    code, out, _ = _cli(["prepare", str(door_ws)], capsys)
+    assert code == 0 and "prepare: up to date" in out
+    assert (door_ws / "segments" / "proposals.yaml").is_file()
+
+
+HAS_TRAIN = importlib.util.find_spec("lieskill.stages.train") is not None
+
+
+def _weights(root: Path) -> dict[str, str]:
+    return {
+        p.parent.name: hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted((root / "skills").glob("*/model.safetensors"))
+    }
+
+
+@pytest.mark.skipif(not HAS_TRAIN, reason="lieskill.stages.train has not landed yet")
+def test_demo_end_to_end_cached_and_deterministic(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["demo", "--example", "door", "--demos", "3", "--epochs", "3", "--budget", "30"]
+    code, out, err = _cli([*args, "--out", str(tmp_path / "a")], capsys)
+    assert code == 0, err
+    assert "train:approach: running (never run)" in out and "demo: done" in out
+    for name in ("approach", "grasp_twist_pull"):
+        assert (tmp_path / "a" / "skills" / name / "model.safetensors").is_file()
+    code, out, _ = _cli([*args, "--out", str(tmp_path / "a")], capsys)
+    assert code == 0 and "0 of 5 stages ran" in out
+    code, _, err = _cli([*args, "--out", str(tmp_path / "c")], capsys)
+    assert code == 0, err
+    assert _weights(tmp_path / "a") == _weights(tmp_path / "c") and _weights(tmp_path / "a")
