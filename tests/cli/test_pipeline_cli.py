@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import hashlib
-import importlib.util
+import importlib
 import json
 import shutil
 from pathlib import Path
@@ -46,7 +46,7 @@ def test_schema_prints_json(capsys: pytest.CaptureFixture[str]) -> None:
 def test_init_template_and_refuse_overwrite(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    code, out, _ = _cli(["init", str(tmp_path / "w")], capsys)
+    code, _, _ = _cli(["init", str(tmp_path / "w")], capsys)
     assert code == 0 and (tmp_path / "w" / "lieskill.yaml").is_file()
     code, _, err = _cli(["init", str(tmp_path / "w")], capsys)
     assert code == 3 and "--force" in err
@@ -83,7 +83,15 @@ def test_stage_commands_with_cache(door_ws: Path, capsys: pytest.CaptureFixture[
     assert (door_ws / "segments" / "proposals.yaml").is_file()
 
 
-HAS_TRAIN = importlib.util.find_spec("lieskill.stages.train") is not None
+def _has_train() -> bool:
+    try:
+        mod = importlib.import_module("lieskill.stages.train")
+    except ImportError:
+        return False
+    return hasattr(mod, "train_skill")
+
+
+HAS_TRAIN = _has_train()
 
 
 def _weights(root: Path) -> dict[str, str]:

@@ -1,4 +1,4 @@
-"""Pipeline caching: second run does nothing, a changed key reruns only its readers, atomic outputs."""
+"""Pipeline caching: a second run does nothing, a changed key reruns its readers; atomicity."""
 
 from __future__ import annotations
 

@@ -17,7 +17,7 @@ FPS = 100
 
 
 def _circle_demo(noise: float = 0.0, seed: int = 0) -> tuple[Demo, dict[str, np.ndarray]]:
-    """Constant-speed circle (r = 0.2 m, period 3 s) while yawing at 0.5 rad/s about a tilted axis."""
+    """Constant-speed circle (r = 0.2 m, period 3 s), turning at 0.5 rad/s about a tilted axis."""
     t = np.arange(0.0, 6.0, 1.0 / FPS)
     w, r = 2 * np.pi / 3.0, 0.2
     pos = np.stack([0.5 + r * np.cos(w * t), r * np.sin(w * t), 0.8 + 0 * t], axis=1)
@@ -78,7 +78,7 @@ def test_short_demo_is_named() -> None:
     t = 20
     poses = np.tile([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], (t, 1))
     demo = Demo("tiny_one", FPS, poses, np.zeros((t, 0)), (), "x")
-    with pytest.raises(DataError, match="'tiny_one' has 20 frames.*window of 25"):
+    with pytest.raises(DataError, match=r"'tiny_one' has 20 frames.*window of 25"):
         prepare_demos([demo], PrepareConfig())
 
 

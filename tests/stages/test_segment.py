@@ -1,4 +1,4 @@
-"""segment: door gripper cuts near the ground truth, velocity conflicts, chart velocities, manual cuts."""
+"""segment: door gripper cuts vs ground truth, velocity conflicts, chart velocities, manual cuts."""
 
 from __future__ import annotations
 

@@ -307,6 +307,8 @@ def _skill_data(
     demo_idx: list[NDArray[np.int64]] = []
     frame_idx: list[NDArray[np.int64]] = []
     names: list[str] = []
+    twist_lin: list[NDArray[np.float64]] = []
+    twist_ang: list[NDArray[np.float64]] = []
     for i, (d, lo, hi) in enumerate(pieces):
         fr = np.arange(lo, hi, skill.stride)
         x = _group_state(group, d.poses[fr], d.gripper[fr])
@@ -317,6 +319,8 @@ def _skill_data(
                 "cut the demo or give the skill another target"
             )
         tw = _group_twist(group, d.poses[fr], d.twists[fr], d.gripper_rate[fr])
+        twist_lin.append(d.twists[fr, :3])
+        twist_ang.append(d.twists[fr, 3:])
         states.append(v.numpy())
         vels.append(group.body_to_chart(v, tw).numpy())
         poses.append(d.poses[fr])
@@ -328,14 +332,23 @@ def _skill_data(
     ve = np.concatenate(vels)
     di = np.concatenate(demo_idx)
     fi = np.concatenate(frame_idx)
+    # Only moving samples away from the target can conflict: in a dwell or near x_H the
+    # velocity direction is sensor noise, and a stable field converges there anyway.
+    scale = chart_scale(group, st)
+    auto = cfg.segment.auto
+    lin = np.linalg.norm(np.concatenate(twist_lin), axis=1)
+    ang = np.linalg.norm(np.concatenate(twist_ang), axis=1)
+    moving = (lin > 2 * auto.dwell_speed) | (ang > 2 * auto.dwell_angular_speed)
+    moving &= np.linalg.norm(st / scale, axis=1) > 4 * auto.conflict_radius
     conflicts = find_conflicts(
         st,
         ve,
         di,
         fi,
-        chart_scale(group, st),
-        cfg.segment.auto,
+        scale,
+        auto,
         min_gap_frames=max(50, prep.fps // 2),
+        mask=moving,
     )
     data = SkillData(
         name=skill.name,

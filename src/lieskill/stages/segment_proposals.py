@@ -187,6 +187,7 @@ def find_conflicts(
     cfg: AutoSegmentConfig,
     min_gap_frames: int = 50,
     max_reports: int = 20,
+    mask: NDArray[np.bool_] | None = None,
 ) -> list[Conflict]:
     """Velocity conflicts among samples (see the module docstring).
 
@@ -205,6 +206,8 @@ def find_conflicts(
         cfg: Radius, angle and sample budget.
         min_gap_frames: Same-demo exclusion window.
         max_reports: Most conflicts returned (largest angles first).
+        mask: (N,) samples that may conflict (e.g. moving ones away from the
+            target, where a stable field converges anyway); ``None``: all.
 
     Returns:
         The conflicts, largest angle first.
@@ -214,6 +217,8 @@ def find_conflicts(
         return []
     stride = max(1, int(np.ceil(n / cfg.conflict_max_points)))
     sel = np.arange(0, n, stride)
+    if mask is not None:
+        sel = sel[mask[sel]]
     z = states[sel] / scale
     v = velocities[sel] / scale
     speed = np.linalg.norm(v, axis=1)
