@@ -85,16 +85,37 @@ def _load_train() -> Any:
 
 
 def run_train(ws: Workspace, cfg: WorkspaceConfig, skill: str, echo: Echo = print) -> None:
-    """Train one skill from ``segments/skills/<skill>/`` into ``skills/<skill>/``."""
+    """Train one skill from ``segments/skills/<skill>/`` into ``skills/<skill>/``.
+
+    Shows a progress bar with the train/validation loss; a compatible checkpoint in
+    ``skills/<skill>/checkpoint/`` is resumed by the train stage.
+    """
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
     from lieskill.stages.skilldata import SkillData
 
     train = _load_train()
     sc = cfg.skill(skill)
     data = SkillData.load(ws.skill_data(skill))
     ws.skill(skill).parent.mkdir(parents=True, exist_ok=True)
-    result = train.train_skill(data, sc.model, sc.train, ws.skill(skill))
-    summary = getattr(result, "summary", None)
-    echo(f"  train: skill {skill} done" + (f" ({summary})" if summary else ""))
+    columns = (
+        TextColumn("  {task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed:.0f}/{task.total:.0f}"),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, transient=False) as progress:
+        result = train.train_skill(data, sc.model, sc.train, ws.skill(skill), progress=progress)
+    summary: dict[str, Any] = dict(getattr(result, "summary", {}) or {})
+    keys = ("epochs_run", "best_epoch", "best_val_loss", "stop_reason", "train_seconds")
+    shown = ", ".join(
+        f"{k} {summary[k]:.4g}" if isinstance(summary[k], float) else f"{k} {summary[k]}"
+        for k in keys
+        if k in summary
+    )
+    echo(f"  train: skill {skill} done" + (f" ({shown})" if shown else ""))
+    for msg in getattr(result, "warnings", []) or []:
+        echo(f"  train: warning: {msg}")
 
 
 def _skill_seg_keys(cfg: WorkspaceConfig) -> dict[str, Any]:
