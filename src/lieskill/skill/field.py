@@ -84,6 +84,8 @@ class FieldSpec:
 class StableVectorField(nn.Module):
     """svf on chart coordinates: ``forward(ŷ) -> ẏ̂`` for any leading batch shape."""
 
+    scale: Tensor
+
     def __init__(self, spec: FieldSpec) -> None:
         super().__init__()
         self.spec = spec
@@ -111,7 +113,9 @@ class StableVectorField(nn.Module):
             return TanhPrimitive(m, spec.prim_hidden, spec.prim_activation, spec.eps)
         if spec.primitive == "limit_cycle":
             if spec.plane is None:
-                raise ModelError("the limit_cycle primitive needs a cycle plane (fit it with fit_cycle_plane)")
+                raise ModelError(
+                    "the limit_cycle primitive needs a cycle plane (fit it with fit_cycle_plane)"
+                )
             return LimitCyclePrimitive(
                 self.layout,
                 CyclePlane.from_dict(spec.plane),
@@ -140,14 +144,15 @@ class StableVectorField(nn.Module):
         flat, batch = self._flat(y)
         u = self.normalise(flat)
         z, J = self.flow.forward_with_jacobian(u)
-        zdot = self.primitive(z)
-        udot = torch.linalg.solve(J, zdot[..., None])[..., 0]
+        zdot: Tensor = self.primitive(z)
+        udot: Tensor = torch.linalg.solve(J, zdot[..., None])[..., 0]
         return (udot * self.scale.to(y.dtype)).reshape(*batch, self.dim)
 
     def latent(self, y: Tensor) -> Tensor:
-        """z = f̃(û), the normalised latent point of chart points ŷ."""
+        """The normalised latent point z = f̃(û) of chart points ŷ."""
         flat, batch = self._flat(y)
-        return self.flow(self.normalise(flat)).reshape(*batch, self.dim)
+        z: Tensor = self.flow(self.normalise(flat))
+        return z.reshape(*batch, self.dim)
 
     def chart_from_latent(self, z: Tensor) -> Tensor:
         """ŷ = scale ⊙ f̃⁻¹(z) (fixed-point inverse)."""
@@ -162,12 +167,12 @@ class StableVectorField(nn.Module):
         return (s[:, None] * J / s[None, :]).reshape(*batch, self.dim, self.dim)
 
     def log_abs_det_jacobian(self, y: Tensor) -> Tensor:
-        """log |det J_f| (the normalisation cancels)."""
+        """Log |det J_f| (the normalisation cancels)."""
         flat, batch = self._flat(y)
         return self.flow.log_abs_det_jacobian(self.normalise(flat)).reshape(batch)
 
     def lyapunov(self, y: Tensor) -> Tensor:
-        """V = ‖f̃(û)‖² (point primitives) or the latent orbital distance (limit cycles)."""
+        """The Lyapunov value V = ‖f̃(û)‖² (point primitives) or the latent orbital distance (limit cycles)."""
         z = self.latent(y)
         flat = z.reshape(-1, self.dim)
         if isinstance(self.primitive, LimitCyclePrimitive):

@@ -166,14 +166,14 @@ class EulerFlow(nn.Module):
 
     # ---- public maps --------------------------------------------------------------------
     def forward(self, u: Tensor) -> Tensor:
-        """z = f_θ(u) for u (N, m)."""
+        """The latent points z = f_θ(u) for u (N, m)."""
         y = u
         for _ in range(self.steps):
             y = y + self.h * self.velocity(y)
         return y
 
     def forward_with_jacobian(self, u: Tensor) -> tuple[Tensor, Tensor]:
-        """z = f_θ(u) and the exact ``J[n, i, j] = ∂z_i/∂u_j`` (N, m, m)."""
+        """The latent points z = f_θ(u) and the exact ``J[n, i, j] = ∂z_i/∂u_j`` (N, m, m)."""
         n, m = u.shape
         eye = torch.eye(m, dtype=u.dtype, device=u.device).expand(n, m, m)
         x = torch.cat([u[:, None], eye], 1)  # rows: value, then ∂y/∂u_j for each j
@@ -182,7 +182,7 @@ class EulerFlow(nn.Module):
         return x[:, 0], x[:, 1:].transpose(1, 2)
 
     def inverse(self, z: Tensor, tol: float = 1e-12, max_iter: int = 2000) -> Tensor:
-        """u = f_θ⁻¹(z), stepping back with the fixed point ``y ← y_{k+1} − h·v(y)``.
+        """The preimage u = f_θ⁻¹(z), stepping back with the fixed point ``y ← y_{k+1} − h·v(y)``.
 
         Each iteration contracts the error by at least κ (usually far more). Stops
         when an iteration moves no coordinate by more than ``tol``.
@@ -203,4 +203,5 @@ class EulerFlow(nn.Module):
     def log_abs_det_jacobian(self, u: Tensor) -> Tensor:
         """``log |det J_f(u)|`` (N,) from the exact Jacobian."""
         _, J = self.forward_with_jacobian(u)
-        return torch.linalg.slogdet(J).logabsdet
+        out: Tensor = torch.linalg.slogdet(J).logabsdet
+        return out

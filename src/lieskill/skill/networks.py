@@ -3,8 +3,8 @@
 :class:`LipschitzMLP` is the vector field ψ_θ of the flow (thesis eq. 3.14). Its
 Lipschitz constant is bounded by construction, for every value of its
 parameters: each weight matrix is divided by its exact spectral norm and
-multiplied by a gain, the gains' product is fixed to the budget ``L`` (their
-distribution over the layers is learnable), and every activation is
+multiplied by a gain, the gains' product is at most the budget ``L`` (its
+share σ(c) ∈ (0, 1) and its distribution over the layers are learnable), and every activation is
 1-Lipschitz, so ``Lip(ψ) ≤ ∏ ‖W_i‖₂ = L``. Components can be output-bounded by
 ``B·tanh(·/B)`` (also 1-Lipschitz).
 
@@ -15,6 +15,7 @@ one GEMM, so each weight matrix is read once per call.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Sequence
 
@@ -23,7 +24,7 @@ from torch import Tensor, nn
 
 from lieskill.errors import ModelError
 
-__all__ = ["ACTIVATIONS", "LipschitzMLP", "MLP"]
+__all__ = ["ACTIVATIONS", "MLP", "LipschitzMLP"]
 
 # name -> (activation, derivative given pre-activation and activation value); all 1-Lipschitz
 _ActPair = tuple[Callable[[Tensor], Tensor], Callable[[Tensor, Tensor], Tensor]]
@@ -53,6 +54,9 @@ class LipschitzMLP(nn.Module):
             ``B·tanh(o/B)``, so ``|ψ_i| < B``.
     """
 
+    out_bound: Tensor
+    _zero_out_bias: Tensor
+
     def __init__(
         self,
         dim_in: int,
@@ -71,14 +75,20 @@ class LipschitzMLP(nn.Module):
         self.lipschitz = float(lipschitz)
         self.weights_raw = nn.ParameterList()
         self.biases = nn.ParameterList()
-        for i, (a, b) in enumerate(zip(dims[:-1], dims[1:], strict=True)):
+        for i, (a, b) in enumerate(itertools.pairwise(dims)):
             lin = nn.Linear(a, b)
             self.weights_raw.append(nn.Parameter(lin.weight.detach().clone()))
-            self.biases.append(nn.Parameter(lin.bias.detach().clone() * (i < len(dims) - 2)))
+            if i < len(dims) - 2:
+                self.biases.append(nn.Parameter(lin.bias.detach().clone()))
+        bound = torch.full((dim_out,), math.inf) if out_bound is None else out_bound.clone()
+        # the flow subtracts anchors, so an output bias only matters inside a bounding tanh
+        if bool(torch.isfinite(bound).any()):
+            self.biases.append(nn.Parameter(torch.zeros(dim_out)))
+        else:
+            self.register_buffer("_zero_out_bias", torch.zeros(dim_out))
         self.gain_logits = nn.Parameter(torch.zeros(len(dims) - 1))
         # overall gain sigmoid(c) ∈ (0, 1) of the budget; starts at half of it
         self.gain_scale_logit = nn.Parameter(torch.zeros(()))
-        bound = torch.full((dim_out,), math.inf) if out_bound is None else out_bound.clone()
         self.register_buffer("out_bound", bound.to(torch.get_default_dtype()))
         self._cache_key: tuple[object, ...] | None = None
         self._cache: list[tuple[Tensor, Tensor]] = []
@@ -106,7 +116,10 @@ class LipschitzMLP(nn.Module):
         log_total = math.log(self.lipschitz) + nn.functional.logsigmoid(self.gain_scale_logit)
         log_gains = log_total / n + logits
         out = []
-        for v, b, lg in zip(self.weights_raw, self.biases, log_gains, strict=True):
+        biases = list(self.biases)
+        if len(biases) < n:
+            biases.append(self._zero_out_bias)
+        for v, b, lg in zip(self.weights_raw, biases, log_gains, strict=True):
             sigma = torch.linalg.matrix_norm(v, ord=2)
             # tiny relative margin for the float error of the SVD
             out.append((v * (torch.exp(lg) / (sigma * (1 + 1e-6) + 1e-12)), b))
@@ -144,11 +157,20 @@ class LipschitzMLP(nn.Module):
         act, dact = ACTIVATIONS[self.activation]
         layers = self.layer_weights()
         n, r, _ = x.shape
+        inplace = not torch.is_grad_enabled()  # no autograd: update the GEMM output in place
         h = x
         for i, (w, b) in enumerate(layers):
             h = (h.reshape(n * r, -1) @ w.t()).reshape(n, r, -1)
             val = h[:, :1] + b
-            if i < len(layers) - 1:
+            last = i == len(layers) - 1
+            if inplace:
+                if not last:
+                    a = act(val)
+                    h[:, 1:] *= dact(val, a)
+                    h[:, :1] = a
+                else:
+                    h[:, :1] = val
+            elif not last:
                 a = act(val)
                 h = torch.cat([a, h[:, 1:] * dact(val, a)], dim=1)
             else:
@@ -180,7 +202,7 @@ class MLP(nn.Module):
 
     Its output is squashed to ``[-bound, bound]`` by ``bound·tanh(·/bound)`` so that the
     exponentiated speeds stay within ``e^{±bound}`` (finite step sizes stay stable).
-    The last layer starts at zero: an untrained primitive has unit speeds.
+    The last layer starts small: an untrained primitive has nearly unit speeds.
     """
 
     def __init__(
@@ -189,9 +211,12 @@ class MLP(nn.Module):
         super().__init__()
         _check_activation(activation)
         dims = [dim_in, *hidden, dim_out]
-        self.linears = nn.ModuleList(nn.Linear(a, b) for a, b in zip(dims[:-1], dims[1:], strict=True))
-        nn.init.zeros_(self.linears[-1].weight)
-        nn.init.zeros_(self.linears[-1].bias)
+        self.linears = nn.ModuleList(nn.Linear(a, b) for a, b in itertools.pairwise(dims))
+        with torch.no_grad():  # small (not zero: every layer must get a gradient) last layer
+            last = self.linears[-1]
+            assert isinstance(last, nn.Linear)
+            last.weight.mul_(1e-2)
+            last.bias.zero_()
         self.activation = activation
         self.bound = float(bound)
 

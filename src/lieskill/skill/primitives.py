@@ -149,7 +149,7 @@ def fit_cycle_plane(points: Tensor, velocities: Tensor) -> CyclePlane:
     w = (p - c) @ torch.stack([e1, e2], 1)
     wd = velocities.double() @ torch.stack([e1, e2], 1)
     mom = float((w[:, 0] * wd[:, 1] - w[:, 1] * wd[:, 0]).mean())
-    rows = tuple(tuple(float(v) for v in r) for r in (e1, e2, n))
+    rows = tuple((float(r[0]), float(r[1]), float(r[2])) for r in (e1, e2, n))
     return CyclePlane(rows, (a, b), (float(c[0]), float(c[1]), float(c[2])), 1 if mom >= 0 else -1)
 
 
@@ -166,6 +166,8 @@ class LimitCyclePrimitive(Primitive):
 
     kind = "limit_cycle"
     is_cycle = True
+    A: Tensor
+    A_inv: Tensor
 
     def __init__(
         self,

@@ -18,8 +18,9 @@ from torch import Tensor
 from lieskill.errors import ModelError
 from lieskill.skill.field import StableVectorField
 
-__all__ = ["Disturbance", "GroupField", "RolloutResult"]
+__all__ = ["Disturbance", "GroupField", "Integrator", "RolloutResult"]
 
+Integrator = Literal["euler", "rk4"]
 Disturbance = Callable[[int, Tensor], Tensor]
 """``disturbance(t, x) -> x'``: pushes the (measured) state at step t."""
 
@@ -58,7 +59,7 @@ class GroupField:
         return self.group.log_at(x, self.target.to(x.dtype))  # type: ignore[attr-defined, no-any-return]
 
     def from_chart(self, y: Tensor) -> Tensor:
-        """x = Exp_{x_H}(ŷ)."""
+        """The states x = Exp_{x_H}(ŷ) of chart points."""
         return self.group.exp_at(y, self.target.to(y.dtype))  # type: ignore[attr-defined, no-any-return]
 
     def chart_velocity(self, x: Tensor) -> tuple[Tensor, Tensor]:
@@ -71,9 +72,26 @@ class GroupField:
         y, yd = self.chart_velocity(x)
         return self.group.chart_to_body(y, yd)  # type: ignore[attr-defined, no-any-return]
 
-    def step(self, x: Tensor, dt: float) -> Tensor:
-        """One step ``x·exp(Δt·ξ(x))``."""
-        return self.group.compose(x, self.group.exp(dt * self.twist(x)))  # type: ignore[attr-defined, no-any-return]
+    def step(self, x: Tensor, dt: float, integrator: Integrator = "euler") -> Tensor:
+        """One step of Δt.
+
+        ``euler`` is the control law of eq. 3.20/3.21 on the group, ``x·exp(Δt·ξ(x))``.
+        ``rk4`` integrates the chart ODE ``ẏ̂ = svf(ŷ)`` with classical Runge–Kutta
+        and maps back with Exp_{x_H}: an accurate solution of the continuous field
+        (for analysis: Euler's O(Δt) bias shifts a limit cycle's radius by about
+        ω²Δt/2β in latent units).
+        """
+        if integrator == "euler":
+            return self.group.compose(x, self.group.exp(dt * self.twist(x)))  # type: ignore[attr-defined, no-any-return]
+        if integrator != "rk4":
+            raise ModelError(f"integrator must be 'euler' or 'rk4', got {integrator!r}")
+        f = self.field
+        y = self.chart(x)
+        k1 = f(y)
+        k2 = f(y + 0.5 * dt * k1)
+        k3 = f(y + 0.5 * dt * k2)
+        k4 = f(y + dt * k3)
+        return self.from_chart(y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
 
     def rollout(
         self,
@@ -82,6 +100,7 @@ class GroupField:
         steps: int,
         mode: Literal["open_loop", "reactive"] = "open_loop",
         disturbance: Disturbance | None = None,
+        integrator: Integrator = "euler",
     ) -> RolloutResult:
         """Roll the policy out for ``steps`` steps of ``dt``.
 
@@ -100,7 +119,7 @@ class GroupField:
             meas = [start if disturbance is None else disturbance(0, start)]
             for t in range(steps):
                 src = des[-1] if mode == "open_loop" else meas[-1]
-                nxt = self.step(src, dt)
+                nxt = self.step(src, dt, integrator)
                 des.append(nxt)
                 meas.append(nxt if disturbance is None else disturbance(t + 1, nxt))
         return RolloutResult(torch.stack(des), torch.stack(meas))
