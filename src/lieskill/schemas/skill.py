@@ -71,6 +71,12 @@ class PrimitiveConfig(_Strict):
     activation: Activation = "relu"
     eps: float = Field(0.05, gt=0.0, description="floor ε of β")
     plane: Literal["fit"] | PlaneConfig = "fit"
+    plane_fit_tail: float = Field(
+        0.5,
+        gt=0.0,
+        le=1.0,
+        description="share of each demo, from its end, whose samples fit the cycle plane (on the cycle)",
+    )
 
 
 class ModelConfig(_Strict):
@@ -100,3 +106,12 @@ class TrainConfig(_Strict):
     checkpoint_every: int = Field(5, ge=1, description="epochs between resumable checkpoints")
     max_seconds: float | None = Field(None, gt=0.0, description="wall-clock budget")
     threads: int = Field(2, ge=1, description="torch CPU threads")
+    min_delta: float = Field(
+        1e-3, ge=0.0, lt=1.0, description="relative validation improvement that resets the patience"
+    )
+    epoch_samples: int | None = Field(
+        None, ge=1, description="training samples drawn (without replacement) per epoch; None: all"
+    )
+    val_samples: int | None = Field(
+        8192, ge=1, description="validation samples (evenly spread over the validation demos); None: all"
+    )

@@ -1,0 +1,418 @@
+"""Training of one skill (thesis Algorithm 1): Adamax on ‖û̇ − svf(û)‖², best on validation.
+
+The loss is the mean squared error of the chart velocity in *normalised*
+coordinates, ``L = mean_i ‖(ẏ̂_i − svf(ŷ_i)) / scale‖²`` with svf the pullback
+``J_f(û)⁻¹ g(f_θ(û))`` (thesis eq. 3.9; eq. 3.19 is this regression target), so
+positions (in units of the length scale) and rotations (radians) weigh comparably.
+The flow ψ and the primitive's β/ω/γ networks are one Module and train jointly.
+
+Determinism: ``torch.manual_seed(seed)`` before the model is built, a
+``torch.Generator`` seeded with ``seed`` for the shuffles, deterministic algorithms
+and a fixed thread count while training; the demo split is a NumPy permutation of
+``seed``. Same inputs, configuration and seed ⇒ bit-identical weights on one
+machine. Resume: every ``checkpoint_every`` epochs the complete state (weights,
+Adamax moments, RNG states, best-so-far, metrics) goes to ``out_dir/checkpoint/``;
+a later call with the same run key (configuration and data hash) continues from
+it and reaches the same weights as an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import logging
+import math
+import os
+import shutil
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from rich.progress import Progress, TaskID
+from safetensors.torch import load_file, save_file
+
+from lieskill import __version__
+from lieskill.errors import ArtifactError, TrainingError
+from lieskill.schemas.skill import ModelConfig, TrainConfig
+from lieskill.skill import FieldSpec, StableVectorField
+from lieskill.stages.skilldata import SkillData
+from lieskill.stages.train.checkpoint import TrainState, load_checkpoint, save_checkpoint
+from lieskill.stages.train.spec import build_field_spec_with_warnings
+
+__all__ = ["EpochMetrics", "TrainResult", "load_trained", "run_key", "split_demos", "train_skill"]
+
+log = logging.getLogger(__name__)
+
+MODEL_FILE = "model.safetensors"
+SPEC_FILE = "field_spec.json"
+METRICS_FILE = "metrics.jsonl"
+SUMMARY_FILE = "train_summary.json"
+CHECKPOINT_DIR = "checkpoint"
+_EVAL_CHUNK = 4096
+
+# TrainConfig keys that only decide when to stop or to save, not the trajectory of the weights
+_STOP_KEYS = ("epochs", "patience", "max_seconds", "checkpoint_every", "min_delta")
+
+EpochMetrics = dict[str, float]
+"""One line of ``metrics.jsonl``: epoch, train_loss, val_loss, lr, seconds."""
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train_skill` produced.
+
+    Attributes:
+        out_dir: the output folder (model, spec, metrics, summary, checkpoint).
+        spec: the field spec.
+        summary: the content of ``train_summary.json``.
+        warnings: things the user should know (few demos, target off the cycle centre).
+    """
+
+    out_dir: Path
+    spec: FieldSpec
+    summary: dict[str, Any]
+    warnings: list[str] = field(default_factory=list)
+
+
+def data_hash(data: SkillData) -> str:
+    """sha256 of the arrays and metadata training reads."""
+    h = hashlib.sha256()
+    for a in (data.states, data.velocities, data.demo_index, data.target):
+        arr = np.ascontiguousarray(a)
+        h.update(f"{arr.dtype}{arr.shape}".encode())
+        h.update(arr.tobytes())
+    h.update(json.dumps([data.name, data.group, data.chart, data.demo_names]).encode())
+    return h.hexdigest()
+
+
+def run_key(data: SkillData, model: ModelConfig, train: TrainConfig) -> str:
+    """The key a checkpoint must carry to be resumed: version, configs (minus stop keys), data."""
+    tcfg = {k: v for k, v in train.model_dump(mode="json").items() if k not in _STOP_KEYS}
+    payload = json.dumps(
+        {
+            "version": __version__,
+            "model": model.model_dump(mode="json"),
+            "train": tcfg,
+            "data": data_hash(data),
+        },
+        sort_keys=True,
+    )
+    return hashlib.sha256(payload.encode()).hexdigest()
+
+
+def split_demos(data: SkillData, train: TrainConfig) -> tuple[list[int], list[int], list[str]]:
+    """Split the demos 2/3 train, 1/3 validation (``val_fraction``), deterministic from the seed.
+
+    Returns:
+        (train demo indices, validation demo indices, warnings). With fewer than 3
+        demos or ``val_fraction == 0`` the validation set is the training set.
+    """
+    demos = [i for i, sl in enumerate(data.demo_slices()) if len(sl)]
+    n = len(demos)
+    if n == 0:
+        raise TrainingError(f"skill {data.name!r} has no demonstrations with samples")
+    if n < 3 or train.val_fraction == 0:
+        why = f"only {n} demonstration(s)" if n < 3 else "val_fraction is 0"
+        return (
+            demos,
+            demos,
+            [f"skill {data.name!r}: {why}; validating on the training demos (no held-out set)"],
+        )
+    n_val = min(n - 1, max(1, round(n * train.val_fraction)))
+    perm = np.random.default_rng(train.seed).permutation(n)
+    val = sorted(demos[int(i)] for i in perm[:n_val])
+    tr = sorted(demos[int(i)] for i in perm[n_val:])
+    return tr, val, []
+
+
+@contextlib.contextmanager
+def _torch_settings(threads: int) -> Iterator[None]:
+    prev_threads = torch.get_num_threads()
+    prev_det = torch.are_deterministic_algorithms_enabled()
+    prev_warn = torch.is_deterministic_algorithms_warn_only_enabled()
+    prev_dtype = torch.get_default_dtype()
+    torch.set_num_threads(threads)
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    torch.set_default_dtype(torch.float32)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(prev_threads)
+        torch.use_deterministic_algorithms(prev_det, warn_only=prev_warn)
+        torch.set_default_dtype(prev_dtype)
+
+
+def _select(data: SkillData, demos: list[int]) -> NDArray[np.int64]:
+    mask = np.isin(data.demo_index, np.asarray(demos, dtype=np.int64))
+    return np.flatnonzero(mask).astype(np.int64)
+
+
+def _spread(idx: NDArray[np.int64], limit: int | None) -> NDArray[np.int64]:
+    if limit is None or len(idx) <= limit:
+        return idx
+    pick = np.linspace(0, len(idx) - 1, limit).round().astype(np.int64)
+    return idx[np.unique(pick)]
+
+
+def _loss(
+    model: StableVectorField, y: torch.Tensor, target: torch.Tensor, inv_scale: torch.Tensor
+) -> torch.Tensor:
+    """Mean ‖(ẏ̂ − svf(ŷ)) / scale‖² (Algorithm 1 in normalised coordinates)."""
+    err = (target - model(y)) * inv_scale
+    out: torch.Tensor = (err * err).sum(-1).mean()
+    return out
+
+
+def _evaluate(
+    model: StableVectorField, y: torch.Tensor, target: torch.Tensor, inv_scale: torch.Tensor
+) -> float:
+    total = 0.0
+    with torch.no_grad():
+        for s in range(0, y.shape[0], _EVAL_CHUNK):
+            yb, tb = y[s : s + _EVAL_CHUNK], target[s : s + _EVAL_CHUNK]
+            total += float(_loss(model, yb, tb, inv_scale)) * yb.shape[0]
+    return total / y.shape[0]
+
+
+def _clone_weights(model: torch.nn.Module) -> dict[str, torch.Tensor]:
+    return {k: v.detach().clone() for k, v in model.state_dict().items()}
+
+
+def _write_outputs(
+    out_dir: Path,
+    spec: FieldSpec,
+    best: dict[str, torch.Tensor],
+    state: TrainState,
+    summary: dict[str, Any],
+) -> None:
+    """Write the outputs to a temp folder, move the checkpoint in, and swap it into place."""
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out_dir.with_name(f".{out_dir.name}.tmp-{os.getpid()}")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir()
+    save_file({k: v.to(torch.float32).contiguous() for k, v in best.items()}, str(tmp / MODEL_FILE))
+    (tmp / SPEC_FILE).write_text(json.dumps(spec.to_dict(), indent=2, sort_keys=True))
+    (tmp / METRICS_FILE).write_text(
+        "".join(json.dumps(m, sort_keys=True) + "\n" for m in state.metrics)
+    )
+    (tmp / SUMMARY_FILE).write_text(json.dumps(summary, indent=2, sort_keys=True))
+    ck = out_dir / CHECKPOINT_DIR
+    if ck.exists():
+        os.replace(ck, tmp / CHECKPOINT_DIR)
+    old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")
+    if out_dir.exists():
+        os.replace(out_dir, old)
+    os.replace(tmp, out_dir)
+    if old.exists():
+        shutil.rmtree(old)
+
+
+def train_skill(
+    data: SkillData,
+    model: ModelConfig,
+    train: TrainConfig,
+    out_dir: Path,
+    progress: Progress | None = None,
+    callback: Callable[[EpochMetrics], None] | None = None,
+) -> TrainResult:
+    """Train one skill's stable vector field and write its outputs atomically.
+
+    Algorithm 1 of the thesis: minimise ``‖û̇ − svf(û)‖²`` (eq. 3.19, normalised
+    coordinates) with Adamax over shuffled mini-batches of the training demos; keep
+    the weights of the best validation epoch; stop after ``epochs``, when the
+    validation loss has not improved by ``min_delta`` (relative) for ``patience``
+    epochs, or after ``max_seconds`` (checked at epoch ends).
+
+    Args:
+        data: the skill's training pairs (from the segment stage).
+        model: model configuration.
+        train: training configuration.
+        out_dir: output folder; gets ``model.safetensors`` (best weights, float32),
+            ``field_spec.json``, ``metrics.jsonl``, ``train_summary.json`` and
+            ``checkpoint/``. A compatible checkpoint there is resumed.
+        progress: a rich progress display to add a task to, or ``None``.
+        callback: called after every epoch with its metrics (after the checkpoint,
+            if one is due); an exception it raises aborts training (tests use it to
+            simulate a kill).
+
+    Returns:
+        The :class:`TrainResult`.
+
+    Raises:
+        ConfigError: the group or a configuration value does not fit the data.
+        TrainingError: empty or non-finite data, or a loss that became non-finite.
+    """
+    spec, warnings = build_field_spec_with_warnings(data, model)
+    tr_demos, val_demos, w = split_demos(data, train)
+    warnings += w
+    for msg in warnings:
+        log.warning(msg)
+    key = run_key(data, model, train)
+    tr_idx = _select(data, tr_demos)
+    val_idx = _spread(_select(data, val_demos), train.val_samples)
+    ck_dir = out_dir / CHECKPOINT_DIR
+
+    with _torch_settings(train.threads):
+        torch.manual_seed(train.seed)
+        net = StableVectorField(spec)
+        opt = torch.optim.Adamax(net.parameters(), lr=train.lr, weight_decay=train.weight_decay)
+        gen = torch.Generator().manual_seed(train.seed)
+        state = load_checkpoint(ck_dir, key, net, opt, gen)
+        resumed_from = state.epoch if state is not None else None
+        if state is None:
+            state = TrainState(best_weights=_clone_weights(net))
+
+        states = torch.as_tensor(data.states, dtype=torch.float32)
+        vels = torch.as_tensor(data.velocities, dtype=torch.float32)
+        inv_scale = 1.0 / torch.tensor(spec.scale, dtype=torch.float32)
+        y_tr, v_tr = states[torch.from_numpy(tr_idx)], vels[torch.from_numpy(tr_idx)]
+        y_val, v_val = states[torch.from_numpy(val_idx)], vels[torch.from_numpy(val_idx)]
+        n_tr = y_tr.shape[0]
+        per_epoch = n_tr if train.epoch_samples is None else min(n_tr, train.epoch_samples)
+        n_batches = max(1, math.ceil(per_epoch / train.batch_size))
+        if resumed_from is None:
+            net.eval()
+            state.initial_val = _evaluate(net, y_val, v_val, inv_scale)
+
+        task: TaskID | None = None
+        if progress is not None:
+            task = progress.add_task(
+                f"train {data.name}", total=train.epochs, completed=state.epoch
+            )
+
+        stop = _stop_reason(state, train, 0.0)
+        t_run = time.perf_counter()
+        while stop is None:
+            t0 = time.perf_counter()
+            net.train()
+            perm = torch.randperm(n_tr, generator=gen)[:per_epoch]
+            tot = 0.0
+            for b in range(n_batches):
+                sel = perm[b * train.batch_size : (b + 1) * train.batch_size]
+                loss = _loss(net, y_tr[sel], v_tr[sel], inv_scale)
+                if not torch.isfinite(loss):
+                    raise TrainingError(
+                        f"skill {data.name!r}: the training loss became {float(loss)} "
+                        f"in epoch {state.epoch + 1}; "
+                        f"lower train.lr (now {train.lr}) or check the data"
+                    )
+                opt.zero_grad(set_to_none=True)
+                loss.backward()  # type: ignore[no-untyped-call]
+                opt.step()
+                tot += float(loss.detach()) * sel.shape[0]
+                if progress is not None and task is not None:
+                    progress.advance(task, 1.0 / n_batches)
+            net.eval()
+            train_loss = tot / per_epoch
+            val_loss = _evaluate(net, y_val, v_val, inv_scale)
+            if not math.isfinite(val_loss):
+                raise TrainingError(
+                    f"skill {data.name!r}: the validation loss became {val_loss} "
+                    f"in epoch {state.epoch + 1}"
+                )
+            state.epoch += 1
+            if val_loss < state.best_val:
+                if val_loss < state.best_val * (1 - train.min_delta):
+                    state.last_improvement = state.epoch
+                state.best_val, state.best_train, state.best_epoch = (
+                    val_loss,
+                    train_loss,
+                    state.epoch,
+                )
+                state.best_weights = _clone_weights(net)
+            seconds = time.perf_counter() - t0
+            state.seconds += seconds
+            m: EpochMetrics = {
+                "epoch": state.epoch,
+                "train_loss": train_loss,
+                "val_loss": val_loss,
+                "lr": float(opt.param_groups[0]["lr"]),
+                "seconds": seconds,
+            }
+            state.metrics.append(m)
+            if progress is not None and task is not None:
+                progress.update(
+                    task,
+                    completed=state.epoch,
+                    description=(
+                        f"train {data.name} epoch {state.epoch} "
+                        f"loss {train_loss:.4g} val {val_loss:.4g}"
+                    ),
+                )
+            stop = _stop_reason(state, train, time.perf_counter() - t_run)
+            if state.epoch % train.checkpoint_every == 0 or stop is not None:
+                save_checkpoint(ck_dir, key, net, opt, gen, state)
+            if callback is not None:
+                callback(m)
+
+    summary: dict[str, Any] = {
+        "skill": data.name,
+        "best_epoch": state.best_epoch,
+        "best_train_loss": state.best_train,
+        "best_val_loss": state.best_val,
+        "initial_val_loss": state.initial_val,
+        "epochs_run": state.epoch,
+        "train_seconds": state.seconds,
+        "stop_reason": stop,
+        "resumed_from_epoch": resumed_from,
+        "n_train_demos": len(tr_demos),
+        "n_val_demos": len(val_demos),
+        "val_is_train": tr_demos == val_demos,
+        "n_train_samples": int(n_tr),
+        "n_val_samples": len(val_idx),
+        "samples_per_epoch": int(per_epoch),
+        "param_count": int(sum(p.numel() for p in net.parameters())),
+        "seed": train.seed,
+        "run_key": key,
+        "data_sha256": data_hash(data),
+        "lieskill_version": __version__,
+        "warnings": warnings,
+    }
+    _write_outputs(out_dir, spec, state.best_weights, state, summary)
+    return TrainResult(out_dir=out_dir, spec=spec, summary=summary, warnings=warnings)
+
+
+def _stop_reason(state: TrainState, train: TrainConfig, elapsed: float) -> str | None:
+    if state.epoch >= train.epochs:
+        return "epochs"
+    if state.epoch > 0 and state.epoch - state.last_improvement >= train.patience:
+        return "plateau"
+    if train.max_seconds is not None and elapsed >= train.max_seconds:
+        return "max_seconds"
+    return None
+
+
+def load_trained(out_dir: Path) -> tuple[FieldSpec, StableVectorField]:
+    """Read a trained skill back: its :class:`FieldSpec` and the float32 field (eval mode).
+
+    Raises:
+        ArtifactError: missing or malformed files.
+    """
+    try:
+        spec = FieldSpec.from_dict(json.loads((out_dir / SPEC_FILE).read_text()))
+        weights = load_file(str(out_dir / MODEL_FILE))
+    except (OSError, ValueError) as exc:
+        raise ArtifactError(
+            f"{out_dir}: cannot read the trained model ({exc}); re-run `lieskill train`"
+        ) from exc
+    prev = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float32)
+    try:
+        net = StableVectorField(spec)
+    finally:
+        torch.set_default_dtype(prev)
+    try:
+        net.load_state_dict(weights, strict=True)
+    except RuntimeError as exc:
+        raise ArtifactError(
+            f"{out_dir / MODEL_FILE}: weights do not match {SPEC_FILE} ({exc})"
+        ) from exc
+    net.eval()
+    return spec, net

@@ -1,0 +1,178 @@
+"""Train stage: loss goes down, determinism, resume, best-on-validation, outputs, bad inputs."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from rich.console import Console
+from rich.progress import Progress
+from train_data import r2_skill
+
+from lieskill.errors import ConfigError, TrainingError
+from lieskill.schemas.skill import ModelConfig, PrimitiveConfig, TrainConfig
+from lieskill.stages.skilldata import SkillData
+from lieskill.stages.train import build_field_spec, load_trained, split_demos, train_skill
+from lieskill.stages.train.loop import MODEL_FILE
+
+
+def _sha(path: Path) -> str:
+    return hashlib.sha256((path / MODEL_FILE).read_bytes()).hexdigest()
+
+
+def _metrics(path: Path) -> list[dict[str, float]]:
+    return [json.loads(line) for line in (path / "metrics.jsonl").read_text().splitlines()]
+
+
+def test_training_reduces_validation_loss_and_writes_outputs(
+    tmp_path: Path, r2_data: SkillData, tiny_model: ModelConfig, tiny_train: TrainConfig
+) -> None:
+    out = tmp_path / "skill"
+    with Progress(console=Console(file=open(tmp_path / "p.txt", "w"), force_terminal=False)) as p:
+        res = train_skill(r2_data, tiny_model, tiny_train, out, progress=p)
+    m = _metrics(out)
+    assert [r["epoch"] for r in m] == list(range(1, 7))
+    assert set(m[0]) == {"epoch", "train_loss", "val_loss", "lr", "seconds"}
+    assert min(r["val_loss"] for r in m) < 0.85 * res.summary["initial_val_loss"]
+    summary = json.loads((out / "train_summary.json").read_text())
+    assert summary == res.summary
+    assert summary["stop_reason"] == "epochs" and summary["epochs_run"] == 6
+    assert summary["n_train_demos"] == 4 and summary["n_val_demos"] == 2
+    assert summary["param_count"] > 0 and summary["seed"] == 0
+    # best-on-validation is what is saved
+    best = min(m, key=lambda r: r["val_loss"])
+    assert summary["best_epoch"] == best["epoch"]
+    assert summary["best_val_loss"] == pytest.approx(best["val_loss"])
+    # loads back, float32, identical outputs to a recomputation of the saved val loss
+    spec, net = load_trained(out)
+    assert spec.to_dict() == res.spec.to_dict()
+    assert all(p.dtype == torch.float32 for p in net.parameters())
+    _, val, _ = split_demos(r2_data, tiny_train)
+    sel = np.isin(r2_data.demo_index, val)
+    y = torch.tensor(r2_data.states[sel], dtype=torch.float32)
+    v = torch.tensor(r2_data.velocities[sel], dtype=torch.float32)
+    with torch.no_grad():
+        err = (v - net(y)) / net.scale
+        loss = float((err * err).sum(-1).mean())
+    assert loss == pytest.approx(summary["best_val_loss"], rel=1e-4)
+    _, net2 = load_trained(out)
+    with torch.no_grad():
+        assert torch.equal(net(y), net2(y))
+    assert not list(tmp_path.glob(".skill.*"))  # no temp folders left
+
+
+def test_best_checkpoint_not_last(tmp_path: Path, r2_data: SkillData, tiny_model: ModelConfig) -> None:
+    """With a huge learning rate the loss jumps around; the saved model is the best epoch's."""
+    cfg = TrainConfig(epochs=6, batch_size=32, lr=0.3, patience=50, threads=1)
+    out = tmp_path / "s"
+    train_skill(r2_data, tiny_model, cfg, out)
+    m = _metrics(out)
+    best = min(m, key=lambda r: r["val_loss"])
+    summary = json.loads((out / "train_summary.json").read_text())
+    assert summary["best_epoch"] == best["epoch"]
+    _, net = load_trained(out)
+    _, val, _ = split_demos(r2_data, cfg)
+    sel = np.isin(r2_data.demo_index, val)
+    y = torch.tensor(r2_data.states[sel], dtype=torch.float32)
+    v = torch.tensor(r2_data.velocities[sel], dtype=torch.float32)
+    with torch.no_grad():
+        err = (v - net(y)) / net.scale
+    assert float((err * err).sum(-1).mean()) == pytest.approx(best["val_loss"], rel=1e-4)
+
+
+def test_deterministic(
+    tmp_path: Path, r2_data: SkillData, tiny_model: ModelConfig, tiny_train: TrainConfig
+) -> None:
+    train_skill(r2_data, tiny_model, tiny_train, tmp_path / "a")
+    train_skill(r2_data, tiny_model, tiny_train, tmp_path / "b")
+    assert _sha(tmp_path / "a") == _sha(tmp_path / "b")
+    other = tiny_train.model_copy(update={"seed": 1})
+    train_skill(r2_data, tiny_model, other, tmp_path / "c")
+    assert _sha(tmp_path / "a") != _sha(tmp_path / "c")
+
+
+class _KillError(Exception):
+    pass
+
+
+def test_resume_after_interruption_gives_identical_weights(
+    tmp_path: Path, r2_data: SkillData, tiny_model: ModelConfig, tiny_train: TrainConfig
+) -> None:
+    train_skill(r2_data, tiny_model, tiny_train, tmp_path / "full")
+
+    def kill_after_3(m: dict[str, float]) -> None:
+        if m["epoch"] == 3:  # checkpoint_every=2: the last checkpoint is epoch 2
+            raise _KillError
+
+    out = tmp_path / "resumed"
+    with pytest.raises(_KillError):
+        train_skill(r2_data, tiny_model, tiny_train, out, callback=kill_after_3)
+    assert (out / "checkpoint" / "state.json").exists() and not (out / MODEL_FILE).exists()
+    res = train_skill(r2_data, tiny_model, tiny_train, out)
+    assert res.summary["resumed_from_epoch"] == 2
+    assert _sha(out) == _sha(tmp_path / "full")
+    full, resumed = _metrics(tmp_path / "full"), _metrics(out)
+    assert [r["val_loss"] for r in full] == [r["val_loss"] for r in resumed]
+    # a checkpoint of another configuration is not resumed
+    res2 = train_skill(r2_data, tiny_model, tiny_train.model_copy(update={"lr": 1e-3}), out)
+    assert res2.summary["resumed_from_epoch"] is None
+
+
+def test_few_demos_validate_on_train_with_warning(tmp_path: Path, tiny_model: ModelConfig) -> None:
+    data = r2_skill(n_demos=2)
+    cfg = TrainConfig(epochs=1, batch_size=64, threads=1)
+    res = train_skill(data, tiny_model, cfg, tmp_path / "s")
+    assert res.summary["val_is_train"] and any("2 demonstration" in w for w in res.warnings)
+
+
+def test_plateau_stops(tmp_path: Path, r2_data: SkillData, tiny_model: ModelConfig) -> None:
+    cfg = TrainConfig(epochs=50, batch_size=64, lr=1e-9, patience=2, min_delta=0.5, threads=1)
+    res = train_skill(r2_data, tiny_model, cfg, tmp_path / "s")
+    assert (
+        res.summary["stop_reason"] == "plateau" and res.summary["epochs_run"] == 3
+    )  # 1 improvement + 2 flat
+
+
+def test_field_spec_scale_and_plane(r2_data: SkillData) -> None:
+    spec = build_field_spec(r2_data, ModelConfig(group="r2"))
+    d = np.abs(r2_data.states).sum(1)
+    assert spec.scale == [pytest.approx(float(np.percentile(d, 90)))] * 2
+    assert spec.layout == [["pos", 2]]
+    fixed = build_field_spec(r2_data, ModelConfig(group="r2", length_scale=0.5))
+    assert fixed.scale == [0.5, 0.5]
+    # a limit cycle on R²: circle of radius 0.2 about the target
+    th = np.linspace(0, 4 * np.pi, 200)
+    cyc = r2_skill(n_demos=1)
+    cyc.states = 0.2 * np.stack([np.cos(th), np.sin(th)], 1)
+    cyc.velocities = 0.2 * np.stack([-np.sin(th), np.cos(th)], 1)
+    cyc.demo_index = np.zeros(200, dtype=np.int64)
+    spec = build_field_spec(cyc, ModelConfig(group="r2", primitive=PrimitiveConfig(kind="limit_cycle")))
+    assert spec.plane is not None and spec.plane["direction"] == 1
+    r = np.asarray(spec.plane["radii"]) * spec.scale[0]
+    assert r == pytest.approx([0.2, 0.2], rel=0.05)
+
+
+def test_bad_inputs(
+    tmp_path: Path, r2_data: SkillData, tiny_model: ModelConfig, tiny_train: TrainConfig
+) -> None:
+    empty = r2_skill(n_demos=1)
+    empty.states = np.zeros((0, 2))
+    empty.velocities = np.zeros((0, 2))
+    empty.demo_index = np.zeros(0, dtype=np.int64)
+    with pytest.raises(TrainingError, match="no training samples"):
+        train_skill(empty, tiny_model, tiny_train, tmp_path / "e")
+    nan = r2_skill()
+    nan.velocities[7, 1] = np.nan
+    with pytest.raises(TrainingError, match=r"non-finite velocities.*sample 7.*demo_0"):
+        train_skill(nan, tiny_model, tiny_train, tmp_path / "n")
+    bad_group = r2_skill()
+    bad_group.group = "se4"
+    with pytest.raises(ConfigError, match="'se4'"):
+        train_skill(bad_group, tiny_model, tiny_train, tmp_path / "g")
+    with pytest.raises(ConfigError, match=r"model\.group is 'se3'"):
+        build_field_spec(r2_data, ModelConfig(group="se3"))
+    assert not (tmp_path / "e").exists() and not (tmp_path / "n").exists()

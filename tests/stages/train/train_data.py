@@ -1,0 +1,44 @@
+"""Small synthetic skills for the train stage tests (imported by name, like ingest_writers)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lieskill.stages.skilldata import SkillData
+
+
+def r2_skill(n_demos: int = 6, n: int = 60, seed: int = 0) -> SkillData:
+    """Point-to-point demos on R² spiralling into the origin (analytic velocities)."""
+    rng = np.random.default_rng(seed)
+    states, vels, idx, frames = [], [], [], []
+    t = np.linspace(0.0, 4.0, n)
+    A = np.array([[-1.0, -2.0], [2.0, -1.0]])
+    for d in range(n_demos):
+        y0 = rng.uniform(-0.3, 0.3, 2) + np.array([0.3, 0.0]) * (1 if d % 2 else -1)
+        # y(t) = exp(A t) y0 for the rotating, contracting linear system
+        ys = np.stack([_expm(A * ti) @ y0 for ti in t])
+        states.append(ys)
+        vels.append(ys @ A.T)
+        idx.append(np.full(n, d))
+        frames.append(np.arange(n))
+    N = n * n_demos
+    return SkillData(
+        name="reach",
+        group="r2",
+        chart="decoupled",
+        target=np.zeros(2),
+        states=np.concatenate(states),
+        velocities=np.concatenate(vels),
+        poses=np.zeros((N, 7)),
+        gripper=np.zeros((N, 0)),
+        demo_index=np.concatenate(idx).astype(np.int64),
+        frame_index=np.concatenate(frames).astype(np.int64),
+        demo_names=[f"demo_{d}" for d in range(n_demos)],
+        dt=float(t[1] - t[0]),
+    )
+
+
+def _expm(M: np.ndarray) -> np.ndarray:
+    from scipy.linalg import expm
+
+    return np.asarray(expm(M))
