@@ -176,3 +176,43 @@ def test_bad_inputs(
     with pytest.raises(ConfigError, match=r"model\.group is 'se3'"):
         build_field_spec(r2_data, ModelConfig(group="se3"))
     assert not (tmp_path / "e").exists() and not (tmp_path / "n").exists()
+
+
+_CHILD = """
+import os, signal, sys
+from pathlib import Path
+sys.path.insert(0, {here!r})
+from train_data import r2_skill
+from lieskill.schemas.skill import ModelConfig, TrainConfig
+from lieskill.stages.train import train_skill
+
+def kill(m):
+    if m["epoch"] == 3:
+        os.kill(os.getpid(), signal.SIGKILL)
+
+train_skill(r2_skill(), ModelConfig.model_validate_json({model!r}),
+            TrainConfig.model_validate_json({train!r}), Path({out!r}), callback=kill)
+"""
+
+
+def test_resume_after_sigkill(
+    tmp_path: Path, r2_data: SkillData, tiny_model: ModelConfig, tiny_train: TrainConfig
+) -> None:
+    """A training process killed with SIGKILL continues from its checkpoint to the same weights."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "killed"
+    code = _CHILD.format(
+        here=str(Path(__file__).parent),
+        model=tiny_model.model_dump_json(),
+        train=tiny_train.model_dump_json(),
+        out=str(out),
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=120)
+    assert proc.returncode == -9, proc.stderr.decode()[-2000:]
+    assert (out / "checkpoint" / "state.json").exists() and not (out / MODEL_FILE).exists()
+    res = train_skill(r2_data, tiny_model, tiny_train, out)
+    assert res.summary["resumed_from_epoch"] == 2
+    train_skill(r2_data, tiny_model, tiny_train, tmp_path / "full")
+    assert _sha(out) == _sha(tmp_path / "full")
