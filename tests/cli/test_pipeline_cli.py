@@ -43,18 +43,14 @@ def test_schema_prints_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert json.loads(out)["title"] == "WorkspaceConfig"
 
 
-def test_init_template_and_refuse_overwrite(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_init_template_and_refuse_overwrite(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     code, _, _ = _cli(["init", str(tmp_path / "w")], capsys)
     assert code == 0 and (tmp_path / "w" / "lieskill.yaml").is_file()
     code, _, err = _cli(["init", str(tmp_path / "w")], capsys)
     assert code == 3 and "--force" in err
 
 
-def test_bad_config_is_one_line_with_key_path(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_bad_config_is_one_line_with_key_path(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     _cli(["init", str(tmp_path / "w")], capsys)
     cfg = tmp_path / "w" / "lieskill.yaml"
     data = yaml.safe_load(cfg.read_text())
@@ -102,9 +98,7 @@ def _weights(root: Path) -> dict[str, str]:
 
 
 @pytest.mark.skipif(not HAS_TRAIN, reason="lieskill.stages.train has not landed yet")
-def test_demo_end_to_end_cached_and_deterministic(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_demo_end_to_end_cached_and_deterministic(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     args = ["demo", "--example", "door", "--demos", "3", "--epochs", "3", "--budget", "30"]
     code, out, err = _cli([*args, "--out", str(tmp_path / "a")], capsys)
     assert code == 0, err
@@ -116,3 +110,30 @@ def test_demo_end_to_end_cached_and_deterministic(
     code, _, err = _cli([*args, "--out", str(tmp_path / "c")], capsys)
     assert code == 0, err
     assert _weights(tmp_path / "a") == _weights(tmp_path / "c") and _weights(tmp_path / "a")
+
+
+@pytest.mark.skipif(not HAS_TRAIN, reason="lieskill.stages.train has not landed yet")
+def test_killed_training_resumes(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    train = importlib.import_module("lieskill.stages.train")
+    real = train.train_skill
+    args = ["demo", "--example", "door", "--demos", "3", "--epochs", "6", "--out", str(tmp_path)]
+
+    def killed(*a: object, **kw: object) -> object:
+        def cb(m: dict[str, float]) -> None:
+            if m["epoch"] == 5:  # just after the epoch-5 checkpoint
+                raise KeyboardInterrupt
+
+        return real(*a, callback=cb, **kw)
+
+    monkeypatch.setattr(train, "train_skill", killed)
+    code, _, err = _cli(args, capsys)
+    assert code == 130
+    assert not (tmp_path / "skills" / "approach" / "model.safetensors").exists()
+    monkeypatch.setattr(train, "train_skill", real)
+    code, out, err = _cli(args, capsys)
+    assert code == 0, err
+    assert "train:approach: running (never run)" in out
+    summary = json.loads((tmp_path / "skills" / "approach" / "train_summary.json").read_text())
+    assert summary["resumed_from_epoch"] == 5 and summary["epochs_run"] == 6
