@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -16,7 +17,7 @@ from lieskill.stages.prepare import load_prepared, prepare_demos, save_prepared
 FPS = 100
 
 
-def _circle_demo(noise: float = 0.0, seed: int = 0) -> tuple[Demo, dict[str, np.ndarray]]:
+def _circle_demo(noise: float = 0.0, seed: int = 0) -> tuple[Demo, dict[str, Any]]:
     """Constant-speed circle (r = 0.2 m, period 3 s), turning at 0.5 rad/s about a tilted axis."""
     t = np.arange(0.0, 6.0, 1.0 / FPS)
     w, r = 2 * np.pi / 3.0, 0.2
