@@ -9,6 +9,15 @@ prepare/segment stages produce, built without them. Trains a ``limit_cycle`` ski
 epoch, the epoch of the validation plateau (the best epoch when it stopped) and wall time.
 
     .venv/bin/python bench/train_time.py [--hidden 256 256] [--max-seconds 300] ...
+
+Measured 2026-12-14 on the 2-core dev VM *shared with other jobs* (load average 4–6, so
+expect about 2–3× faster on an idle machine): 48 521 samples, 33 train / 17 val demos,
+limit_cycle, K = 5, batch 1024, Adamax lr 1e-3, float32, 2 threads.
+hidden (256, 256): 3.8–9 s per 1000 training samples (one 1024 step ≈ 4–9 s);
+hidden (512, 512): ≈ 17 s per 1000 samples (about 2× the 256 cost).
+A full pass over the 31 761 training samples would be ≈ 2–4 min at 256.
+With ``--epoch-samples 8192 --lr 1e-3 --max-seconds 420`` (256): val loss 0.406 → 0.107
+after 7 epochs (57 k samples, 438 s), still falling — no plateau within that budget.
 """
 
 from __future__ import annotations

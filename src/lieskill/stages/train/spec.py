@@ -31,7 +31,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from lieskill.errors import ConfigError, TrainingError
+from lieskill.errors import ConfigError, ModelError, TrainingError
 from lieskill.lie import LieGroup, group_from_spec
 from lieskill.schemas.skill import ModelConfig, PlaneConfig
 from lieskill.skill import ChartLayout, CyclePlane, FieldSpec, fit_cycle_plane, layout_for_group
@@ -192,7 +192,7 @@ def fit_plane(data: SkillData, layout: ChartLayout, scale: list[float], tail: fl
         v = np.concatenate([v, np.zeros((len(v), 1))], 1)
     try:
         return fit_cycle_plane(torch.from_numpy(p[:, :3].copy()), torch.from_numpy(v[:, :3].copy()))
-    except Exception as exc:  # ModelError: too few points, collinear
+    except ModelError as exc:  # too few points, collinear
         raise TrainingError(
             f"skill {data.name!r}: cannot fit the cycle plane ({exc}); give model.primitive.plane"
         ) from exc
