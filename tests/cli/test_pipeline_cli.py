@@ -97,6 +97,7 @@ def _weights(root: Path) -> dict[str, str]:
     }
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not HAS_TRAIN, reason="lieskill.stages.train has not landed yet")
 def test_demo_end_to_end_cached_and_deterministic(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     args = ["demo", "--example", "door", "--demos", "3", "--epochs", "3", "--budget", "30"]
@@ -112,6 +113,7 @@ def test_demo_end_to_end_cached_and_deterministic(tmp_path: Path, capsys: pytest
     assert _weights(tmp_path / "a") == _weights(tmp_path / "c") and _weights(tmp_path / "a")
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not HAS_TRAIN, reason="lieskill.stages.train has not landed yet")
 def test_killed_training_resumes(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch

@@ -53,19 +53,13 @@ def test_changed_train_key_reruns_only_that_skill(door_ws: Path, fake_train: lis
     lines: list[str] = []
     out = _run(door_ws, lines)
     assert [n for n, o in out.items() if o.ran] == ["train:approach"]
-    assert (
-        "config key skills.approach.train.lr changed (0.003 → 0.01)"
-        in out["train:approach"].reasons
-    )
+    assert "config key skills.approach.train.lr changed (0.003 → 0.01)" in out["train:approach"].reasons
     assert any(
-        line.startswith("train:approach: running (config key skills.approach.train.lr")
-        for line in lines
+        line.startswith("train:approach: running (config key skills.approach.train.lr") for line in lines
     )
 
 
-def test_changed_prepare_key_reruns_prepare_and_downstream(
-    door_ws: Path, fake_train: list[str]
-) -> None:
+def test_changed_prepare_key_reruns_prepare_and_downstream(door_ws: Path, fake_train: list[str]) -> None:
     _run(door_ws)
     _edit(door_ws, "prepare", "window", value=31)
     out = _run(door_ws)
@@ -74,9 +68,7 @@ def test_changed_prepare_key_reruns_prepare_and_downstream(
     assert out["segment"].reasons == ("input prepared changed",)
 
 
-def test_changed_segment_key_leaves_ingest_and_prepare(
-    door_ws: Path, fake_train: list[str]
-) -> None:
+def test_changed_segment_key_leaves_ingest_and_prepare(door_ws: Path, fake_train: list[str]) -> None:
     _run(door_ws)
     _edit(door_ws, "segment", "auto", "dwell_min_s", value=0.3)
     out = _run(door_ws)
@@ -115,9 +107,7 @@ def test_interrupted_stage_keeps_previous_outputs(
     assert not [p for p in door_ws.iterdir() if p.name.startswith(".")]
 
 
-def test_missing_train_stage_is_a_pipeline_error(
-    door_ws: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_missing_train_stage_is_a_pipeline_error(door_ws: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import sys
 
     monkeypatch.setitem(sys.modules, "lieskill.stages.train", None)

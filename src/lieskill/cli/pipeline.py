@@ -40,9 +40,7 @@ def _run(workspace: Path, only: set[str] | None, force: bool, prefix: str | None
 @app.command("init")
 def init_command(
     directory: Annotated[Path, typer.Argument(help="Workspace folder to create.")],
-    example: Annotated[
-        str | None, typer.Option("--example", help="Embedded example: swipe or door.")
-    ] = None,
+    example: Annotated[str | None, typer.Option("--example", help="Embedded example: swipe or door.")] = None,
     demos: Annotated[int | None, typer.Option("--demos", min=1, help="Example demos.")] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite lieskill.yaml.")] = False,
 ) -> None:

@@ -153,7 +153,6 @@ def init_workspace(
     if example is not None:
         generate_example(example, root / "sources", n_demos, **gen_kw)
     path.write_text(
-        f"# lieskill workspace ({example or 'template'}); schema: `lieskill schema`\n"
-        + dump_config(cfg)
+        f"# lieskill workspace ({example or 'template'}); schema: `lieskill schema`\n" + dump_config(cfg)
     )
     return path

@@ -90,9 +90,7 @@ def explain(stage: Stage, record: dict[str, Any] | None, inputs: dict[str, str])
         elif k not in old_cfg:
             reasons.append(f"config key {k} added ({_short(stage.config[k])})")
         elif old_cfg[k] != stage.config[k]:
-            reasons.append(
-                f"config key {k} changed ({_short(old_cfg[k])} → {_short(stage.config[k])})"
-            )
+            reasons.append(f"config key {k} changed ({_short(old_cfg[k])} → {_short(stage.config[k])})")
     old_in: dict[str, str] = record.get("inputs", {})
     for k in sorted(set(old_in) | set(inputs)):
         if old_in.get(k) != inputs.get(k):
@@ -104,9 +102,7 @@ def explain(stage: Stage, record: dict[str, Any] | None, inputs: dict[str, str])
             reasons.append(f"output {k} missing")
         elif now != h:
             reasons.append(f"output {k} modified since the last run")
-    if not reasons and record.get("key") != stage_key(
-        stage.name, __version__, stage.config, inputs
-    ):
+    if not reasons and record.get("key") != stage_key(stage.name, __version__, stage.config, inputs):
         reasons.append("stage key changed")
     return reasons
 

@@ -78,9 +78,7 @@ def _load_train() -> Any:
     try:
         train = importlib.import_module("lieskill.stages.train")
     except ImportError as exc:
-        raise PipelineError(
-            f"the train stage is not available in this installation ({exc})"
-        ) from None
+        raise PipelineError(f"the train stage is not available in this installation ({exc})") from None
     return train
 
 

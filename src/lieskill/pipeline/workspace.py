@@ -49,8 +49,7 @@ class Workspace:
         ws = cls(Path(root).resolve())
         if not ws.config_path.is_file():
             raise ConfigError(
-                f"{ws.config_path}: no workspace config here; "
-                f"create one with `lieskill init {root}`"
+                f"{ws.config_path}: no workspace config here; create one with `lieskill init {root}`"
             )
         return ws
 
@@ -126,9 +125,7 @@ class Workspace:
                 found = [Path(p) for p in sorted(glob.glob(str(full)))]
             else:
                 found = [full] if full.exists() else []
-            found = [
-                p for p in found if p.name != "ground_truth.json" and not p.name.startswith(".")
-            ]
+            found = [p for p in found if p.name != "ground_truth.json" and not p.name.startswith(".")]
             if not found:
                 raise InputError(
                     f"sources.paths: {pattern!r} matches no file under {self.root}; "

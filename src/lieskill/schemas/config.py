@@ -245,9 +245,7 @@ class WorkspaceConfig(_Strict):
         for s in self.skills:
             if s.name == name:
                 return s
-        raise ConfigError(
-            f"no skill {name!r} in the config; skills: {[s.name for s in self.skills]}"
-        )
+        raise ConfigError(f"no skill {name!r} in the config; skills: {[s.name for s in self.skills]}")
 
 
 def _allowed(err: Any) -> str:
@@ -334,9 +332,7 @@ def parse_config(data: Any, where: str = "lieskill.yaml") -> WorkspaceConfig:
         ConfigError: A key or value is invalid (one line: key path, value, allowed values).
     """
     if not isinstance(data, dict):
-        raise ConfigError(
-            f"{where}: the top level must be a mapping of sections, got {type(data).__name__}"
-        )
+        raise ConfigError(f"{where}: the top level must be a mapping of sections, got {type(data).__name__}")
     try:
         return WorkspaceConfig.model_validate(data)
     except ValidationError as exc:
@@ -360,8 +356,7 @@ def load_config(path: Path) -> WorkspaceConfig:
         text = path.read_text()
     except OSError as exc:
         raise ConfigError(
-            f"{path}: cannot read the workspace config ({exc.strerror}); "
-            "create one with `lieskill init`"
+            f"{path}: cannot read the workspace config ({exc.strerror}); create one with `lieskill init`"
         ) from None
     try:
         data = yaml.safe_load(text)

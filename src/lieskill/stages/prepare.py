@@ -180,14 +180,10 @@ def prepare_demos(demos: Sequence[Demo], cfg: PrepareConfig) -> PreparedSet:
             rotated by π or more from its reference.
     """
     if not demos:
-        raise DataError(
-            "the demo store holds no demonstrations; run `lieskill ingest` with sources"
-        )
+        raise DataError("the demo store holds no demonstrations; run `lieskill ingest` with sources")
     group = SE3(chart="decoupled")
     out = [_prepare_one(d, cfg, group) for d in demos]
-    return PreparedSet(
-        out, demos[0].fps, tuple(demos[0].gripper_names), cfg.model_dump(mode="json")
-    )
+    return PreparedSet(out, demos[0].fps, tuple(demos[0].gripper_names), cfg.model_dump(mode="json"))
 
 
 def save_prepared(prep: PreparedSet, folder: Path) -> None:
@@ -221,9 +217,7 @@ def load_prepared(folder: Path) -> PreparedSet:
         arrays = load_file(str(folder / _DATA))
         meta = json.loads((folder / _META).read_text())
     except (OSError, ValueError) as exc:
-        raise InputError(
-            f"{folder}: cannot read prepared demos ({exc}); run `lieskill prepare`"
-        ) from None
+        raise InputError(f"{folder}: cannot read prepared demos ({exc}); run `lieskill prepare`") from None
     off = arrays["offsets"]
     demos = []
     for i, name in enumerate(meta["names"]):

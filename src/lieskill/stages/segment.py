@@ -121,9 +121,7 @@ def load_segments_file(path: Path, prep: PreparedSet) -> dict[str, list[int]]:
     if data is None:
         return {}
     if not isinstance(data, dict):
-        raise ConfigError(
-            f"{path}: must map demo names to lists of cuts, got {type(data).__name__}"
-        )
+        raise ConfigError(f"{path}: must map demo names to lists of cuts, got {type(data).__name__}")
     names = {d.name: len(d) for d in prep.demos}
     out: dict[str, list[int]] = {}
     for demo, cuts in data.items():
@@ -142,9 +140,7 @@ def load_segments_file(path: Path, prep: PreparedSet) -> dict[str, list[int]]:
                     f"{path}: {demo}[{k}]: got {c!r}; allowed: {{t: seconds}} or {{frame: index}}"
                 )
             if not 0 < f < names[demo]:
-                raise ConfigError(
-                    f"{path}: {demo}[{k}]: cut at frame {f} is outside 1..{names[demo] - 1}"
-                )
+                raise ConfigError(f"{path}: {demo}[{k}]: cut at frame {f} is outside 1..{names[demo] - 1}")
             frames.append(f)
         out[str(demo)] = sorted(frames)
     return out
@@ -170,11 +166,7 @@ def propose(prep: PreparedSet, cfg: SegmentConfig) -> list[DemoCuts]:
     for d in prep.demos:
         dw = dwell_phases(d.twists, prep.fps, cfg.auto)
         ev = gripper_events(d.gripper_rate, rng, prep.fps, cfg.auto, dw, d.poses[:, :3])
-        start = (
-            dw[0].end
-            if (cfg.trim_start_dwell and dw and dw[0].start <= round(0.15 * prep.fps))
-            else 0
-        )
+        start = dw[0].end if (cfg.trim_start_dwell and dw and dw[0].start <= round(0.15 * prep.fps)) else 0
         cuts: set[int] = set()
         for e in ev:
             if e.kind in cfg.apply:
@@ -196,9 +188,7 @@ def skill_group(skill: SkillConfig, k: int) -> LieGroup:
     where = f"skills.{skill.name}.model.group"
     if g == "se3xr":
         if k == 0:
-            raise ConfigError(
-                f"{where}: 'se3xr' needs gripper values but the demos have none; use 'se3'"
-            )
+            raise ConfigError(f"{where}: 'se3xr' needs gripper values but the demos have none; use 'se3'")
         return group_from_spec("se3xr", k=k, chart=skill.model.chart)
     if g == "se3":
         return group_from_spec("se3", chart=skill.model.chart)
@@ -207,9 +197,7 @@ def skill_group(skill: SkillConfig, k: int) -> LieGroup:
     raise ConfigError(f"{where}: got {g!r}; the segment stage supports 'se3', 'se3xr', 'so3', 'r3'")
 
 
-def _group_state(
-    group: LieGroup, poses: NDArray[np.float64], gripper: NDArray[np.float64]
-) -> torch.Tensor:
+def _group_state(group: LieGroup, poses: NDArray[np.float64], gripper: NDArray[np.float64]) -> torch.Tensor:
     if group.name == "so3":
         return torch.from_numpy(poses[:, 3:].copy())
     if group.name == "r3":
@@ -228,9 +216,7 @@ def _group_twist(
     if group.name == "so3":
         return torch.from_numpy(twists[:, 3:].copy())
     if group.name == "r3":  # world-frame linear velocity
-        return quat_rotate(
-            torch.from_numpy(poses[:, 3:].copy()), torch.from_numpy(twists[:, :3].copy())
-        )
+        return quat_rotate(torch.from_numpy(poses[:, 3:].copy()), torch.from_numpy(twists[:, :3].copy()))
     if group.name.startswith("se3xr"):
         return torch.from_numpy(np.concatenate([twists, rate], 1))
     return torch.from_numpy(twists.copy())
@@ -256,9 +242,7 @@ def chart_scale(group: LieGroup, states: NDArray[np.float64]) -> NDArray[np.floa
     return scale
 
 
-def _target(
-    skill: SkillConfig, group: LieGroup, pieces: list[tuple[PreparedDemo, int, int]]
-) -> torch.Tensor:
+def _target(skill: SkillConfig, group: LieGroup, pieces: list[tuple[PreparedDemo, int, int]]) -> torch.Tensor:
     tc = skill.target
     if tc.kind == "given":
         assert tc.pose is not None  # validated by TargetConfig
@@ -463,7 +447,5 @@ def read_cuts(folder: Path) -> dict[str, Any]:
     try:
         data: dict[str, Any] = json.loads((folder / "cuts.json").read_text())
     except (OSError, ValueError) as exc:
-        raise InputError(
-            f"{folder}: no readable cuts.json ({exc}); run `lieskill segment`"
-        ) from None
+        raise InputError(f"{folder}: no readable cuts.json ({exc}); run `lieskill segment`") from None
     return data

@@ -248,9 +248,7 @@ def find_conflicts(
             cut_demo, cut_frame = da, max(fa, fb)
         else:
             cut_demo, cut_frame = da, fa
-        if any(
-            c.cut_demo == cut_demo and abs(c.cut_frame - cut_frame) < min_gap_frames for c in found
-        ):
+        if any(c.cut_demo == cut_demo and abs(c.cut_frame - cut_frame) < min_gap_frames for c in found):
             continue
         dist = float(np.linalg.norm(z[i[k]] - z[j[k]]))
         angle = float(np.degrees(np.arccos(np.clip(cos[k], -1.0, 1.0))))
