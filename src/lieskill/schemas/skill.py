@@ -37,9 +37,16 @@ class BoxConfig(_Strict):
 
 
 class ConstraintConfig(_Strict):
-    """Flow constraint α (thesis eq. 3.17, 4.4)."""
+    """Flow constraint α (thesis eq. 3.17, 4.4).
 
-    kind: Literal["poly", "lieflows"] = "poly"
+    ``lieflows`` (default) pins the target through ψ's anchor at the origin and
+    constrains only the first cover's edge: one ψ evaluation per Euler step and
+    about 4× the Lipschitz budget of ``poly``. ``poly`` (thesis eq. 4.4–4.5) also
+    pins every block separately at the target (positions stay put at the target
+    position whatever the rotation), at 1 + #blocks ψ evaluations per step.
+    """
+
+    kind: Literal["poly", "lieflows"] = "lieflows"
     delta: int = Field(5, ge=1, description="steepness δ of the poly constraint")
     box: BoxConfig | None = None
 

@@ -102,6 +102,10 @@ class Constraint:
         """Whether the block's factor has a boundary part (its ψ output must be bounded)."""
         return block.kind == "rot" or (block.kind == "pos" and self.box is not None)
 
+    def is_identity(self, block: Block) -> bool:
+        """Whether α_b ≡ 1 (neither pinned nor bounded)."""
+        return not self.pinned(block) and not self.bounded(block)
+
     # ---- values and gradients ----------------------------------------------------
     def factor(self, block: Block, yb: Tensor) -> tuple[Tensor, Tensor]:
         """α_b and ∇α_b at block coordinates ``yb`` (N, n_b) → ((N,), (N, n_b))."""

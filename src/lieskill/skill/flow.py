@@ -117,7 +117,22 @@ class EulerFlow(nn.Module):
     def _needs_origin(self) -> bool:
         return not all(self.constraint.pinned(b) for b in self.layout.blocks)
 
-    def velocity(self, y: Tensor) -> Tensor:
+    def _origin_value(self, like: Tensor) -> Tensor | None:
+        """ψ(0) (1, m), cached with ψ's weights when no gradient is recorded; else ``None``.
+
+        ``None`` tells the caller to evaluate ψ(0) inside its own batched call
+        (training), which keeps v(0) = 0 bit-exact; the cached value agrees with
+        it to rounding (~1e-16 relative).
+        """
+        if torch.is_grad_enabled():
+            return None
+        key = (self.psi.weights_key(), like.dtype)
+        if getattr(self, "_origin_key", None) != key:
+            self._origin_cache = self.psi(torch.zeros(1, self.layout.dim, dtype=like.dtype))
+            self._origin_key = key
+        return self._origin_cache
+
+    def velocity(self, y: Tensor, layers: list[tuple[Tensor, Tensor]] | None = None) -> Tensor:
         """The step's vector field ``v(y) = α(y) ⊙ (ψ(y) − ψ(a(y)))`` for y (N, m).
 
         The anchors go through ψ in the same call as y, so that v(0) is exactly 0.
@@ -126,7 +141,7 @@ class EulerFlow(nn.Module):
         pts = [y, *self._anchor_points(y)]
         if self._needs_origin():
             pts.append(torch.zeros_like(y[:1]))
-        out = self.psi(torch.cat(pts, 0))
+        out = self.psi(torch.cat(pts, 0), layers)
         psi_y = out[:n]
         cols = []
         k = 1
@@ -140,13 +155,14 @@ class EulerFlow(nn.Module):
             cols.append(a[:, None] * (psi_y[:, b.slice] - ref))
         return torch.cat(cols, -1)
 
-    def _velocity_tangent(self, x: Tensor) -> Tensor:
+    def _velocity_tangent(self, x: Tensor, layers: list[tuple[Tensor, Tensor]]) -> Tensor:
         """Value and tangents of v: x (N, c+1, m) → (N, c+1, m) (row 0 value)."""
         n = x.shape[0]
         pts = [x, *self._anchor_points(x)]
-        if self._needs_origin():
+        origin = self._origin_value(x) if self._needs_origin() else None
+        if self._needs_origin() and origin is None:
             pts.append(torch.zeros_like(x[:1]))  # ψ(0): zero value and zero tangents
-        out = self.psi.forward_tangent(torch.cat(pts, 0))
+        out = self.psi.forward_tangent(torch.cat(pts, 0) if len(pts) > 1 else x, layers)
         psi_x = out[:n]
         y, tang = x[:, 0], x[:, 1:]
         cols = []
@@ -155,21 +171,28 @@ class EulerFlow(nn.Module):
             if self.constraint.pinned(b):
                 d = psi_x[:, :, b.slice] - out[k * n : (k + 1) * n, :, b.slice]
                 k += 1
+            elif origin is not None:
+                d = psi_x[:, :, b.slice].clone()
+                d[:, 0] -= origin[:, b.slice]
             else:
                 d = psi_x[:, :, b.slice] - out[-1:, :, b.slice]
+            if self.constraint.is_identity(b):  # α ≡ 1: v_b = δψ_b, no product-rule term
+                cols.append(d)
+                continue
             a, g = self.constraint.factor(b, y[:, b.slice])
-            da = torch.einsum("ncj,nj->nc", tang[:, :, b.slice], g)  # (N, c)
-            val = a[:, None] * d[:, 0]
-            tan = a[:, None, None] * d[:, 1:] + da[:, :, None] * d[:, :1]
-            cols.append(torch.cat([val[:, None], tan], 1))
-        return torch.cat(cols, -1)
+            da = tang[:, :, b.slice] @ g[:, :, None]  # (N, c, 1) = ∇α_b · tangent
+            upd = d * a[:, None, None]
+            upd[:, 1:] += da * d[:, :1]
+            cols.append(upd)
+        return torch.cat(cols, -1) if len(cols) > 1 else cols[0]
 
     # ---- public maps --------------------------------------------------------------------
     def forward(self, u: Tensor) -> Tensor:
         """The latent points z = f_θ(u) for u (N, m)."""
         y = u
+        layers = self.psi.layer_weights()
         for _ in range(self.steps):
-            y = y + self.h * self.velocity(y)
+            y = y + self.h * self.velocity(y, layers)
         return y
 
     def forward_with_jacobian(self, u: Tensor) -> tuple[Tensor, Tensor]:
@@ -177,8 +200,9 @@ class EulerFlow(nn.Module):
         n, m = u.shape
         eye = torch.eye(m, dtype=u.dtype, device=u.device).expand(n, m, m)
         x = torch.cat([u[:, None], eye], 1)  # rows: value, then ∂y/∂u_j for each j
+        layers = self.psi.layer_weights()  # once per evaluation (exact spectral norms)
         for _ in range(self.steps):
-            x = x + self.h * self._velocity_tangent(x)
+            x = x + self.h * self._velocity_tangent(x, layers)
         return x[:, 0], x[:, 1:].transpose(1, 2)
 
     def inverse(self, z: Tensor, tol: float = 1e-12, max_iter: int = 2000) -> Tensor:
@@ -189,10 +213,11 @@ class EulerFlow(nn.Module):
         """
         y_next = z
         with torch.no_grad():
+            layers = self.psi.layer_weights()
             for _ in range(self.steps):
                 y = y_next.clone()
                 for _ in range(max_iter):
-                    y_new = y_next - self.h * self.velocity(y)
+                    y_new = y_next - self.h * self.velocity(y, layers)
                     done = bool((y_new - y).abs().max() <= tol)
                     y = y_new
                     if done:

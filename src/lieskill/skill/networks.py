@@ -104,11 +104,15 @@ class LipschitzMLP(nn.Module):
         recording = torch.is_grad_enabled() and any(p.requires_grad for p in params)
         if recording:
             return self._compute_weights()
-        key = tuple((p.data_ptr(), p._version, p.dtype) for p in params)
+        key = self.weights_key()
         if key != self._cache_key:
             self._cache = self._compute_weights()
             self._cache_key = key
         return self._cache
+
+    def weights_key(self) -> tuple[object, ...]:
+        """Identity of the current parameter values (changes on any update or load)."""
+        return tuple((p.data_ptr(), p._version, p.dtype) for p in self.parameters())
 
     def _compute_weights(self) -> list[tuple[Tensor, Tensor]]:
         n = len(self.weights_raw)
@@ -134,10 +138,10 @@ class LipschitzMLP(nn.Module):
         return prod
 
     # ---- evaluation -------------------------------------------------------------------
-    def forward(self, x: Tensor) -> Tensor:
-        """Values ψ(x) for ``x`` of shape (N, d)."""
+    def forward(self, x: Tensor, layers: list[tuple[Tensor, Tensor]] | None = None) -> Tensor:
+        """Values ψ(x) for ``x`` of shape (N, d); ``layers`` reuses :meth:`layer_weights`."""
         act, _ = ACTIVATIONS[self.activation]
-        layers = self.layer_weights()
+        layers = self.layer_weights() if layers is None else layers
         h = x
         for i, (w, b) in enumerate(layers):
             h = torch.addmm(b, h, w.t())
@@ -145,17 +149,19 @@ class LipschitzMLP(nn.Module):
                 h = act(h)
         return self._bound(h)
 
-    def forward_tangent(self, x: Tensor) -> Tensor:
+    def forward_tangent(self, x: Tensor, layers: list[tuple[Tensor, Tensor]] | None = None) -> Tensor:
         """Values and forward-mode tangents together.
 
         Args:
             x: (N, c+1, d): row 0 is the input point, rows 1..c tangent vectors.
+            layers: the effective weights from :meth:`layer_weights` (computed once per
+                flow evaluation, not once per Euler step, while training).
 
         Returns:
             (N, c+1, o): row 0 is ψ(x), rows 1..c are ``Dψ(x)·tangent``.
         """
         act, dact = ACTIVATIONS[self.activation]
-        layers = self.layer_weights()
+        layers = self.layer_weights() if layers is None else layers
         n, r, _ = x.shape
         inplace = not torch.is_grad_enabled()  # no autograd: update the GEMM output in place
         h = x
@@ -177,24 +183,36 @@ class LipschitzMLP(nn.Module):
                 h = torch.cat([val, h[:, 1:]], dim=1)
         return self._bound_tangent(h)
 
-    def _bound(self, o: Tensor) -> Tensor:
-        B = self.out_bound.to(o.dtype)
-        finite = torch.isfinite(B)
+    def _bounded_cols(self) -> tuple[Tensor, Tensor] | None:
+        """Indices and bounds of the output-bounded components (None if all are free)."""
+        finite = torch.isfinite(self.out_bound)
         if not bool(finite.any()):
+            return None
+        idx = torch.nonzero(finite).flatten()
+        return idx, self.out_bound[idx]
+
+    def _bound(self, o: Tensor) -> Tensor:
+        cols = self._bounded_cols()
+        if cols is None:
             return o
-        Bs = torch.where(finite, B, torch.ones_like(B))
-        return torch.where(finite, Bs * torch.tanh(o / Bs), o)
+        idx, B = cols
+        B = B.to(o.dtype)
+        o = o.clone() if torch.is_grad_enabled() else o
+        o[:, idx] = B * torch.tanh(o[:, idx] / B)
+        return o
 
     def _bound_tangent(self, h: Tensor) -> Tensor:
-        B = self.out_bound.to(h.dtype)
-        finite = torch.isfinite(B)
-        if not bool(finite.any()):
+        cols = self._bounded_cols()
+        if cols is None:
             return h
-        Bs = torch.where(finite, B, torch.ones_like(B))
-        t = torch.tanh(h[:, :1] / Bs)
-        val = torch.where(finite, Bs * t, h[:, :1])
-        slope = torch.where(finite, 1 - t * t, torch.ones_like(t))
-        return torch.cat([val, h[:, 1:] * slope], dim=1)
+        idx, B = cols
+        B = B.to(h.dtype)
+        t = torch.tanh(h[:, :1, idx] / B)
+        if torch.is_grad_enabled():
+            h = h.clone()
+        h[:, 1:, idx] = h[:, 1:, idx] * (1 - t * t)
+        h[:, :1, idx] = B * t
+        return h
 
 
 class MLP(nn.Module):
