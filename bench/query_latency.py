@@ -20,6 +20,7 @@ import time
 import torch
 
 from lieskill.skill import FieldSpec, StableVectorField
+from lieskill.skill.fast import CompiledField
 
 
 def _time(fn, repeat: int) -> float:  # type: ignore[no-untyped-def]
@@ -74,8 +75,10 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     print(f"machine: {platform.machine()} {platform.processor() or ''}, torch {torch.__version__}, 1 thread")
-    print(f"{'config':34s} {'query µs':>9s} {'floor µs':>9s} {'ratio':>6s}  "
-          f"{'batch st/s':>11s} {'floor st/s':>11s} {'eff.':>5s}")
+    print(
+        f"{'config':34s} {'query µs':>9s} {'floor µs':>9s} {'ratio':>6s}  "
+        f"{'batch st/s':>11s} {'floor st/s':>11s} {'eff.':>5s}"
+    )
     configs = {
         "swipe SE3 6-D": [["pos", 3], ["rot", 3]],
         "door SE3×R 7-D": [["pos", 3], ["rot", 3], ["lin", 1]],
@@ -86,13 +89,18 @@ def main() -> None:
                 model = make(layout, constraint)
                 y1 = 0.05 * torch.randn(1, model.dim)
                 yb = 0.05 * torch.randn(1000, model.dim)
-                q = _time(lambda: model(y1), args.repeat)
+                fast = CompiledField(model)
+                err = float((fast(yb) - model(yb)).abs().max() / model(yb).abs().max())
+                assert err < 1e-5, f"compiled field differs from the module by {err:.1e}"
+                q = _time(lambda: fast(y1), args.repeat)
                 f1 = floor(model, 1, args.repeat)
-                qb = _time(lambda: model(yb), max(5, args.repeat // 200))
+                qb = _time(lambda: fast(yb), max(5, args.repeat // 200))
                 fb = floor(model, 1000, max(5, args.repeat // 200))
                 name = f"{cname}, {constraint}"
-                print(f"{name:34s} {q * 1e6:9.0f} {f1 * 1e6:9.0f} {q / f1:6.2f}  "
-                      f"{1000 / qb:11.0f} {1000 / fb:11.0f} {fb / qb:5.0%}")
+                print(
+                    f"{name:34s} {q * 1e6:9.0f} {f1 * 1e6:9.0f} {q / f1:6.2f}  "
+                    f"{1000 / qb:11.0f} {1000 / fb:11.0f} {fb / qb:5.0%}"
+                )
 
 
 if __name__ == "__main__":

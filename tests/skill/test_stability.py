@@ -71,14 +71,18 @@ def test_converges_from_random_starts(
     group_name: str, constraint: str, primitive: str, perturbed: bool
 ) -> None:
     torch.manual_seed(0)
-    model = StableVectorField(make_spec(group_name, constraint, primitive, hidden=(16, 16)))
+    cycle = primitive == "limit_cycle"
+    # A ReLU ψ makes the chart field only piecewise smooth: a fixed-step integrator then
+    # has an O(Δt) bias on an orbit that crosses kinks forever (≈1e-3 here); the
+    # guarantee is about the continuous field, so the cycles use a smooth activation.
+    act = "elu" if cycle else "relu"
+    model = StableVectorField(make_spec(group_name, constraint, primitive, hidden=(16, 16), activation=act))
     randomise_speed_nets(model, seed=4)
     if perturbed:  # the flow pushed far beyond where an unconstrained map folds
         perturb(model.flow, seed=21, scale=3.0)
     target = make_target(group_name)
     field = GroupField(GROUPS[group_name](), target.float(), model)
     starts = random_starts(group_name, target, 1000, seed=5).float()
-    cycle = primitive == "limit_cycle"
     with torch.no_grad():
         y0 = field.chart(starts)
         x = starts
