@@ -92,9 +92,9 @@ def main() -> None:
                 fast = CompiledField(model)
                 err = float((fast(yb) - model(yb)).abs().max() / model(yb).abs().max())
                 assert err < 1e-5, f"compiled field differs from the module by {err:.1e}"
-                q = _time(lambda: fast(y1), args.repeat)
+                q = _time(lambda f=fast, y=y1: f(y), args.repeat)
                 f1 = floor(model, 1, args.repeat)
-                qb = _time(lambda: fast(yb), max(5, args.repeat // 200))
+                qb = _time(lambda f=fast, y=yb: f(y), max(5, args.repeat // 200))
                 fb = floor(model, 1000, max(5, args.repeat // 200))
                 name = f"{cname}, {constraint}"
                 print(

@@ -139,5 +139,5 @@ class CompiledField:
             z, J = self.latent_and_jacobian(y * self.inv_scale)
             pdtype = self.model.scale.dtype
             zdot = self.primitive(z.to(pdtype)).to(self.dtype)
-            udot = torch.linalg.solve(J, zdot[..., None])[..., 0]
+            udot: Tensor = torch.linalg.solve(J, zdot[..., None])[..., 0]
             return udot * self.scale

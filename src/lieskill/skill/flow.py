@@ -130,7 +130,8 @@ class EulerFlow(nn.Module):
         if getattr(self, "_origin_key", None) != key:
             self._origin_cache = self.psi(torch.zeros(1, self.layout.dim, dtype=like.dtype))
             self._origin_key = key
-        return self._origin_cache
+        cached: Tensor = self._origin_cache
+        return cached
 
     def velocity(self, y: Tensor, layers: list[tuple[Tensor, Tensor]] | None = None) -> Tensor:
         """The step's vector field ``v(y) = α(y) ⊙ (ψ(y) − ψ(a(y)))`` for y (N, m).
