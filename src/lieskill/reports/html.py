@@ -1,0 +1,249 @@
+"""Self-contained HTML report pages (images as base64 data URIs: open from disk, no network).
+
+:func:`skill_page` renders one skill's ``index.html``: the verdict in plain
+language first, then the warnings, the headline metrics with the tolerances and
+N used, the figures, the per-demo metrics table, the configuration and the data
+provenance. :func:`task_page` renders a task's index linking its skills.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from lieskill.reports.metrics import PER_DEMO_METRICS
+
+__all__ = ["FigureRef", "SkillLink", "skill_page", "task_page"]
+
+_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Helvetica,Arial,sans-serif;margin:0 auto;max-width:1200px;
+padding:1em 2em;color:#222;line-height:1.45}
+h1{margin-bottom:.2em} h2{border-bottom:1px solid #ddd;padding-bottom:.2em;margin-top:1.6em}
+.verdict{padding:1em 1.2em;border-radius:6px;font-size:1.15em;margin:1em 0}
+.ok{background:#e6f4ea;border:2px solid #2e7d32} .fail{background:#fdecea;border:2px solid #c62828}
+.warn{background:#fff8e1;border-left:5px solid #f9a825;padding:.4em .8em;margin:.3em 0}
+.bad{background:#fdecea;border-left:5px solid #c62828;padding:.4em .8em;margin:.3em 0}
+table{border-collapse:collapse;font-size:.9em;margin:.5em 0} td,th{border:1px solid #ccc;padding:.25em .6em;
+text-align:right} th{background:#f3f3f3} td.l,th.l{text-align:left}
+figure{margin:1.2em 0} figure img{max-width:100%;border:1px solid #eee} figcaption{font-size:.9em;color:#555}
+pre{background:#f7f7f7;padding:.8em;overflow:auto;font-size:.8em;max-height:30em}
+.muted{color:#777;font-size:.9em}
+"""
+
+
+@dataclass
+class FigureRef:
+    """A figure of the page.
+
+    Attributes:
+        path: the PNG (embedded as a data URI).
+        title: heading.
+        caption: what it shows and how to read it.
+    """
+
+    path: Path
+    title: str
+    caption: str
+
+
+@dataclass
+class SkillLink:
+    """A skill entry of a task index.
+
+    Attributes:
+        name: skill name.
+        href: relative link to its ``index.html``.
+        ok: verdict.
+        verdict: verdict text.
+        n_warnings: number of warnings.
+    """
+
+    name: str
+    href: str
+    ok: bool
+    verdict: str
+    n_warnings: int
+
+
+def _e(x: object) -> str:
+    return html.escape(str(x))
+
+
+def _data_uri(path: Path) -> str:
+    return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
+
+
+def _fmt(v: object) -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return _e(v)
+
+
+def _head(title: str) -> str:
+    return (
+        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
+        f"<title>{_e(title)}</title><style>{_CSS}</style></head><body>"
+    )
+
+
+def _table(rows: Sequence[Sequence[object]], header: Sequence[str], left: int = 1) -> str:
+    out = ["<table><tr>"]
+    out += [f"<th class='{'l' if i < left else ''}'>{_e(h)}</th>" for i, h in enumerate(header)]
+    out.append("</tr>")
+    for r in rows:
+        out.append("<tr>")
+        out += [f"<td class='{'l' if i < left else ''}'>{_fmt(v)}</td>" for i, v in enumerate(r)]
+        out.append("</tr>")
+    out.append("</table>")
+    return "".join(out)
+
+
+_HEADLINE = [
+    ("rmse_pos_m", "position RMSE vs the demos (m)"),
+    ("rmse_rot_rad", "rotation RMSE vs the demos (rad)"),
+    ("dtw_pos_m", "DTW distance / demo length (m)"),
+    ("frechet_pos_m", "discrete Fréchet distance (m)"),
+    ("final_pos_err_m", "final position error vs the demo end (m)"),
+    ("final_rot_err_rad", "final rotation error vs the demo end (rad)"),
+    ("convergence_rate", "share of random starts that converge"),
+    ("min_det_jacobian", "min det J of the flow over the dense grid"),
+    ("cycle_period_s", "rollout cycle period (s)"),
+    ("demo_cycle_period_s", "demos' cycle period (s)"),
+    ("cycle_radius_err_m", "cycle radius error (m)"),
+    ("cycle_height_dev_m", "mean distance from the demos' cycle plane (m)"),
+    ("train_loss", "training loss (best epoch)"),
+    ("val_loss", "validation loss (best epoch)"),
+    ("epochs", "epochs run"),
+    ("train_seconds", "training time (s)"),
+]
+
+
+def skill_page(report: dict[str, Any], figures: Sequence[FigureRef], out: Path) -> Path:
+    """Write a skill's ``index.html``.
+
+    Args:
+        report: the content of ``metrics.json`` (verdict, metrics, per demo, settings,
+            checks, config, provenance).
+        figures: the figures to embed, in order.
+        out: the HTML file to write.
+
+    Returns:
+        ``out``.
+    """
+    v = report["verdict"]
+    name = report["skill"]
+    parts = [_head(f"lieskill report: {name}")]
+    parts.append(f"<h1>Skill <code>{_e(name)}</code></h1>")
+    parts.append(
+        f"<p class='muted'>group {_e(report.get('group'))}, {_e(report.get('n_demos'))} demos, "
+        f"generated by lieskill {_e(report.get('provenance', {}).get('lieskill_version', '?'))}</p>"
+    )
+    cls = "ok" if v["ok"] else "fail"
+    head = "PASS" if v["ok"] else "FAIL"
+    parts.append(f"<div id='verdict' class='verdict {cls}'><b>Verdict: {head}.</b> {_e(v['text'])}</div>")
+
+    parts.append("<h2 id='warnings'>Warnings</h2>")
+    if v["failures"] or v["warnings"]:
+        parts += [f"<div class='bad'>{_e(w)}</div>" for w in v["failures"]]
+        parts += [f"<div class='warn'>{_e(w)}</div>" for w in v["warnings"]]
+    else:
+        parts.append("<p>No warnings.</p>")
+
+    parts.append("<h2>Headline metrics</h2>")
+    mt = report["metrics"]
+    rows = [(label, key, mt.get(key)) for key, label in _HEADLINE if key in mt]
+    parts.append(_table(rows, ["metric", "name in metrics.json", "value"], left=2))
+    s = report["settings"]
+    tol = (
+        f"Tolerances: point primitives converge within {s['tol_pos_m']} m and {s['tol_rot_rad']} rad "
+        f"of the target (extra dims {s['tol_lin']}× their scale); limit cycles within a latent "
+        f"orbital distance of {s['tol_cycle']} (cycle radius 1). N = {s['n_random']} random starts "
+        f"in the workspace box (the demos' bounding box enlarged by {s['box_margin']:.0%} of its range "
+        f"per side), horizon {report['checks'].get('horizon_s', 0):.3g} s "
+        f"({s['horizon_factor']}× the longest demo). det J on a grid of "
+        f"{report['checks'].get('grid_per_dim')} points per chart dim, the slices and every demo sample "
+        f"({report['checks'].get('det_points')} points). Perturbed starts: ±{s['perturb_pos_frac']:.0%} "
+        f"of the position extent and {s['perturb_rot_rad']} rad; push: {s['push_pos_frac']:.0%} and "
+        f"{s['push_rot_rad']} rad at step {report['checks'].get('push_step')}; seed {s['seed']}."
+    )
+    parts.append(f"<p id='tolerances' class='muted'>{_e(tol)}</p>")
+    split_rows = []
+    for role in ("train", "val"):
+        sec = report.get(role)
+        if sec:
+            split_rows.append([role, *[sec.get(k) for k in PER_DEMO_METRICS]])
+    if split_rows:
+        parts.append("<p>Averages over the training and the validation demos:</p>")
+        parts.append(_table(split_rows, ["demos", *PER_DEMO_METRICS]))
+
+    parts.append("<h2>Figures</h2>")
+    for f in figures:
+        parts.append(
+            f"<figure><h3>{_e(f.title)}</h3><img src='{_data_uri(f.path)}' alt='{_e(f.title)}'>"
+            f"<figcaption>{_e(f.caption)} <span class='muted'>({_e(f.path.name)})</span>"
+            "</figcaption></figure>"
+        )
+
+    parts.append("<h2>Metrics per demo</h2>")
+    pd_rows = [
+        [r["demo"], r["split"], r["samples"], *[r.get(k) for k in PER_DEMO_METRICS]]
+        for r in report["per_demo"]
+    ]
+    parts.append(_table(pd_rows, ["demo", "split", "samples", *PER_DEMO_METRICS], left=2))
+
+    parts.append("<h2>Checks</h2>")
+    ck = {k: val for k, val in report["checks"].items() if not isinstance(val, (list, dict))}
+    parts.append(_table(list(ck.items()), ["check", "value"]))
+    parts.append(
+        "<h2>Configuration</h2><pre>" + _e(json.dumps(report.get("config", {}), indent=2)) + "</pre>"
+    )
+    parts.append(
+        "<h2>Data provenance</h2><pre>" + _e(json.dumps(report.get("provenance", {}), indent=2)) + "</pre>"
+    )
+    parts.append("</body></html>")
+    out.write_text("\n".join(parts), encoding="utf-8")
+    return out
+
+
+def task_page(task: str, skills: Sequence[SkillLink], out: Path, timeline: Path | None = None) -> Path:
+    """Write a task's index page linking its skills' reports (and the task timeline figure)."""
+    ok = all(s.ok for s in skills)
+    parts = [_head(f"lieskill task: {task}")]
+    parts.append(f"<h1>Task <code>{_e(task)}</code></h1>")
+    n_ok = sum(s.ok for s in skills)
+    text = (
+        f"All {len(skills)} skills passed." if ok else f"{len(skills) - n_ok} of {len(skills)} skills failed."
+    )
+    parts.append(
+        f"<div id='verdict' class='verdict {'ok' if ok else 'fail'}'><b>{'PASS' if ok else 'FAIL'}.</b> "
+        f"{_e(text)}</div>"
+    )
+    rows = "".join(
+        f"<tr><td class='l'><a href='{_e(s.href)}'>{_e(s.name)}</a></td>"
+        f"<td class='l'>{'PASS' if s.ok else 'FAIL'}"
+        f"</td><td>{s.n_warnings}</td><td class='l'>{_e(s.verdict)}</td></tr>"
+        for s in skills
+    )
+    parts.append(
+        "<table><tr><th class='l'>skill</th><th class='l'>verdict</th><th>warnings</th>"
+        f"<th class='l'>summary</th></tr>{rows}</table>"
+    )
+    if timeline is not None and timeline.exists():
+        parts.append(
+            f"<h2>Timeline</h2><figure><img src='{_data_uri(timeline)}' alt='task timeline'>"
+            "<figcaption>Every demo with the skill segments (bars, cuts as black lines), the gripper "
+            "signal, gripper events and dwells (triangles) and the velocity conflicts segmentation "
+            "found (red crosses).</figcaption></figure>"
+        )
+    parts.append("</body></html>")
+    out.write_text("\n".join(parts), encoding="utf-8")
+    return out
