@@ -1,7 +1,357 @@
-"""`lieskill` commands of the artifact area (registered on the root app)."""
+"""`lieskill` commands of the artifact area: package, package-task, info, rollout, verify."""
 
 from __future__ import annotations
 
-from lieskill.cli.app import app
+import json
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Annotated, Any
 
-__all__ = ["app"]
+import numpy as np
+import typer
+
+from lieskill.cli.app import app
+from lieskill.errors import ConfigError, InputError
+
+__all__ = ["app", "parse_pose", "write_csv", "write_mcap"]
+
+Artifact_ = Annotated[
+    Path, typer.Argument(help="Artifact folder (artifacts/<name>/) or <name>.lieskill file.")
+]
+
+
+def _echo(msg: str) -> None:
+    typer.echo(msg)
+
+
+def parse_pose(text: str, option: str, sizes: tuple[int, ...] = (7,)) -> list[float]:
+    """Parse ``"x,y,z,qx,qy,qz,qw"`` (comma or space separated) into floats.
+
+    Raises:
+        ConfigError: wrong count or not numbers.
+    """
+    parts = [p for p in text.replace(",", " ").split() if p]
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        raise ConfigError(f"{option}: {text!r} is not a list of numbers; e.g. 0.4,0,0.3,0,0,0,1") from None
+    if len(vals) not in sizes or not all(np.isfinite(vals)):
+        want = " or ".join(str(s) for s in sizes)
+        raise ConfigError(
+            f"{option}: needs {want} finite numbers (x,y,z,qx,qy,qz,qw), got {len(vals)}: {text!r}"
+        )
+    return vals
+
+
+# ---------------------------------------------------------------------- package
+def _workspace_of(train_dir: Path) -> Path | None:
+    """The workspace a ``skills/<name>/`` folder belongs to, if any."""
+    root = train_dir.resolve().parent.parent
+    return (
+        root if (root / "lieskill.yaml").is_file() and train_dir.resolve().parent.name == "skills" else None
+    )
+
+
+def _workspace_inputs(root: Path) -> tuple[dict[str, Any], dict[str, Path], str | None, tuple[str, str]]:
+    """(config dump, recorded inputs, segments key, frame ids) of a workspace."""
+    from lieskill.pipeline import Workspace
+
+    ws = Workspace.open(root)
+    cfg = ws.config()
+    sources: dict[str, Path] = {}
+    for p in ws.source_paths(cfg):
+        sources[_rel(p, ws.root)] = p
+    seg_key = None
+    if cfg.segment.segments_file:
+        sp = ws.resolve(cfg.segment.segments_file)
+        seg_key = _rel(sp, ws.root)
+        sources[seg_key] = sp
+    frame = cfg.sources.ingest.frame
+    frames = (frame[0], frame[1]) if frame else ("world", "end_effector")
+    return cfg.model_dump(mode="json"), sources, seg_key, frames
+
+
+def _rel(p: Path, root: Path) -> str:
+    try:
+        return Path(p).resolve().relative_to(root).as_posix()
+    except ValueError:
+        return str(p)
+
+
+@app.command("package")
+def package_command(
+    train_dir: Annotated[Path, typer.Argument(help="A trained skill folder (skills/<name>/).")],
+    data: Annotated[
+        Path | None,
+        typer.Option("--data", help="Its skill data (segments/skills/<name>/); default: the workspace's."),
+    ] = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Artifacts folder; default: WORKSPACE/artifacts.")
+    ] = None,
+    report: Annotated[Path | None, typer.Option("--report", help="Report folder to bundle.")] = None,
+    workspace: Annotated[
+        Path | None,
+        typer.Option("--workspace", help="Workspace whose config and sources to record (default: detected)."),
+    ] = None,
+) -> None:
+    """Package a trained skill as artifacts/<name>/ and <name>.lieskill (manifest, weights, config)."""
+    from lieskill.stages.package import package_skill
+    from lieskill.stages.skilldata import SkillData
+
+    root = workspace.resolve() if workspace is not None else _workspace_of(train_dir)
+    name = train_dir.resolve().name
+    if data is None:
+        if root is None:
+            raise InputError(f"{train_dir}: not inside a workspace; pass --data SKILLDATA_DIR")
+        data = root / "segments" / "skills" / name
+    if out is None:
+        if root is None:
+            raise InputError(f"{train_dir}: not inside a workspace; pass --out DIR")
+        out = root / "artifacts"
+    kw: dict[str, Any] = {}
+    if root is not None:
+        cfg, sources, seg_key, frames = _workspace_inputs(root)
+        kw = {"config": cfg, "sources": sources, "segments_key": seg_key}
+        kw |= {"frame_id": frames[0], "child_frame_id": frames[1]}
+    if report is None and root is not None and (root / "reports" / name / "index.html").is_file():
+        report = root / "reports" / name
+    folder = package_skill(train_dir, SkillData.load(data), out, report_dir=report, **kw)
+    _echo(f"packaged {folder} and {folder.with_name(folder.name + '.lieskill')}")
+    if root is None:
+        _echo("note: no workspace recorded; `lieskill verify` cannot re-run this artifact")
+
+
+@app.command("package-task")
+def package_task_command(
+    name: Annotated[str, typer.Argument(help="Task name.")],
+    skills: Annotated[list[Path], typer.Argument(help="Skill artifact folders, in execution order.")],
+    out: Annotated[Path, typer.Option("--out", help="Artifacts folder.")],
+    tolerance: Annotated[
+        list[float] | None, typer.Option("--tolerance", help="Switching tolerance (one, or one per skill).")
+    ] = None,
+) -> None:
+    """Package skill artifacts as one task (skills in order, each with its switching tolerance)."""
+    from lieskill.stages.package import package_task
+
+    tols: float | list[float] = 0.01 if not tolerance else tolerance[0] if len(tolerance) == 1 else tolerance
+    folder = package_task(name, skills, out, tolerances=tols)
+    _echo(f"packaged task {folder} and {folder.with_name(folder.name + '.lieskill')}")
+
+
+# ---------------------------------------------------------------------- info
+def _fmt(v: Any, digits: int = 4) -> str:
+    if isinstance(v, float):
+        return f"{v:.{digits}g}"
+    if isinstance(v, list):
+        return "[" + ", ".join(_fmt(x, digits) for x in v) + "]"
+    return str(v)
+
+
+@app.command("info")
+def info_command(artifact: Artifact_) -> None:
+    """Print an artifact's manifest as a readable summary (after verifying every hash)."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from lieskill.runtime import read_artifact
+
+    art = read_artifact(artifact)
+    m = art.manifest
+    con = Console()
+    t = Table(title=f"lieskill {m['kind']} {m['name']!r}", show_header=False, title_justify="left")
+    t.add_column(style="bold cyan")
+    t.add_column()
+    t.add_row("artifact", f"{artifact}  (schema v{m['schema_version']}, lieskill {m['lieskill_version']})")
+    t.add_row("integrity", f"ok: manifest and {len(m['files'])} files match their sha256")
+    t.add_row("group / chart", f"{m['group']} / {m['chart']}")
+    if m["kind"] == "skill":
+        net = m["network"]
+        fs = net["field_spec"]
+        c = m.get("constraint") or {}
+        t.add_row("primitive", str(m.get("primitive")))
+        t.add_row("constraint", f"{c.get('kind')} (δ {c.get('delta')}, box {c.get('box')})")
+        t.add_row(
+            "network",
+            f"ψ {'×'.join(map(str, fs['hidden']))} {fs['activation']}, K = {fs['steps']} Euler steps, "
+            f"κ {fs['kappa']}; primitive net {fs['prim_hidden']}; {net['param_count']} parameters",
+        )
+        tg = m["target"]
+        t.add_row("target x_H", f"{_fmt(tg['pose'])}  in {tg['frame_id']} → {tg['child_frame_id']}")
+        if tg.get("gripper"):
+            t.add_row("target gripper", _fmt(tg["gripper"]))
+        t.add_row("normalisation", f"scale {_fmt(m['normalisation']['scale'], 3)}")
+        tr = m.get("training", {})
+        t.add_row("training", f"seed {tr.get('seed')}; train config {json.dumps(tr.get('train'))}")
+        ds = m["dataset"]
+        t.add_row(
+            "dataset",
+            f"fingerprint {ds['fingerprint'][:16]}…, {ds['n_samples']} samples, "
+            f"{ds['n_demos']} demos, dt {_fmt(ds['dt'])} s",
+        )
+        for s in ds.get("sources", []):
+            t.add_row(f"  {s['role']}", f"{s['path']}  sha256 {s['sha256'][:16]}…")
+    else:
+        for i, s in enumerate(m.get("skills", []), start=1):
+            t.add_row(f"skill {i}", f"{s['name']}  (switch at ‖Log‖ ≤ {s['switch_tolerance']})")
+    for k, v in m.get("metrics", {}).items():
+        t.add_row(f"metric {k}", _fmt(v))
+    files = [k for k in m["files"] if not k.startswith("report/")]
+    n_rep = len(m["files"]) - len(files)
+    size = sum(len(b) for b in art.files.values())
+    t.add_row("files", ", ".join(files) + (f", report/ ({n_rep} files)" if n_rep else "") + f"; {size} bytes")
+    con.print(t)
+
+
+# ---------------------------------------------------------------------- rollout
+def write_csv(
+    path: Path, t: np.ndarray, states: np.ndarray, columns: list[str], extra: dict[str, Any]
+) -> None:
+    """Write a trajectory as CSV: ``t`` then one column per state entry (then ``extra`` columns)."""
+    cols = ["t", *columns, *extra]
+    rows = [",".join(cols)]
+    for i in range(len(t)):
+        vals = [f"{t[i]:.6f}", *(f"{v:.9g}" for v in states[i]), *(str(e[i]) for e in extra.values())]
+        rows.append(",".join(vals))
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text("\n".join(rows) + "\n")
+    tmp.replace(path)
+
+
+def write_mcap(path: Path, t: np.ndarray, states: np.ndarray, frame_id: str, topic: str, n_grip: int) -> None:
+    """Write a trajectory as ROS 2 ``geometry_msgs/msg/PoseStamped`` (and gripper ``std_msgs/msg/Float64``).
+
+    ``path`` ending in ``.mcap``: one MCAP file (Foxglove opens it); otherwise a
+    rosbag2 folder with MCAP storage (``ros2 bag play`` plays it).
+    """
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    tmp = Path(tempfile.mkdtemp(prefix=".lieskill-rollout-", dir=path.parent))
+    bag = tmp / "bag"
+    t0 = 1_700_000_000_000_000_000
+    try:
+        w = Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP)
+        w.open()
+        conn = w.add_connection(topic, "geometry_msgs/msg/PoseStamped", typestore=ts)
+        gconns = [
+            w.add_connection(f"{topic.rsplit('/', 1)[0]}/gripper_{j}", "std_msgs/msg/Float64", typestore=ts)
+            for j in range(n_grip)
+        ]
+        for i in range(len(t)):
+            ns = t0 + round(float(t[i]) * 1e9)
+            s = states[i]
+            stamp = T["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+            header = T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
+            pose = T["geometry_msgs/msg/Pose"](
+                position=T["geometry_msgs/msg/Point"](x=float(s[0]), y=float(s[1]), z=float(s[2])),
+                orientation=T["geometry_msgs/msg/Quaternion"](
+                    x=float(s[3]), y=float(s[4]), z=float(s[5]), w=float(s[6])
+                ),
+            )
+            msg = T["geometry_msgs/msg/PoseStamped"](header=header, pose=pose)
+            w.write(conn, ns, ts.serialize_cdr(msg, "geometry_msgs/msg/PoseStamped"))
+            for j, gc in enumerate(gconns):
+                g = T["std_msgs/msg/Float64"](data=float(s[7 + j]))
+                w.write(gc, ns, ts.serialize_cdr(g, "std_msgs/msg/Float64"))
+        w.close()
+        if path.suffix == ".mcap":
+            (mc,) = bag.glob("*.mcap")
+            mc.replace(path)
+        else:
+            if path.exists():
+                shutil.rmtree(path)
+            bag.replace(path)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+@app.command("rollout")
+def rollout_command(
+    artifact: Artifact_,
+    start: Annotated[str, typer.Option("--start", help="Start pose x,y,z,qx,qy,qz,qw.")],
+    out: Annotated[Path, typer.Option("--out", help="Output: .csv, .mcap, or a folder (rosbag2, MCAP).")],
+    gripper: Annotated[
+        str | None, typer.Option("--gripper", help="Start gripper value(s), comma separated.")
+    ] = None,
+    target: Annotated[
+        str | None, typer.Option("--target", help="Retarget: new x_H as x,y,z,qx,qy,qz,qw (or x,y,z).")
+    ] = None,
+    dt: Annotated[float, typer.Option("--dt", min=1e-6, help="Step (s).")] = 0.01,
+    steps: Annotated[int, typer.Option("--steps", min=0, help="Number of steps.")] = 1000,
+    mode: Annotated[str, typer.Option("--mode", help="open_loop or reactive.")] = "open_loop",
+) -> None:
+    """Execute a skill or task from a start pose and write the trajectory (CSV or ROS 2 MCAP)."""
+    from lieskill.runtime import Skill, load
+
+    if mode not in ("open_loop", "reactive"):
+        raise ConfigError(f"--mode: got {mode!r}; allowed: open_loop, reactive")
+    if out.suffix not in (".csv", ".mcap", "") and not out.is_dir():
+        raise ConfigError(f"--out: {out} must end in .csv or .mcap, or be a folder (rosbag2)")
+    obj = load(artifact)
+    first = obj if isinstance(obj, Skill) else obj.skills[0]
+    x0 = parse_pose(start, "--start")
+    grip = parse_pose(gripper, "--gripper", tuple(range(1, 17))) if gripper else None
+    if grip is not None and first.gripper_dims != len(grip):
+        raise ConfigError(
+            f"--gripper: this artifact has {first.gripper_dims} gripper dims, got {len(grip)} values"
+        )
+    if target is not None:
+        if not isinstance(obj, Skill):
+            raise ConfigError("--target: retargeting applies to a skill, not a task")
+        obj = obj.retarget(parse_pose(target, "--target", (3, 7)))
+    active: np.ndarray | None = None
+    if isinstance(obj, Skill):
+        states = obj.rollout(x0, dt, steps, mode=mode, gripper=grip).desired  # type: ignore[arg-type]
+    else:
+        r = obj.rollout(x0, dt, steps, mode=mode, gripper=grip)  # type: ignore[arg-type]
+        states, active = r.desired, r.active
+    t = np.arange(steps + 1) * dt
+    n_grip = first.gripper_dims
+    cols = ["x", "y", "z", "qx", "qy", "qz", "qw"] + [f"gripper_{j}" for j in range(n_grip)]
+    if first.state_dim < 7:
+        cols = [f"s{j}" for j in range(first.state_dim)]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.suffix == ".csv":
+        extra: dict[str, Any] = {} if active is None else {"skill": [obj.skills[a].name for a in active]}  # type: ignore[union-attr]
+        write_csv(out, t, states, cols, extra)
+    else:
+        if first.state_dim < 7:
+            raise ConfigError(
+                f"--out: MCAP poses need an SE(3) skill; {first.group.name} rolls out to CSV only"
+            )
+        frame = str(first.manifest.get("target", {}).get("frame_id", "world"))
+        write_mcap(out, t, states, frame, f"/lieskill/{first.manifest['name']}/pose", n_grip)
+    d = float(first.distance(states[-1])) if isinstance(obj, Skill) else float("nan")
+    tail = f", final distance to x_H {d:.4g}" if isinstance(obj, Skill) else ""
+    _echo(f"wrote {steps + 1} states ({steps * dt:.3g} s) to {out}{tail}")
+
+
+# ---------------------------------------------------------------------- verify
+@app.command("verify")
+def verify_command(
+    artifact: Artifact_,
+    workspace: Annotated[
+        Path | None,
+        typer.Option(
+            "--workspace", help="Where to find the recorded inputs (by sha256); default: the recorded one."
+        ),
+    ] = None,
+    tolerant: Annotated[
+        bool,
+        typer.Option("--tolerant", help="Compare metrics within the recorded tolerances, not weight hashes."),
+    ] = False,
+    keep: Annotated[Path | None, typer.Option("--keep", help="Re-run in this folder and keep it.")] = None,
+) -> None:
+    """Re-run the recorded pipeline from the recorded inputs and compare; exit 1 when anything differs."""
+    from lieskill.cli.verify import verify_artifact
+
+    result = verify_artifact(artifact, workspace, tolerant=tolerant, keep=keep, echo=_echo)
+    for line in result.lines:
+        _echo(line)
+    if not result.ok:
+        _echo(f"verify: NOT reproduced: {result.cause}")
+        raise typer.Exit(1)
+    _echo("verify: reproduced")

@@ -1,0 +1,225 @@
+"""``lieskill verify``: re-run an artifact's recorded pipeline and compare (what CI runs).
+
+1. Verify the artifact's hashes (:func:`lieskill.runtime.read_artifact`).
+2. Find every recorded input (``manifest.dataset.sources``) by its sha256 under
+   the search folder: first at its recorded relative path, then anywhere below
+   with the same name.
+3. Copy them into a temporary workspace at their recorded paths, write the
+   recorded ``lieskill.yaml`` (``config.json``) and run ``ingest → prepare →
+   segment → train:<skill>`` with the pipeline runner.
+4. Compare the re-segmented training data's fingerprint, the weights' sha256
+   (same machine) or, with ``tolerant``, the headline metrics within the
+   manifest's relative tolerances (another machine).
+
+A task artifact verifies each of its skills this way.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from lieskill.errors import LieskillError
+
+__all__ = ["VerifyResult", "find_input", "verify_artifact"]
+
+Echo = Callable[[str], None]
+
+
+@dataclass
+class VerifyResult:
+    """Outcome of a verification.
+
+    Attributes:
+        ok: everything compared equal (within tolerance when tolerant).
+        cause: the first difference, in words (empty when ok).
+        lines: one line per comparison.
+    """
+
+    ok: bool
+    cause: str = ""
+    lines: list[str] = field(default_factory=list)
+
+
+def find_input(root: Path, rel: str, sha256: str) -> tuple[Path | None, str]:
+    """Find a recorded input by content below ``root``.
+
+    Returns:
+        (the path, "") when found; else (None, a sentence saying what was found instead).
+    """
+    from lieskill.stages.ingest.hashing import sha256_of
+
+    first = root / rel
+    now = None
+    if first.exists():
+        now = sha256_of(first)
+        if now == sha256:
+            return first, ""
+    name = Path(rel).name
+    for dirpath, dirnames, filenames in os.walk(root):
+        dirnames[:] = [d for d in dirnames if not d.startswith(".")]
+        for cand in [*dirnames, *filenames]:
+            p = Path(dirpath) / cand
+            if cand == name and p != first and sha256_of(p) == sha256:
+                return p, ""
+    if now is not None:
+        return (
+            None,
+            f"{rel} exists under {root} but its content changed "
+            f"(sha256 {now[:12]}…, recorded {sha256[:12]}…)",
+        )
+    return None, f"no file with the recorded sha256 {sha256[:12]}… under {root} (looked for {rel})"
+
+
+def _rel_diff(a: float, b: float) -> float:
+    return abs(a - b) / max(abs(a), abs(b), 1e-12)
+
+
+def _verify_skill(
+    manifest: dict[str, Any],
+    files: dict[str, bytes],
+    root: Path,
+    tolerant: bool,
+    keep: Path | None,
+    echo: Echo,
+) -> VerifyResult:
+    from lieskill import __version__
+    from lieskill.pipeline import Workspace, build_stages, run_stages
+    from lieskill.schemas.config import dump_config, parse_config
+    from lieskill.stages.skilldata import SkillData
+    from lieskill.stages.train.loop import data_hash
+
+    name = str(manifest["name"])
+    res = VerifyResult(ok=True)
+    cfg_doc = json.loads(files["config.json"])
+    if not cfg_doc.get("workspace"):
+        return VerifyResult(
+            False,
+            f"skill {name}: the artifact records no workspace configuration (packaged without one); "
+            "re-package it from its workspace to make it verifiable",
+        )
+    skill = str(cfg_doc.get("skill", name))
+    if manifest.get("lieskill_version") != __version__:
+        res.lines.append(
+            f"note: packaged with lieskill {manifest.get('lieskill_version')}, verifying with {__version__}"
+        )
+    cfg = parse_config(cfg_doc["workspace"], f"{name}: config.json")
+    sources = manifest.get("dataset", {}).get("sources", [])
+    if not sources:
+        return VerifyResult(False, f"skill {name}: the artifact records no input files")
+    tmp = keep if keep is not None else Path(tempfile.mkdtemp(prefix="lieskill-verify-"))
+    try:
+        if keep is not None and keep.exists():
+            shutil.rmtree(keep)
+        tmp.mkdir(parents=True, exist_ok=True)
+        for s in sources:
+            found, why = find_input(root, s["path"], s["sha256"])
+            if found is None:
+                return VerifyResult(False, f"skill {name}: input {s['path']} not found: {why}", res.lines)
+            res.lines.append(f"input {s['path']}: found {found} (sha256 {s['sha256'][:12]}…)")
+            dst = tmp / s["path"]
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            if found.is_dir():
+                shutil.copytree(found, dst)
+            else:
+                shutil.copy2(found, dst)
+        (tmp / "lieskill.yaml").write_text(dump_config(cfg))
+        ws = Workspace.open(tmp)
+        stages = build_stages(ws, cfg, echo)
+        only = {"ingest", "prepare", "segment", f"train:{skill}"}
+        try:
+            run_stages(stages, ws.lock_path, echo, only=only)
+        except LieskillError as exc:
+            return VerifyResult(False, f"skill {name}: the re-run failed: {exc}", res.lines)
+        fp = data_hash(SkillData.load(ws.skill_data(skill)))
+        rec_fp = manifest.get("dataset", {}).get("fingerprint")
+        same_data = fp == rec_fp
+        res.lines.append(
+            f"training data: {'same' if same_data else 'DIFFERS'} "
+            f"(fingerprint {fp[:12]}…, recorded {str(rec_fp)[:12]}…)"
+        )
+        if not same_data and not tolerant:
+            res.ok, res.cause = (
+                False,
+                f"skill {name}: the re-segmented training data differs from the recorded one",
+            )
+        wh = hashlib.sha256((ws.skill(skill) / "model.safetensors").read_bytes()).hexdigest()
+        rec_wh = manifest["files"]["model.safetensors"]
+        same_w = wh == rec_wh
+        res.lines.append(
+            f"weights: {'same' if same_w else 'DIFFER'} (sha256 {wh[:12]}…, recorded {rec_wh[:12]}…)"
+        )
+        if not same_w and not tolerant and res.ok:
+            res.ok, res.cause = (
+                False,
+                f"skill {name}: the re-trained weights differ (sha256 {wh[:12]}… ≠ {rec_wh[:12]}…)",
+            )
+        summary = json.loads((ws.skill(skill) / "train_summary.json").read_text())
+        tols: dict[str, float] = manifest.get("tolerances", {})
+        for k, rec in manifest.get("metrics", {}).items():
+            if k not in summary or not isinstance(rec, (int, float)) or k == "train_seconds":
+                continue
+            now = summary[k]
+            tol = tols.get(k)
+            d = _rel_diff(float(rec), float(now))
+            within = d <= tol if tol is not None else now == rec
+            label = f"± {tol:.0%}" if tol is not None else "exact"
+            res.lines.append(
+                f"metric {k}: {now:.6g} (recorded {rec:.6g}, {label}) {'ok' if within else 'DIFFERS'}"
+            )
+            if tolerant and not within and (tol is not None) and res.ok:
+                res.ok = False
+                res.cause = (
+                    f"skill {name}: metric {k} {now:.6g} differs from the recorded {rec:.6g} "
+                    f"by {d:.1%} > {tol:.0%}"
+                )
+        return res
+    finally:
+        if keep is None:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def verify_artifact(
+    artifact: Path,
+    workspace: Path | None = None,
+    *,
+    tolerant: bool = False,
+    keep: Path | None = None,
+    echo: Echo = print,
+) -> VerifyResult:
+    """Re-run an artifact's recorded pipeline and compare (see the module docstring).
+
+    Args:
+        artifact: the artifact folder or zip.
+        workspace: the folder to search for the recorded inputs (default: the current folder).
+        tolerant: compare metrics within tolerance instead of weight hashes.
+        keep: re-run into this folder and keep it (default: a temporary folder, removed).
+        echo: progress lines of the re-run.
+
+    Returns:
+        The :class:`VerifyResult`.
+
+    Raises:
+        ArtifactError: the artifact itself is damaged (nothing is re-run then).
+    """
+    from lieskill.runtime import read_artifact
+
+    art = read_artifact(artifact)
+    root = (workspace or Path.cwd()).resolve()
+    if art.manifest.get("kind") != "task":
+        return _verify_skill(art.manifest, art.files, root, tolerant, keep, echo)
+    out = VerifyResult(ok=True)
+    for e in art.manifest.get("skills", []):
+        sub = art.sub(f"skills/{e['name']}")
+        r = _verify_skill(sub.manifest, sub.files, root, tolerant, keep, echo)
+        out.lines += [f"{e['name']}: {line}" for line in r.lines]
+        if not r.ok and out.ok:
+            out.ok, out.cause = False, r.cause
+    return out

@@ -1,0 +1,341 @@
+"""The package stage: a trained skill (or a task) as a self-describing, tamper-evident artifact.
+
+Layout (:mod:`lieskill.schemas.manifest`), written twice with the same content::
+
+    OUT/<name>/               OUT/<name>.lieskill   (zip of the same files, flat)
+      manifest.json           schema + version, group/chart, primitive, constraint,
+                              network spec + tensor shapes, target x_H + frame ids,
+                              normalisation, seed + configs, data fingerprint +
+                              sha256 of every input, headline metrics, sha256 of
+                              every other file, sha256 of itself
+      model.safetensors       the trained weights, byte for byte (no pickle)
+      config.json             the recorded pipeline configuration (what `verify` re-runs)
+      report/...              the skill's report (optional)
+
+A task artifact holds complete skill artifacts in ``skills/<name>/`` and lists
+them in order with their switching tolerances. Both outputs are written
+atomically (a temporary sibling, then a rename); the zip has fixed timestamps
+and sorted entries, so the same inputs give the same bytes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import shutil
+import uuid
+import zipfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from lieskill import __version__
+from lieskill.errors import ArtifactError, InputError
+from lieskill.schemas.manifest import (
+    MANIFEST_FILE,
+    ArtifactManifest,
+    DatasetInfo,
+    NetworkInfo,
+    SourceFile,
+    TargetInfo,
+    TaskSkill,
+    TrainingInfo,
+    manifest_digest,
+)
+from lieskill.stages.ingest.hashing import sha256_of
+from lieskill.stages.skilldata import SkillData
+from lieskill.stages.train import load_trained
+from lieskill.stages.train.loop import data_hash
+
+__all__ = [
+    "ARTIFACT_SUFFIX",
+    "CONFIG_FILE",
+    "DEFAULT_TOLERANCES",
+    "MODEL_FILE",
+    "package_skill",
+    "package_task",
+]
+
+ARTIFACT_SUFFIX = ".lieskill"
+MODEL_FILE = "model.safetensors"
+CONFIG_FILE = "config.json"
+REPORT_DIR = "report"
+#: Relative tolerances of the headline metrics for ``lieskill verify --tolerant`` (another machine).
+DEFAULT_TOLERANCES = {"best_val_loss": 0.10, "best_train_loss": 0.10, "initial_val_loss": 0.02}
+_METRIC_KEYS = (
+    "best_val_loss",
+    "best_train_loss",
+    "initial_val_loss",
+    "best_epoch",
+    "epochs_run",
+    "stop_reason",
+    "train_seconds",
+)
+_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+
+
+def _sha(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _json_bytes(value: Any) -> bytes:
+    return (json.dumps(value, indent=2, sort_keys=True, allow_nan=False) + "\n").encode()
+
+
+def _read_tree(folder: Path, prefix: str) -> dict[str, bytes]:
+    """Regular, non-hidden files below ``folder`` keyed ``prefix/relpath``."""
+    out: dict[str, bytes] = {}
+    for p in sorted(folder.rglob("*")):
+        rel = p.relative_to(folder)
+        if any(part.startswith(".") for part in rel.parts) or p.is_symlink() or not p.is_file():
+            continue
+        out[f"{prefix}/{rel.as_posix()}"] = p.read_bytes()
+    return out
+
+
+def _write_outputs(out_dir: Path, name: str, files: Mapping[str, bytes]) -> Path:
+    """Write ``out_dir/<name>/`` and ``out_dir/<name>.lieskill`` atomically; return the folder."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    tag = uuid.uuid4().hex[:8]
+    folder = out_dir / name
+    zpath = out_dir / f"{name}{ARTIFACT_SUFFIX}"
+    tmp_dir = out_dir / f".{name}.tmp-{tag}"
+    tmp_zip = out_dir / f".{name}{ARTIFACT_SUFFIX}.tmp-{tag}"
+    try:
+        for rel, data in files.items():
+            p = tmp_dir / rel
+            p.parent.mkdir(parents=True, exist_ok=True)
+            p.write_bytes(data)
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+            for rel in sorted(files):
+                info = zipfile.ZipInfo(rel, date_time=_ZIP_TIME)
+                info.compress_type = zipfile.ZIP_DEFLATED
+                info.external_attr = 0o644 << 16
+                zf.writestr(info, files[rel])
+        with tmp_zip.open("wb") as fh:
+            fh.write(buf.getvalue())
+            fh.flush()
+            os.fsync(fh.fileno())
+        old = out_dir / f".{name}.old-{tag}"
+        if folder.exists():
+            os.replace(folder, old)
+        os.replace(tmp_dir, folder)
+        os.replace(tmp_zip, zpath)
+        shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp_dir, ignore_errors=True)
+        tmp_zip.unlink(missing_ok=True)
+        raise
+    return folder
+
+
+def _finish(manifest: ArtifactManifest, files: dict[str, bytes]) -> dict[str, bytes]:
+    doc = manifest.to_json_dict()
+    out = dict(files)
+    out[MANIFEST_FILE] = _json_bytes(doc)
+    return out
+
+
+def _source_entries(sources: Mapping[str, Path] | None, segments_key: str | None) -> list[SourceFile]:
+    out: list[SourceFile] = []
+    for rel, path in sorted((sources or {}).items()):
+        p = Path(path)
+        if not p.exists():
+            raise InputError(f"{p}: recorded input {rel!r} does not exist; cannot fingerprint it")
+        role = "segments" if rel == segments_key else "source"
+        out.append(SourceFile(path=rel, sha256=sha256_of(p), role=role))
+    return out
+
+
+def package_skill(
+    train_dir: Path,
+    data: SkillData,
+    out_dir: Path,
+    *,
+    report_dir: Path | None = None,
+    sources: Mapping[str, Path] | None = None,
+    config: Mapping[str, Any] | None = None,
+    name: str | None = None,
+    segments_key: str | None = None,
+    frame_id: str = "world",
+    child_frame_id: str = "end_effector",
+    tolerances: Mapping[str, float] | None = None,
+) -> Path:
+    """Package a trained skill as ``out_dir/<name>/`` and ``out_dir/<name>.lieskill``.
+
+    Args:
+        train_dir: the train stage's output (``model.safetensors``, ``field_spec.json``,
+            ``metrics.jsonl``, ``train_summary.json``).
+        data: the skill's training data (target, group, chart, fingerprint).
+        out_dir: the artifacts folder (``WORKSPACE/artifacts``).
+        report_dir: a report folder to bundle as ``report/`` (hidden files skipped).
+        sources: recorded input path (relative to the workspace) → file or folder;
+            each gets its sha256 in the manifest (``lieskill verify`` finds them by it).
+        config: the workspace configuration (``WorkspaceConfig`` JSON dump) that
+            produced the skill; written to ``config.json`` for ``lieskill verify``.
+        name: artifact name (default: the skill's name).
+        segments_key: the key of ``sources`` that is the manual segments file.
+        frame_id: the frame the target pose is expressed in.
+        child_frame_id: the frame whose pose the skill moves (the end effector).
+        tolerances: relative metric tolerances for ``verify --tolerant``
+            (default :data:`DEFAULT_TOLERANCES`).
+
+    Returns:
+        The artifact folder (the zip is its sibling ``<name>.lieskill``).
+
+    Raises:
+        ArtifactError: the train output is unreadable or does not belong to ``data``.
+        InputError: a recorded input does not exist.
+    """
+    train_dir = Path(train_dir)
+    spec, net = load_trained(train_dir)
+    try:
+        weights = (train_dir / MODEL_FILE).read_bytes()
+        summary: dict[str, Any] = json.loads((train_dir / "train_summary.json").read_text())
+    except (OSError, ValueError) as exc:
+        raise ArtifactError(
+            f"{train_dir}: cannot read the train outputs ({exc}); re-run `lieskill train`"
+        ) from None
+    fingerprint = data_hash(data)
+    recorded = summary.get("data_sha256")
+    if recorded is not None and recorded != fingerprint:
+        raise ArtifactError(
+            f"{train_dir}: was trained on other data (sha256 {str(recorded)[:12]}…) than the given "
+            f"skill data ({fingerprint[:12]}…); re-run `lieskill train` or pass the matching --data"
+        )
+    art_name = name or data.name
+    skill_cfg: dict[str, Any] | None = None
+    if config is not None:
+        for s in config.get("skills", []):
+            if s.get("name") == data.name:
+                skill_cfg = dict(s)
+    cfg_doc = {
+        "skill": data.name,
+        "workspace": dict(config) if config is not None else None,
+        "lieskill_version": __version__,
+    }
+    files: dict[str, bytes] = {MODEL_FILE: weights, CONFIG_FILE: _json_bytes(cfg_doc)}
+    if report_dir is not None:
+        rd = Path(report_dir)
+        if not rd.is_dir():
+            raise InputError(f"{rd}: no such report folder; run `lieskill report` or drop --report")
+        files.update(_read_tree(rd, REPORT_DIR))
+    target = [float(v) for v in data.target.reshape(-1)]
+    n_pose = 7 if data.group.startswith("se3") else len(target)
+    state = net.state_dict()
+    fs = spec.to_dict()
+    manifest = ArtifactManifest(
+        lieskill_version=__version__,
+        kind="skill",
+        name=art_name,
+        group=data.group,
+        chart=data.chart,
+        primitive=spec.primitive,
+        constraint=dict(spec.constraint),
+        network=NetworkInfo(
+            field_spec=fs,
+            tensors={k: list(v.shape) for k, v in sorted(state.items())},
+            param_count=int(sum(p.numel() for p in net.parameters())),
+        ),
+        target=TargetInfo(
+            pose=target[:n_pose],
+            gripper=target[n_pose:],
+            frame_id=frame_id,
+            child_frame_id=child_frame_id,
+        ),
+        normalisation={"layout": fs["layout"], "scale": fs["scale"]},
+        training=TrainingInfo(
+            seed=summary.get("seed"),
+            model=skill_cfg.get("model") if skill_cfg else None,
+            train=skill_cfg.get("train") if skill_cfg else None,
+            summary=summary,
+        ),
+        dataset=DatasetInfo(
+            fingerprint=fingerprint,
+            n_samples=int(data.states.shape[0]),
+            n_demos=len(data.demo_names),
+            dt=float(data.dt),
+            sources=_source_entries(sources, segments_key),
+        ),
+        metrics={k: summary[k] for k in _METRIC_KEYS if k in summary},
+        tolerances=dict(DEFAULT_TOLERANCES if tolerances is None else tolerances),
+        files={k: _sha(v) for k, v in sorted(files.items())},
+    )
+    return _write_outputs(Path(out_dir), art_name, _finish(manifest, files))
+
+
+def _read_skill_artifact(folder: Path) -> tuple[dict[str, Any], dict[str, bytes]]:
+    """A skill artifact folder's manifest and files, with its hashes checked."""
+    folder = Path(folder)
+    try:
+        manifest: dict[str, Any] = json.loads((folder / MANIFEST_FILE).read_text())
+    except (OSError, ValueError) as exc:
+        raise ArtifactError(f"{folder}: not a skill artifact ({exc}); package the skill first") from None
+    if manifest.get("kind") != "skill" or manifest.get("manifest_sha256") != manifest_digest(manifest):
+        raise ArtifactError(f"{folder}: not an intact skill artifact; re-package it with `lieskill package`")
+    files = {MANIFEST_FILE: (folder / MANIFEST_FILE).read_bytes()}
+    for rel, digest in manifest.get("files", {}).items():
+        p = folder / rel
+        data = p.read_bytes() if p.is_file() else b""
+        if _sha(data) != digest:
+            raise ArtifactError(f"{folder}: {rel} is missing or modified; re-package the skill")
+        files[rel] = data
+    return manifest, files
+
+
+def package_task(
+    name: str,
+    skills: Sequence[Path],
+    out_dir: Path,
+    *,
+    tolerances: float | Sequence[float] = 0.01,
+) -> Path:
+    """Package skills (their artifact folders, in execution order) as one task artifact.
+
+    Args:
+        name: task name.
+        skills: skill artifact folders (``artifacts/<skill>/``) in order.
+        out_dir: the artifacts folder.
+        tolerances: each skill's switching tolerance on ‖Log_{x_H}(x)‖ (one for all, or one each).
+
+    Returns:
+        The task artifact folder (the zip is its sibling).
+
+    Raises:
+        ArtifactError: a skill artifact is damaged, or the skills' groups differ.
+    """
+    tols = [float(tolerances)] * len(skills) if isinstance(tolerances, (int, float)) else list(tolerances)
+    if not skills or len(tols) != len(skills):
+        raise ArtifactError(f"task {name!r}: give at least one skill and one tolerance per skill")
+    files: dict[str, bytes] = {}
+    entries: list[TaskSkill] = []
+    groups: set[tuple[str, str]] = set()
+    metrics: dict[str, float | int | str | None] = {}
+    for folder, tol in zip(skills, tols, strict=True):
+        m, sf = _read_skill_artifact(Path(folder))
+        sname = str(m["name"])
+        if any(e.name == sname for e in entries):
+            raise ArtifactError(f"task {name!r}: skill {sname!r} is listed twice")
+        groups.add((str(m["group"]), str(m["chart"])))
+        entries.append(TaskSkill(name=sname, switch_tolerance=tol))
+        files.update({f"skills/{sname}/{rel}": data for rel, data in sf.items()})
+        for k, v in m.get("metrics", {}).items():
+            if k in ("best_val_loss", "best_train_loss"):
+                metrics[f"{sname}.{k}"] = v
+    if len(groups) != 1:
+        raise ArtifactError(f"task {name!r}: its skills live on different groups/charts {sorted(groups)}")
+    group, chart = groups.pop()
+    manifest = ArtifactManifest(
+        lieskill_version=__version__,
+        kind="task",
+        name=name,
+        group=group,
+        chart=chart,
+        skills=entries,
+        metrics=metrics,
+        files={k: _sha(v) for k, v in sorted(files.items())},
+    )
+    return _write_outputs(Path(out_dir), name, _finish(manifest, files))
