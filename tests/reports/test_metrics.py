@@ -74,7 +74,7 @@ def test_averages_skip_metrics_that_do_not_apply() -> None:
         {"rmse_pos_m": 1.0, "rmse_rot_rad": None},
         {"rmse_pos_m": 3.0, "rmse_rot_rad": None},
     ]
-    avg = M.average_metrics(rows)  # type: ignore[arg-type]
+    avg = M.average_metrics(rows)
     assert avg["rmse_pos_m"] == 2.0
     assert avg["rmse_rot_rad"] is None
 

@@ -62,12 +62,13 @@ def fig_detj_slices(ev: Evaluation, path: Path) -> Path:
     """
     n = len(ev.slices)
     rows, cols = _grid_shape(max(n, 1))
-    fig = Figure(figsize=(4.2 * cols, 3.6 * rows))
+    fig = Figure(figsize=(4.2 * cols, 3.6 * rows), layout="constrained")
     allv = np.concatenate([s.det.ravel() for s in ev.slices]) if ev.slices else np.ones(1)
     finite = allv[np.isfinite(allv)]
     vmin = float(min(finite.min(), 0.999)) if finite.size else 0.0
     vmax = float(max(finite.max(), 1.001)) if finite.size else 2.0
     norm = TwoSlopeNorm(vcenter=1.0, vmin=vmin, vmax=vmax)
+    im = None
     for k, s in enumerate(ev.slices):
         ax = fig.add_subplot(rows, cols, k + 1)
         im = ax.pcolormesh(s.xs, s.ys, s.det, cmap="RdBu_r", norm=norm, shading="auto")
@@ -82,9 +83,10 @@ def fig_detj_slices(ev: Evaluation, path: Path) -> Path:
         ax.set_xlabel(s.names[0])
         ax.set_ylabel(s.names[1])
         ax.set_title(f"det J on ({s.names[0]}, {s.names[1]}), min {np.nanmin(s.det):.3g}", fontsize=9)
-        fig.colorbar(im, ax=ax, shrink=0.85)
         if k == 0:
             ax.legend(loc="upper right", fontsize=7)
+    if im is not None:
+        fig.colorbar(im, ax=fig.axes, shrink=0.8, label="det J (1 = volume kept, ≤ 0 = fold)")
     fig.suptitle(f"{ev.skill}: det J of the flow on slices through the target (others at 0)")
     return _save(fig, path)
 
@@ -203,10 +205,23 @@ def fig_perturbed(ev: Evaluation, path: Path) -> Path:
     ax2 = fig.add_subplot(1, 2, 2)
     for k, r in enumerate(ev.perturbed_chart):
         t = np.arange(len(r)) * ev.dt
-        ax2.plot(t, _err_series(ev, r), color="#2ca02c", lw=0.8, label="perturbed" if k == 0 else None)
+        ax2.plot(
+            t,
+            np.maximum(_err_series(ev, r), 1e-6),
+            color="#2ca02c",
+            lw=0.8,
+            label="perturbed" if k == 0 else None,
+        )
     for k, r in enumerate(ev.push_chart):
         t = np.arange(len(r)) * ev.dt
-        ax2.plot(t, _err_series(ev, r), color="#d62728", lw=1.0, label="pushed" if k == 0 else None)
+        ax2.plot(
+            t,
+            np.maximum(_err_series(ev, r), 1e-6),
+            color="#d62728",
+            lw=1.4,
+            zorder=3,
+            label="pushed" if k == 0 else None,
+        )
     if ev.push_chart:
         ax2.axvline(ev.push_step * ev.dt, color="#d62728", ls=":", lw=1)
     tol = ev.settings.get("tol_pos_m", 0.01)
@@ -215,7 +230,9 @@ def fig_perturbed(ev: Evaluation, path: Path) -> Path:
         ax2.set_ylabel("position distance to target (m)")
     else:
         ax2.set_ylabel("|radius − demo radius| (m)")
-    ax2.set_yscale("symlog", linthresh=1e-3)
+    ax2.set_yscale("log")
+    lo = ax2.get_ylim()[0]
+    ax2.set_ylim(bottom=max(lo, 1e-5))
     ax2.set_xlabel("t (s)")
     ax2.legend(fontsize=8)
     ax2.grid(alpha=0.3)

@@ -88,6 +88,15 @@ def _fmt(v: object) -> str:
     return _e(v)
 
 
+_CHECK_JS = (
+    "<script>window.addEventListener('load',function(){var im=document.images,ok=0;"
+    "for(var i=0;i<im.length;i++){if(im[i].complete&&im[i].naturalWidth>0){ok++;}}"
+    "document.body.setAttribute('data-images-total',im.length);"
+    "document.body.setAttribute('data-images-loaded',ok);});</script>"
+)
+"""Marks on ``<body>`` how many images decoded (read back by the headless-browser test)."""
+
+
 def _head(title: str) -> str:
     return (
         "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
@@ -209,7 +218,7 @@ def skill_page(report: dict[str, Any], figures: Sequence[FigureRef], out: Path) 
     parts.append(
         "<h2>Data provenance</h2><pre>" + _e(json.dumps(report.get("provenance", {}), indent=2)) + "</pre>"
     )
-    parts.append("</body></html>")
+    parts.append(_CHECK_JS + "</body></html>")
     out.write_text("\n".join(parts), encoding="utf-8")
     return out
 
@@ -244,6 +253,6 @@ def task_page(task: str, skills: Sequence[SkillLink], out: Path, timeline: Path 
             "signal, gripper events and dwells (triangles) and the velocity conflicts segmentation "
             "found (red crosses).</figcaption></figure>"
         )
-    parts.append("</body></html>")
+    parts.append(_CHECK_JS + "</body></html>")
     out.write_text("\n".join(parts), encoding="utf-8")
     return out

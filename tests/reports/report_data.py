@@ -1,0 +1,59 @@
+"""Small synthetic skills and tiny trained runs for the report tests (imported by name)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from lieskill.schemas.skill import FlowConfig, ModelConfig, PrimitiveConfig, TrainConfig
+from lieskill.stages.skilldata import SkillData
+
+
+def se3_skill(n_demos: int = 4, n: int = 30, seed: int = 0, name: str = "reach") -> SkillData:
+    """Point-to-point SE3 demos decaying exponentially to the identity target (decoupled chart)."""
+    rng = np.random.default_rng(seed)
+    dt = 0.1
+    t = np.arange(n) * dt
+    states, vels, poses, idx, frames = [], [], [], [], []
+    for d in range(n_demos):
+        y0 = np.r_[rng.uniform(-0.2, 0.2, 3), rng.uniform(-0.4, 0.4, 3)]
+        decay = np.exp(-0.8 * t)[:, None]
+        ys = decay * y0
+        states.append(ys)
+        vels.append(-0.8 * ys)
+        q = Rotation.from_rotvec(ys[:, 3:]).as_quat()  # xyzw
+        poses.append(np.concatenate([ys[:, :3], q], 1))
+        idx.append(np.full(n, d))
+        frames.append(np.arange(n))
+    N = n * n_demos
+    return SkillData(
+        name=name,
+        group="se3",
+        chart="decoupled",
+        target=np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]),
+        states=np.concatenate(states),
+        velocities=np.concatenate(vels),
+        poses=np.concatenate(poses),
+        gripper=np.zeros((N, 0)),
+        demo_index=np.concatenate(idx).astype(np.int64),
+        frame_index=np.concatenate(frames).astype(np.int64),
+        demo_names=[f"demo_{d}" for d in range(n_demos)],
+        dt=dt,
+        extra={"conflicts": 0, "bounds": {f"demo_{d}": [5, 5 + n] for d in range(n_demos)}, "fps": 10},
+    )
+
+
+def train_tiny(data: SkillData, out: Path, epochs: int = 3) -> Path:
+    """Train a tiny field on the data (a few seconds) and return its train folder."""
+    from lieskill.stages.train import train_skill
+
+    model = ModelConfig(
+        group="se3",
+        flow=FlowConfig(hidden=[16, 16], steps=2),
+        primitive=PrimitiveConfig(kind="tanh", hidden=[8]),
+    )
+    train = TrainConfig(epochs=epochs, batch_size=64, lr=1e-2, patience=50, checkpoint_every=5, threads=1)
+    train_skill(data, model, train, out)
+    return out

@@ -1,0 +1,226 @@
+"""The report stage end to end on a tiny trained skill; broken models fail with the right warning."""
+
+from __future__ import annotations
+
+import base64
+import json
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from lieskill.reports.evaluate import EvalSettings
+from lieskill.reports.report import assess, report_skill, report_task
+from lieskill.stages.skilldata import SkillData
+from lieskill.stages.train import load_trained
+
+NAMES = [
+    "rmse_pos_m",
+    "rmse_rot_rad",
+    "dtw_pos_m",
+    "frechet_pos_m",
+    "final_pos_err_m",
+    "final_rot_err_rad",
+    "convergence_rate",
+    "min_det_jacobian",
+    "train_loss",
+    "val_loss",
+    "train_seconds",
+    "epochs",
+]
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def _images(html: str) -> list[str]:
+    return re.findall(r"<img src='([^']*)'", html)
+
+
+@pytest.fixture(scope="module")
+def good_report(
+    tmp_path_factory: pytest.TempPathFactory, train_dir: Path, skill_data: SkillData
+) -> tuple[Path, dict[str, object]]:
+    out = tmp_path_factory.mktemp("rep") / "reach"
+    out.mkdir()
+    (out / "stale.txt").write_text("from an older report")
+    s = EvalSettings(n_random=48, grid_points=800, slice_res=17, n_perturbed=2, n_demos_perturbed=2)
+    return out, report_skill(train_dir, skill_data, out, settings=s)
+
+
+def test_report_writes_every_file_with_the_fixed_metric_names(
+    good_report: tuple[Path, dict[str, object]],
+) -> None:
+    out, rep = good_report
+    assert not (out / "stale.txt").exists()  # replaced as a whole
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]  # no temp dirs left
+    for name in (
+        "index.html",
+        "metrics.json",
+        "rollouts.rrd",
+        "detj_slices.png",
+        "loss.png",
+        "rollouts_3d.png",
+    ):
+        assert (out / name).stat().st_size > 0, name
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc == rep
+    for k in NAMES:
+        assert k in doc and k in doc["metrics"], k
+        assert doc[k] is not None, k
+    assert len(doc["per_demo"]) == 4
+    assert {r["split"] for r in doc["per_demo"]} == {"train", "val"}
+    assert doc["settings"]["n_random"] == 48 and doc["settings"]["tol_pos_m"] > 0
+    assert 0 <= doc["convergence_rate"] <= 1 and doc["epochs"] == 3
+
+
+def test_healthy_skill_passes_with_a_plain_language_verdict(
+    good_report: tuple[Path, dict[str, object]],
+) -> None:
+    out, rep = good_report
+    v = rep["verdict"]
+    assert isinstance(v, dict)
+    assert v["ok"], v
+    assert v["failures"] == []
+    assert "stable from every tested start" in v["text"] and "mm" in v["text"]
+    html = (out / "index.html").read_text()
+    assert "id='verdict'" in html and "Verdict: PASS" in html
+    assert html.index("id='verdict'") < html.index("id='warnings'") < html.index("<h2>Figures")
+    imgs = _images(html)
+    assert len(imgs) >= 7
+    for src in imgs:  # self-contained: every image is an embedded PNG
+        assert src.startswith("data:image/png;base64,")
+        assert base64.b64decode(src.split(",", 1)[1])[:8] == PNG
+    assert "http://" not in html and "https://" not in html
+    assert "id='tolerances'" in html and "N = 48" in html
+
+
+def test_rerun_recording_verifies_with_the_pinned_cli(good_report: tuple[Path, dict[str, object]]) -> None:
+    out, _ = good_report
+    rrd = out / "rollouts.rrd"
+    assert rrd.read_bytes()[:4] in (b"RRF2", b"RRF0", b"RRF1")
+    cli = Path(sys.executable).parent / "rerun"
+    if not cli.exists():
+        pytest.skip(f"no rerun CLI at {cli} to verify the recording")
+    res = subprocess.run([str(cli), "rrd", "verify", str(rrd)], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+
+
+def test_a_flow_with_a_fold_fails_with_the_det_j_warning(
+    tmp_path: Path, train_dir: Path, skill_data: SkillData, small: EvalSettings
+) -> None:
+    _, model = load_trained(train_dir)
+    psi = model.flow.psi
+    psi.lipschitz *= 40.0  # far above the certified per-step budget: steps can fold
+    psi._cache_key = None
+    rep = report_skill(train_dir, skill_data, tmp_path / "fold", settings=small, model=model)
+    v = rep["verdict"]
+    assert not v["ok"]
+    assert rep["min_det_jacobian"] <= 0
+    assert any(f.startswith("det J ≤ 0") for f in v["failures"]), v["failures"]
+    html = (tmp_path / "fold" / "index.html").read_text()
+    assert "Verdict: FAIL" in html and "det J ≤ 0" in html
+
+
+def test_a_primitive_with_the_sign_flipped_fails_the_stability_check(
+    tmp_path: Path, train_dir: Path, skill_data: SkillData, small: EvalSettings
+) -> None:
+    _, model = load_trained(train_dir)
+    prim = model.primitive
+    orig = prim.forward
+    prim.forward = lambda z: -orig(z)  # type: ignore[method-assign]
+    rep = report_skill(train_dir, skill_data, tmp_path / "flip", settings=small, model=model)
+    v = rep["verdict"]
+    assert not v["ok"]
+    assert rep["convergence_rate"] < 1.0
+    assert any(f.startswith("Stability check failed") for f in v["failures"])
+    assert any("Lyapunov" in f for f in v["failures"])
+    assert not any(f.startswith("det J") for f in v["failures"])  # the flow is still fine
+    assert rep["min_det_jacobian"] > 0
+
+
+def test_warnings_for_conflicts_few_demos_and_overfitting() -> None:
+    settings = EvalSettings().__dict__
+    checks = {"n_random": 10, "n_converged": 10, "lyapunov_decrease_rate": 1.0, "rollouts_finite": True}
+    metrics = {"convergence_rate": 1.0, "min_det_jacobian": 0.5, "train_loss": 0.1, "val_loss": 0.5}
+    v = assess(metrics, checks, settings, {"n_demos": 2, "conflicts": 3, "is_cycle": False})
+    assert v.ok
+    text = " ".join(v.warnings)
+    assert "Velocity conflicts" in text and "Too few demonstrations: 2" in text
+    assert "Validation loss far above training loss" in text and "5.0×" in text
+    v = assess({**metrics, "val_loss": 0.2}, checks, settings, {"n_demos": 5, "conflicts": 0})
+    assert v.ok and v.warnings == []
+
+
+def test_task_index_links_its_skills_with_a_timeline(
+    tmp_path: Path, good_report: tuple[Path, dict[str, object]], skill_data: SkillData
+) -> None:
+    out, _ = good_report
+    second = tmp_path / "skills" / "other"
+    shutil.copytree(out, second)
+    idx = report_task(
+        "task", {"reach": out, "other": second}, tmp_path / "task", skills_data={"reach": skill_data}
+    )
+    html = idx.read_text()
+    assert "reach" in html and "other" in html and "id='verdict'" in html
+    for href in re.findall(r"<a href='([^']*)'", html):
+        assert (idx.parent / href).is_file(), href
+    assert (tmp_path / "task" / "timeline.png").read_bytes()[:8] == PNG
+
+
+def test_cli_report_command(tmp_path: Path, train_dir: Path, skill_data: SkillData) -> None:
+    from typer.testing import CliRunner
+
+    from lieskill.cli import app
+
+    skill_data.save(tmp_path / "data")
+    res = CliRunner().invoke(
+        app,
+        [
+            "report",
+            str(train_dir),
+            "--data",
+            str(tmp_path / "data"),
+            "--out",
+            str(tmp_path / "r"),
+            "--n-random",
+            "8",
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    assert "wrote" in res.output and (tmp_path / "r" / "metrics.json").is_file()
+
+
+CHROMIUM = Path("/usr/bin/chromium")
+
+
+def test_html_renders_in_headless_chromium(
+    good_report: tuple[Path, dict[str, object]], tmp_path: Path
+) -> None:
+    if not CHROMIUM.exists():
+        pytest.skip(f"{CHROMIUM} not installed (Debian package `chromium`; .ci/run installs it)")
+    out, _ = good_report
+    cmd = [
+        str(CHROMIUM),
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--no-first-run",
+        f"--user-data-dir={tmp_path / 'profile'}",
+        "--virtual-time-budget=10000",
+        "--dump-dom",
+        (out / "index.html").resolve().as_uri(),
+    ]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+    dom = res.stdout
+    total = re.search(r'data-images-total="(\d+)"', dom)
+    loaded = re.search(r'data-images-loaded="(\d+)"', dom)
+    assert total and loaded, dom[:2000]
+    assert int(total.group(1)) >= 7
+    assert loaded.group(1) == total.group(1)
+    assert 'id="verdict"' in dom and "Verdict: PASS" in dom
