@@ -33,4 +33,10 @@ def test_single_state_query() -> None:
     fast = CompiledField(model)
     y = 0.1 * torch.randn(1, 6)
     with torch.no_grad():
-        assert torch.allclose(fast(y), model(y), atol=1e-6)
+        ref = model(y)
+        for _ in range(3):  # first call traces, later calls run the traced graph
+            assert torch.allclose(fast(y), ref, atol=1e-6)
+        eager = CompiledField(model, trace_single=False)
+        assert torch.equal(eager(y), fast(y))
+        y2 = 0.1 * torch.randn(1, 6)  # a traced graph is not specialised on values
+        assert torch.allclose(fast(y2), model(y2), atol=1e-6)

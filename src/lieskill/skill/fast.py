@@ -11,7 +11,9 @@ spectrally normalised ones.
 
 from __future__ import annotations
 
+import copy
 import math
+from collections.abc import Callable
 
 import torch
 from torch import Tensor
@@ -34,9 +36,14 @@ class CompiledField:
         model: the trained field (its parameters are read once; re-create the
             compiled field after changing them).
         dtype: evaluation dtype (float32 for control loops).
+        trace_single: trace the single-state query with ``torch.jit.trace`` on first
+            use (about half the per-operation overhead of eager mode; the traced
+            graph computes the same operations, bit for bit).
     """
 
-    def __init__(self, model: StableVectorField, dtype: torch.dtype = torch.float32) -> None:
+    def __init__(
+        self, model: StableVectorField, dtype: torch.dtype = torch.float32, trace_single: bool = True
+    ) -> None:
         flow = model.flow
         self.model = model
         self.dtype = dtype
@@ -64,7 +71,9 @@ class CompiledField:
         self.steps = flow.steps
         self.scale = model.scale.detach().to(dtype)
         self.inv_scale = 1.0 / self.scale
-        self.primitive = model.primitive
+        self.primitive = copy.deepcopy(model.primitive).requires_grad_(False)
+        self.trace_single = trace_single
+        self._traced: Callable[[Tensor], Tensor] | None = None
 
     def _alpha(self, b: object, yb: Tensor) -> tuple[Tensor, Tensor]:
         from lieskill.skill.layout import Block
@@ -136,6 +145,17 @@ class CompiledField:
         """Chart velocities ẏ̂ (N, m) at chart points ŷ (N, m) (eq. 3.9)."""
         with torch.no_grad():
             y = y.to(self.dtype)
+            if self.trace_single and y.shape[0] == 1:
+                if self._traced is None:
+                    self._traced = torch.jit.trace(  # type: ignore[no-untyped-call]
+                        self._velocity, (y,), check_trace=False
+                    )
+                out: Tensor = self._traced(y)
+                return out
+            return self._velocity(y)
+
+    def _velocity(self, y: Tensor) -> Tensor:
+        with torch.no_grad():
             z, J = self.latent_and_jacobian(y * self.inv_scale)
             pdtype = self.model.scale.dtype
             zdot = self.primitive(z.to(pdtype)).to(self.dtype)
