@@ -24,8 +24,7 @@ def pairwise_distances(a: NDArray[np.floating], b: NDArray[np.floating]) -> F64:
     """Euclidean distances (n, m) between the rows of a (n, d) and b (m, d)."""
     a = np.asarray(a, np.float64)
     b = np.asarray(b, np.float64)
-    d2 = (a * a).sum(1)[:, None] + (b * b).sum(1)[None, :] - 2.0 * a @ b.T
-    return np.sqrt(np.maximum(d2, 0.0))
+    return np.sqrt(((a[:, None, :] - b[None, :, :]) ** 2).sum(-1))  # exact (no Gram cancellation)
 
 
 @functools.lru_cache(maxsize=8)
