@@ -40,7 +40,9 @@ def se3_skill_data(
     t = np.linspace(0.0, 4.0, n)
     states, vels, idx, frames = [], [], [], []
     for d in range(n_demos):
-        y0 = np.concatenate([rng.uniform(-0.2, 0.2, 3), rng.uniform(-0.5, 0.5, 3), rng.uniform(-0.03, 0.03, k)])
+        y0 = np.concatenate(
+            [rng.uniform(-0.2, 0.2, 3), rng.uniform(-0.5, 0.5, 3), rng.uniform(-0.03, 0.03, k)]
+        )
         ys = np.exp(-t)[:, None] * y0[None, :]
         states.append(ys)
         vels.append(-ys)

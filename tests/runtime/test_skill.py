@@ -64,7 +64,9 @@ def test_step_is_the_group_euler_step(skill_artifact: Path) -> None:
     sk = load_skill(skill_artifact, dtype=torch.float64)
     gf = _reference(skill_artifact, torch.float64)
     x = _starts(8, seed=3)
-    np.testing.assert_allclose(sk.step(x, 0.02), gf.step(torch.from_numpy(x), 0.02).detach().numpy(), atol=1e-6)
+    np.testing.assert_allclose(
+        sk.step(x, 0.02), gf.step(torch.from_numpy(x), 0.02).detach().numpy(), atol=1e-6
+    )
 
 
 def test_rollout_converges_and_modes(skill_artifact: Path) -> None:
@@ -115,7 +117,9 @@ def test_operator_frame_z_up_x_away_from_robot() -> None:
     np.testing.assert_allclose(R[:, 2], [0, 0, 1], atol=1e-12)
     np.testing.assert_allclose(R[:, 0], [0, 1, 0], atol=1e-12)
     np.testing.assert_allclose(pose[:3], [0.0, 0.8, 0.2])
-    np.testing.assert_allclose(quat_to_matrix(torch.from_numpy(operator_frame([0, 0, 1])[3:])), np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(
+        quat_to_matrix(torch.from_numpy(operator_frame([0, 0, 1])[3:])), np.eye(3), atol=1e-12
+    )
 
 
 def test_retarget_to_a_picked_point(skill_artifact: Path) -> None:

@@ -49,7 +49,9 @@ def test_edited_manifest_refused(skill_artifact: Path, tmp_path: Path) -> None:
         load_skill(art)
 
 
-def test_edited_manifest_with_rehash_still_refused_by_file_hashes(skill_artifact: Path, tmp_path: Path) -> None:
+def test_edited_manifest_with_rehash_still_refused_by_file_hashes(
+    skill_artifact: Path, tmp_path: Path
+) -> None:
     art = _copy(skill_artifact, tmp_path)
     (art / "config.json").write_text("{}")
     with pytest.raises(ArtifactError, match=r"config\.json was modified"):
@@ -62,21 +64,21 @@ def test_missing_file_refused(skill_artifact: Path, tmp_path: Path) -> None:
     with pytest.raises(ArtifactError, match=r"config\.json is missing"):
         load_skill(art)
     (art / "manifest.json").unlink()
-    with pytest.raises(ArtifactError, match="no manifest.json"):
+    with pytest.raises(ArtifactError, match=r"no manifest\.json"):
         load_skill(art)
 
 
 def test_foreign_file_inside_refused(skill_artifact: Path, tmp_path: Path) -> None:
     art = _copy(skill_artifact, tmp_path)
     (art / "extra.py").write_text("import os\n")
-    with pytest.raises(ArtifactError, match="extra.py is not part of the artifact"):
+    with pytest.raises(ArtifactError, match=r"extra\.py is not part of the artifact"):
         load_skill(art)
 
 
 def test_foreign_file_refused(tmp_path: Path) -> None:
     p = tmp_path / "weights.lieskill"
     p.write_bytes(b"\x80\x04not a zip at all")
-    with pytest.raises(ArtifactError, match="not a readable .lieskill archive"):
+    with pytest.raises(ArtifactError, match=r"not a readable \.lieskill archive"):
         load_skill(p)
     other = tmp_path / "other.zip"
     with zipfile.ZipFile(other, "w") as zf:
@@ -154,7 +156,7 @@ def test_weights_not_matching_spec_refused(skill_artifact: Path, tmp_path: Path)
     m["network"]["field_spec"]["hidden"] = [32, 32]
     m["manifest_sha256"] = manifest_digest(m)
     (art / "manifest.json").write_text(json.dumps(m))
-    with pytest.raises(ArtifactError, match="does not match the manifest's tensors|do not fit"):
+    with pytest.raises(ArtifactError, match=r"does not match the manifest.s tensors|do not fit"):
         load_skill(art)
 
 

@@ -1,0 +1,192 @@
+"""CLI of the artifact area: package, package-task, info, rollout (CSV, MCAP, rosbag2), verify."""
+
+from __future__ import annotations
+
+import csv
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+
+from lieskill.cli import main
+from lieskill.pipeline import Workspace, build_stages, run_stages
+from lieskill.pipeline.examples import example_config, init_workspace
+from lieskill.schemas.config import parse_config
+
+START = "0.62,0.0,0.75,1,0,0,0"
+
+
+def _cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    with pytest.raises(SystemExit) as exc:
+        main(args)
+    out = capsys.readouterr()
+    code = exc.value.code
+    return (code if isinstance(code, int) else 0), out.out, out.err
+
+
+def _ok(args: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    code, out, err = _cli(args, capsys)
+    assert code == 0, f"exit {code}: {out}\n{err}"
+    return out
+
+
+@pytest.fixture(scope="module")
+def swipe_ws(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A tiny swipe workspace (2 demos, ψ 8×8, 2 epochs) run through the real pipeline."""
+    root = tmp_path_factory.mktemp("swipe_cli") / "ws"
+    cfg = example_config("swipe", 5.0, 2).model_dump(mode="json")
+    for s in cfg["skills"]:
+        s["model"]["flow"]["hidden"] = [8, 8]
+        s["model"]["primitive"].update(hidden=[8], omega_hidden=[8])
+        s["train"]["threads"] = 1
+        s["stride"] = 10
+    init_workspace(root, "swipe", 2, config=parse_config(cfg))
+    ws = Workspace.open(root)
+    run_stages(build_stages(ws, ws.config(), lambda _: None), ws.lock_path, lambda _: None)
+    main_args = ["package", str(root / "skills" / "swipe")]
+    try:
+        main(main_args)
+    except SystemExit as exc:
+        assert exc.code in (0, None)
+    return root
+
+
+def test_package_writes_folder_and_zip(swipe_ws: Path) -> None:
+    art = swipe_ws / "artifacts"
+    assert (art / "swipe" / "manifest.json").is_file() and (art / "swipe.lieskill").is_file()
+
+
+def test_info(swipe_ws: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = _ok(["info", str(swipe_ws / "artifacts" / "swipe.lieskill")], capsys)
+    for word in (
+        "swipe",
+        "se3 / decoupled",
+        "limit_cycle",
+        "integrity",
+        "sources/swipe_000",
+        "best_val_loss",
+    ):
+        assert word in out, word
+
+
+def test_info_refuses_a_tampered_artifact(
+    swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    art = tmp_path / "swipe"
+    shutil.copytree(swipe_ws / "artifacts" / "swipe", art)
+    (art / "config.json").write_text("{}")
+    code, _, err = _cli(["info", str(art)], capsys)
+    assert code == 8 and "config.json was modified" in err and len(err.strip().splitlines()) == 1
+
+
+def test_rollout_csv_and_retarget(swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "traj.csv"
+    _ok(["rollout", str(swipe_ws / "artifacts" / "swipe.lieskill"), "--start", START, "--steps", "20",
+         "--dt", "0.01", "--out", str(out)], capsys)  # fmt: skip
+    rows = list(csv.DictReader(out.open()))
+    assert len(rows) == 21 and list(rows[0]) == ["t", "x", "y", "z", "qx", "qy", "qz", "qw"]
+    np.testing.assert_allclose(
+        [float(rows[0][k]) for k in ("x", "y", "z", "qx", "qw")], [0.62, 0, 0.75, 1, 0]
+    )
+    assert float(rows[-1]["t"]) == pytest.approx(0.2)
+    moved = tmp_path / "moved.csv"
+    _ok(["rollout", str(swipe_ws / "artifacts" / "swipe"), "--start", START, "--steps", "20",
+         "--target", "0.1,0.2,0.3", "--out", str(moved), "--mode", "reactive"], capsys)  # fmt: skip
+    rows2 = list(csv.DictReader(moved.open()))
+    assert rows2[5] != rows[5]
+
+
+def test_rollout_mcap_file_and_bag(
+    swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    out = tmp_path / "traj.mcap"
+    art = str(swipe_ws / "artifacts" / "swipe")
+    _ok(["rollout", art, "--start", START, "--steps", "30", "--out", str(out)], capsys)
+    with out.open("rb") as fh:
+        msgs = list(make_reader(fh).iter_messages())
+    assert len(msgs) == 31
+    schema, channel, message = msgs[0]
+    assert schema is not None and schema.name == "geometry_msgs/msg/PoseStamped"
+    assert channel.topic == "/lieskill/swipe/pose"
+    first = ts.deserialize_cdr(message.data, "geometry_msgs/msg/PoseStamped")
+    assert first.header.frame_id == "world"
+    assert (first.pose.position.x, first.pose.orientation.x) == pytest.approx((0.62, 1.0))
+    bag = tmp_path / "bag"
+    _ok(["rollout", art, "--start", START, "--steps", "9", "--out", str(bag)], capsys)
+    with Reader(bag) as reader:
+        assert reader.message_count == 10
+        assert [c.msgtype for c in reader.connections] == ["geometry_msgs/msg/PoseStamped"]
+
+
+def test_rollout_bad_inputs(swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    art = str(swipe_ws / "artifacts" / "swipe")
+    code, _, err = _cli(["rollout", art, "--start", "1,2,3", "--out", str(tmp_path / "a.csv")], capsys)
+    assert code == 2 and "--start" in err
+    code, _, err = _cli(["rollout", art, "--start", START, "--out", str(tmp_path / "a.txt")], capsys)
+    assert code == 2 and ".csv or .mcap" in err
+    code, _, err = _cli(
+        ["rollout", str(tmp_path / "none"), "--start", START, "--out", str(tmp_path / "a.csv")], capsys
+    )
+    assert code == 8 and "no such artifact" in err
+
+
+def test_verify_reproduces_an_untouched_workspace(swipe_ws: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = _ok(
+        ["verify", str(swipe_ws / "artifacts" / "swipe.lieskill"), "--workspace", str(swipe_ws)], capsys
+    )
+    assert "weights: same" in out and "verify: reproduced" in out
+    out = _ok(
+        ["verify", str(swipe_ws / "artifacts" / "swipe"), "--workspace", str(swipe_ws), "--tolerant"], capsys
+    )
+    assert "verify: reproduced" in out
+
+
+def test_verify_fails_after_an_input_changed(
+    swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    ws = tmp_path / "ws"
+    shutil.copytree(swipe_ws, ws)
+    with (ws / "sources" / "swipe_001" / "metadata.yaml").open("a") as fh:
+        fh.write("# edited\n")
+    code, out, _ = _cli(["verify", str(ws / "artifacts" / "swipe"), "--workspace", str(ws)], capsys)
+    assert code == 1
+    assert "NOT reproduced" in out and "sources/swipe_001" in out and "content changed" in out
+
+
+def test_verify_finds_moved_inputs_and_reports_missing(
+    swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    elsewhere = tmp_path / "copies" / "deep"
+    elsewhere.mkdir(parents=True)
+    shutil.copytree(swipe_ws / "sources" / "swipe_000", elsewhere / "swipe_000")
+    code, out, _ = _cli(
+        ["verify", str(swipe_ws / "artifacts" / "swipe"), "--workspace", str(tmp_path)], capsys
+    )
+    assert (
+        code == 1 and "input sources/swipe_000: found" in out and "input sources/swipe_001 not found" in out
+    )
+
+
+def test_package_without_workspace_and_task(
+    swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    train = tmp_path / "swipe"
+    shutil.copytree(swipe_ws / "skills" / "swipe", train)
+    out = _ok(["package", str(train), "--data", str(swipe_ws / "segments" / "skills" / "swipe"),
+               "--out", str(tmp_path / "arts")], capsys)  # fmt: skip
+    assert "cannot re-run" in out
+    code, out, _ = _cli(["verify", str(tmp_path / "arts" / "swipe"), "--workspace", str(swipe_ws)], capsys)
+    assert code == 1 and "no workspace configuration" in out
+    _ok(["package-task", "wipe", str(tmp_path / "arts" / "swipe"), "--out", str(tmp_path / "arts"),
+         "--tolerance", "0.05"], capsys)  # fmt: skip
+    out = _ok(["info", str(tmp_path / "arts" / "wipe.lieskill")], capsys)
+    assert "skill 1" in out and "0.05" in out
+    csv_out = tmp_path / "task.csv"
+    _ok(["rollout", str(tmp_path / "arts" / "wipe"), "--start", START, "--steps", "3", "--out", str(csv_out)],
+        capsys)  # fmt: skip
+    assert csv_out.read_text().splitlines()[0].endswith(",skill")

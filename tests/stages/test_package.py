@@ -1,0 +1,152 @@
+"""The package stage: layout, manifest content, zip = folder, determinism, atomicity, tasks."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "runtime"))
+
+from artifact_factory import quat_z, se3_skill_data, trained
+
+from lieskill.errors import ArtifactError, InputError
+from lieskill.schemas.manifest import ArtifactManifest, manifest_digest
+from lieskill.stages.package import package_skill, package_task
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    tmp = tmp_path_factory.mktemp("pkg")
+    data = se3_skill_data("reach")
+    train_dir = trained(tmp, data)
+    src = tmp / "sources" / "demo.csv"
+    src.parent.mkdir()
+    src.write_text("t,x\n0,1\n")
+    report = tmp / "reports" / "reach"
+    (report / "img").mkdir(parents=True)
+    (report / "index.html").write_text("<html>report</html>")
+    (report / "img" / "a.png").write_bytes(b"\x89PNG fake")
+    (report / ".hidden").write_text("skip me")
+    folder = package_skill(
+        train_dir,
+        data,
+        tmp / "artifacts",
+        report_dir=report,
+        sources={"sources/demo.csv": src},
+        config={"skills": [{"name": "reach", "model": {"group": "se3"}, "train": {"seed": 0}}]},
+        frame_id="base_link",
+        child_frame_id="gripper_link",
+    )
+    return tmp, folder
+
+
+def test_layout_and_zip_hold_the_same_files(built: tuple[Path, Path]) -> None:
+    tmp, folder = built
+    assert folder == tmp / "artifacts" / "reach"
+    names = sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file())
+    assert names == [
+        "config.json",
+        "manifest.json",
+        "model.safetensors",
+        "report/img/a.png",
+        "report/index.html",
+    ]
+    with zipfile.ZipFile(tmp / "artifacts" / "reach.lieskill") as zf:
+        assert sorted(zf.namelist()) == names
+        for n in names:
+            assert zf.read(n) == (folder / n).read_bytes()
+    # no temporary leftovers, no pickle anywhere
+    assert sorted(p.name for p in (tmp / "artifacts").iterdir()) == ["reach", "reach.lieskill"]
+    for n in names:
+        assert not (folder / n).read_bytes().startswith(b"\x80")
+
+
+def test_manifest_content(built: tuple[Path, Path]) -> None:
+    tmp, folder = built
+    doc = json.loads((folder / "manifest.json").read_text())
+    m = ArtifactManifest.model_validate(doc)
+    assert doc["manifest_sha256"] == manifest_digest(doc)
+    assert (m.schema_, m.schema_version, m.kind, m.name) == ("lieskill.artifact", 1, "skill", "reach")
+    assert (m.group, m.chart, m.primitive) == ("se3", "decoupled", "tanh")
+    assert (
+        m.constraint is not None and m.constraint["kind"] in ("poly", "lieflows") and "delta" in m.constraint
+    )
+    assert m.network is not None and m.network.field_spec["hidden"] == [16, 16]
+    assert m.network.tensors["flow.psi.weights_raw.0"] == [16, 6]
+    assert (
+        m.target is not None
+        and m.target.frame_id == "base_link"
+        and m.target.child_frame_id == "gripper_link"
+    )
+    np.testing.assert_allclose(m.target.pose, [0.5, 0.1, 0.3, 0, 0, 0, 1])
+    assert m.normalisation is not None and len(m.normalisation["scale"]) == 6
+    assert m.training is not None and m.training.seed == 0 and m.training.model == {"group": "se3"}
+    assert m.dataset is not None and m.dataset.n_demos == 4 and m.dataset.n_samples == 160
+    src = tmp / "sources" / "demo.csv"
+    assert [(s.path, s.sha256) for s in m.dataset.sources] == [
+        ("sources/demo.csv", hashlib.sha256(src.read_bytes()).hexdigest())
+    ]
+    assert {"best_val_loss", "best_train_loss", "epochs_run"} <= set(m.metrics)
+    assert m.tolerances["best_val_loss"] > 0
+    for rel, digest in m.files.items():
+        assert hashlib.sha256((folder / rel).read_bytes()).hexdigest() == digest
+    assert (folder / "model.safetensors").read_bytes() == (
+        tmp / "skills" / "reach" / "model.safetensors"
+    ).read_bytes()
+    cfg = json.loads((folder / "config.json").read_text())
+    assert cfg["skill"] == "reach" and cfg["workspace"]["skills"][0]["name"] == "reach"
+
+
+def test_packaging_is_deterministic(built: tuple[Path, Path], tmp_path: Path) -> None:
+    tmp, _ = built
+    data = se3_skill_data("reach")
+    again = package_skill(tmp / "skills" / "reach", data, tmp_path)
+    first = package_skill(tmp / "skills" / "reach", data, tmp_path / "b")
+    assert (again.parent / "reach.lieskill").read_bytes() == (first.parent / "reach.lieskill").read_bytes()
+    # re-packaging in place replaces the old outputs atomically
+    package_skill(tmp / "skills" / "reach", data, tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b", "reach", "reach.lieskill"]
+
+
+def test_wrong_data_refused(built: tuple[Path, Path], tmp_path: Path) -> None:
+    tmp, _ = built
+    other = se3_skill_data("reach", seed=7)
+    with pytest.raises(ArtifactError, match="trained on other data"):
+        package_skill(tmp / "skills" / "reach", other, tmp_path)
+    assert not any(tmp_path.iterdir())
+    with pytest.raises(InputError, match="does not exist"):
+        package_skill(
+            tmp / "skills" / "reach", se3_skill_data("reach"), tmp_path, sources={"x": tmp_path / "nope"}
+        )
+    with pytest.raises(ArtifactError, match="cannot read the trained model"):
+        package_skill(tmp_path / "missing", se3_skill_data("reach"), tmp_path)
+
+
+def test_package_task(tmp_path: Path) -> None:
+    a = se3_skill_data("approach", np.array([0.5, 0.0, 0.3, *quat_z(0.0)]), gripper=0.08, seed=1)
+    b = se3_skill_data("pull", np.array([0.3, 0.2, 0.3, *quat_z(0.6)]), gripper=0.0, seed=2)
+    fa = package_skill(trained(tmp_path, a, "linear"), a, tmp_path / "artifacts")
+    fb = package_skill(trained(tmp_path, b, "linear"), b, tmp_path / "artifacts")
+    task = package_task("open", [fa, fb], tmp_path / "artifacts", tolerances=[0.02, 0.01])
+    doc = json.loads((task / "manifest.json").read_text())
+    m = ArtifactManifest.model_validate(doc)
+    assert m.kind == "task" and [(s.name, s.switch_tolerance) for s in m.skills] == [
+        ("approach", 0.02),
+        ("pull", 0.01),
+    ]
+    assert "skills/pull/model.safetensors" in m.files and "skills/approach/manifest.json" in m.files
+    assert (task / "skills" / "pull" / "model.safetensors").read_bytes() == (
+        fb / "model.safetensors"
+    ).read_bytes()
+    # a damaged skill artifact is not packaged into a task
+    (fb / "config.json").write_text("{}")
+    with pytest.raises(ArtifactError, match="modified"):
+        package_task("open2", [fa, fb], tmp_path / "artifacts")
+    with pytest.raises(ArtifactError, match="one tolerance per skill"):
+        package_task("open3", [fa], tmp_path / "artifacts", tolerances=[0.1, 0.2])
