@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 import math
+import warnings
 from collections.abc import Callable
 
 import torch
@@ -147,9 +148,11 @@ class CompiledField:
             y = y.to(self.dtype)
             if self.trace_single and y.shape[0] == 1:
                 if self._traced is None:
-                    self._traced = torch.jit.trace(  # type: ignore[no-untyped-call]
-                        self._velocity, (y,), check_trace=False
-                    )
+                    with warnings.catch_warnings():  # deprecated, but the leanest CPU path here
+                        warnings.simplefilter("ignore", DeprecationWarning)
+                        self._traced = torch.jit.trace(  # type: ignore[no-untyped-call]
+                            self._velocity, (y,), check_trace=False
+                        )
                 out: Tensor = self._traced(y)
                 return out
             return self._velocity(y)
