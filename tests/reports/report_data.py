@@ -57,3 +57,52 @@ def train_tiny(data: SkillData, out: Path, epochs: int = 3) -> Path:
     train = TrainConfig(epochs=epochs, batch_size=64, lr=1e-2, patience=50, checkpoint_every=5, threads=1)
     train_skill(data, model, train, out)
     return out
+
+
+def r2_cycle_skill(n_demos: int = 3, n: int = 120, seed: int = 0) -> SkillData:
+    """Planar demos spiralling onto a 0.1 m circle about the target (period 2 s)."""
+    rng = np.random.default_rng(seed)
+    dt = 0.05
+    t = np.arange(n) * dt
+    w = np.pi
+    states, vels, idx, frames = [], [], [], []
+    for d in range(n_demos):
+        r0, ph0 = rng.uniform(0.03, 0.2), rng.uniform(0, 2 * np.pi)
+        r = 0.1 + (r0 - 0.1) * np.exp(-2.0 * t)
+        rd = -2.0 * (r0 - 0.1) * np.exp(-2.0 * t)
+        ph = ph0 + w * t
+        ys = np.stack([r * np.cos(ph), r * np.sin(ph)], 1)
+        vs = np.stack([rd * np.cos(ph) - r * w * np.sin(ph), rd * np.sin(ph) + r * w * np.cos(ph)], 1)
+        states.append(ys)
+        vels.append(vs)
+        idx.append(np.full(n, d))
+        frames.append(np.arange(n))
+    N = n * n_demos
+    return SkillData(
+        name="circle",
+        group="r2",
+        chart="decoupled",
+        target=np.zeros(2),
+        states=np.concatenate(states),
+        velocities=np.concatenate(vels),
+        poses=np.zeros((N, 7)),
+        gripper=np.zeros((N, 0)),
+        demo_index=np.concatenate(idx).astype(np.int64),
+        frame_index=np.concatenate(frames).astype(np.int64),
+        demo_names=[f"demo_{d}" for d in range(n_demos)],
+        dt=dt,
+    )
+
+
+def train_tiny_cycle(data: SkillData, out: Path, epochs: int = 3) -> Path:
+    """Train a tiny limit-cycle field on planar data."""
+    from lieskill.stages.train import train_skill
+
+    model = ModelConfig(
+        group="r2",
+        flow=FlowConfig(hidden=[16, 16], steps=2),
+        primitive=PrimitiveConfig(kind="limit_cycle", hidden=[8], omega_hidden=[8]),
+    )
+    train = TrainConfig(epochs=epochs, batch_size=64, lr=1e-2, patience=50, checkpoint_every=5, threads=1)
+    train_skill(data, model, train, out)
+    return out

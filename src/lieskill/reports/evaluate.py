@@ -7,8 +7,8 @@ metrics of :mod:`lieskill.reports.metrics`):
 - a rollout from the first state of every demo, as long as the demo (training and
   validation demos told apart), compared sample by sample with the demo;
 - rollouts from perturbed demo starts (random position and orientation offsets)
-  and reactive rollouts with a push in the middle (``GroupField.rollout`` with a
-  ``disturbance``);
+  and reactive rollouts with a push in the middle (a ``disturbance(t, x) -> x``
+  as in ``GroupField.rollout(mode="reactive")``);
 - ``convergence_rate`` over N random starts in the workspace box (the demos'
   chart bounding box, enlarged): a point primitive converges when its chart
   distance to the target is within the position / rotation tolerance at the end of
@@ -220,16 +220,29 @@ class _Engine:
         with torch.no_grad():
             return self.gf.from_chart(y)
 
-    def rollout(self, x0: Tensor, dt: float, steps: int) -> Tensor:
-        """(steps+1, B, rep) states of the Euler control law (eq. 3.20) from x0 (B, rep)."""
-        xs = [x0]
-        x = x0
+    def rollout(
+        self,
+        x0: Tensor,
+        dt: float,
+        steps: int,
+        disturbance: Callable[[int, Tensor], Tensor] | None = None,
+    ) -> Tensor:
+        """(steps+1, B, rep) states of the Euler control law from x0 (B, rep).
+
+        Without a disturbance this is eq. 3.20; with one it is the reactive law
+        (eq. 3.21, the semantics of ``GroupField.rollout(mode="reactive")``): the
+        measured state ``x(t) = disturbance(t, x_des(t))`` is recorded and stepped from.
+        """
+        x = x0 if disturbance is None else disturbance(0, x0)
+        xs = [x]
         with torch.no_grad():
-            for _ in range(steps):
+            for t in range(steps):
                 y = self.group.log_at(x, self.target)
                 yd = self.velocity(y)
                 yd = torch.nan_to_num(yd, nan=0.0, posinf=0.0, neginf=0.0)
                 x = self.group.compose(x, self.group.exp(dt * self.group.chart_to_body(y, yd)))
+                if disturbance is not None:
+                    x = disturbance(t + 1, x)
                 xs.append(x)
         return torch.stack(xs)
 
@@ -413,8 +426,7 @@ def evaluate_skill(
         return eng.from_chart(eng.chart(x) + push_t)
 
     x0 = eng.from_chart(eng.t(np.stack([demo_chart[k][0] for k in pk])))
-    res = eng.gf.rollout(x0, dt, horizon, mode="reactive", disturbance=disturbance)
-    pushc = eng.chart(res.measured).double().numpy()
+    pushc = eng.chart(eng.rollout(x0, dt, horizon, disturbance)).double().numpy()
     push_chart = [pushc[:, b] for b in range(pushc.shape[1])]
 
     # ---- convergence from random starts ------------------------------------------------------
@@ -423,7 +435,13 @@ def evaluate_skill(
     ys = _clip_rot(ys, rot)
     steps = horizon
     xr = eng.from_chart(eng.t(ys))
-    xf = _converge_rollout(eng, xr, dt, steps)
+    xf = _converge_rollout(
+        eng,
+        xr,
+        dt,
+        steps,
+        lambda x: _converged(eng, model, eng.chart(x).double().numpy(), pos, rot, s, is_cycle),
+    )
     yf = eng.chart(xf).double().numpy()
     conv = _converged(eng, model, yf, pos, rot, s, is_cycle)
     lyap = _lyapunov_decrease(eng, model, ys, is_cycle)
@@ -539,14 +557,35 @@ def _pick_demos(demo_ids: list[int], split: tuple[list[int], list[int]], n: int)
     return out or demo_ids[:n]
 
 
-def _converge_rollout(eng: _Engine, x: Tensor, dt: float, steps: int) -> Tensor:
-    """The final states after ``steps`` Euler steps (no history kept)."""
+def _converge_rollout(
+    eng: _Engine,
+    x: Tensor,
+    dt: float,
+    steps: int,
+    done: Callable[[Tensor], NDArray[np.bool_]] | None = None,
+    every: int = 25,
+) -> Tensor:
+    """The states after ``steps`` Euler steps (no history kept).
+
+    With ``done``, every ``every`` steps the states it reports converged are frozen
+    (kept as they are, no longer stepped): "converged within the horizon".
+    """
+    out = x.clone()
+    active = torch.arange(x.shape[0])
+    cur = x
     with torch.no_grad():
-        for _ in range(steps):
-            y = eng.group.log_at(x, eng.target)
+        for k in range(steps):
+            y = eng.group.log_at(cur, eng.target)
             yd = torch.nan_to_num(eng.velocity(y), nan=0.0, posinf=0.0, neginf=0.0)
-            x = eng.group.compose(x, eng.group.exp(dt * eng.group.chart_to_body(y, yd)))
-    return x
+            cur = eng.group.compose(cur, eng.group.exp(dt * eng.group.chart_to_body(y, yd)))
+            if done is not None and (k + 1) % every == 0 and k + 1 < steps:
+                fin = torch.from_numpy(done(cur))
+                out[active[fin]] = cur[fin]
+                active, cur = active[~fin], cur[~fin]
+                if active.numel() == 0:
+                    break
+        out[active] = cur
+    return out
 
 
 def _converged(

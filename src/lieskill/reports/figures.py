@@ -165,14 +165,17 @@ def fig_rollouts_time(ev: Evaluation, path: Path) -> Path:
 
 
 def _err_series(ev: Evaluation, a: F64) -> F64:
-    """Chart distance to the target (point primitives) or to the demos' mean radius (cycles)."""
+    """Distance to the target (point primitives) or to the demos' cycle (nearest demo-tail sample)."""
     p = ev.pos_dims if ev.pos_dims else list(range(a.shape[1]))
+    pts = np.nan_to_num(a[:, p], nan=1e9)
     if ev.is_cycle:
-        r = np.linalg.norm(a[:, p[:2]], axis=1)
-        tails = np.concatenate([d[len(d) // 2 :, p[:2]] for d in ev.demo_chart])
-        out: F64 = np.abs(r - np.linalg.norm(tails, axis=1).mean())
+        from scipy.spatial import cKDTree
+
+        tails = np.concatenate([d[len(d) // 2 :, p] for d in ev.demo_chart])
+        dist, _ = cKDTree(tails).query(pts)
+        out: F64 = np.asarray(dist, dtype=np.float64)
         return out
-    out = np.linalg.norm(a[:, p], axis=1)
+    out = np.linalg.norm(pts, axis=1)
     return out
 
 
@@ -229,7 +232,7 @@ def fig_perturbed(ev: Evaluation, path: Path) -> Path:
         ax2.axhline(tol, color="k", ls="--", lw=0.8, label=f"tolerance {tol} m")
         ax2.set_ylabel("position distance to target (m)")
     else:
-        ax2.set_ylabel("|radius − demo radius| (m)")
+        ax2.set_ylabel("distance to the demos' cycle (m)")
     ax2.set_yscale("log")
     lo = ax2.get_ylim()[0]
     ax2.set_ylim(bottom=max(lo, 1e-5))

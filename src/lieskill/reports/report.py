@@ -148,7 +148,16 @@ def assess(
             f"{push} pushes all converged {where})"
         )
         rp = metrics.get("rmse_pos_m")
-        if rp is not None:
+        if is_cycle and metrics.get("cycle_radius_err_m") is not None:
+            text += (
+                f" and reproduces the demos' cycle: radius within {_mm(metrics.get('cycle_radius_err_m'))}, "
+                f"{_mm(metrics.get('cycle_height_dev_m'))} from the demos' plane"
+            )
+            cp, dp = metrics.get("cycle_period_s"), metrics.get("demo_cycle_period_s")
+            if cp is not None and dp is not None:
+                text += f", period {cp:.2f} s (demos {dp:.2f} s)"
+            text += f"; the path is within {_mm(metrics.get('dtw_pos_m'))} of the demos (DTW per sample)"
+        elif rp is not None:
             text += f" and reproduces the demos within {_mm(rp)} on average (position RMSE"
             val = checks.get("val") or {}
             if val.get("rmse_pos_m") is not None and context.get("has_val"):
@@ -156,7 +165,7 @@ def assess(
             text += f"; final error {_mm(metrics.get('final_pos_err_m'))})"
         rr = metrics.get("rmse_rot_rad")
         if rr is not None:
-            text += f", orientation within {rr:.3g} rad"
+            text += f", orientation within {rr:.3g} rad (RMSE)"
         text += "."
         if warn:
             text += f" Read the {len(warn)} warning(s) below."

@@ -1,0 +1,33 @@
+"""The report of a limit-cycle skill on R² (planar group, no rotation metrics)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from report_data import r2_cycle_skill, train_tiny_cycle
+
+from lieskill.reports.evaluate import EvalSettings
+from lieskill.reports.report import report_skill
+
+
+def test_limit_cycle_report_has_cycle_metrics(tmp_path: Path) -> None:
+    data = r2_cycle_skill()
+    train_dir = train_tiny_cycle(data, tmp_path / "train")
+    s = EvalSettings(n_random=32, grid_points=900, slice_res=17, n_perturbed=2, n_demos_perturbed=2)
+    rep = report_skill(train_dir, data, tmp_path / "rep", settings=s)
+    for k in ("cycle_period_s", "cycle_radius_err_m", "cycle_height_dev_m", "demo_cycle_period_s"):
+        assert k in rep and k in rep["metrics"], k
+    assert rep["demo_cycle_period_s"] is not None and math.isclose(
+        rep["demo_cycle_period_s"], 2.0, rel_tol=0.02
+    )
+    assert rep["cycle_height_dev_m"] == 0.0  # planar: the rollouts lie in the plane
+    assert rep["cycle_radius_err_m"] is not None and rep["cycle_radius_err_m"] >= 0
+    assert rep["rmse_rot_rad"] is None and rep["final_rot_err_rad"] is None  # R² has no rotation
+    assert rep["rmse_pos_m"] is not None
+    assert rep["primitive"] == "limit_cycle"
+    assert "limit cycle" in rep["verdict"]["text"]
+    doc = json.loads((tmp_path / "rep" / "metrics.json").read_text())
+    assert doc["checks"]["lyapunov_decrease_rate"] is None
+    assert (tmp_path / "rep" / "rollouts.rrd").stat().st_size > 0
