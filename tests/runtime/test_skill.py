@@ -156,3 +156,30 @@ def test_gripper_velocity(task_artifact: Path) -> None:
     assert v_open.gripper[0] > 0  # opens towards the target's 0.08
     default = a.velocity(pose)  # default gripper: the target's value
     np.testing.assert_allclose(default.gripper, a.velocity(pose, gripper=0.08).gripper, atol=1e-12)
+
+
+@pytest.mark.parametrize("k", [0, 1])
+def test_fast_chart_matches_the_group(k: int) -> None:
+    from lieskill.runtime.fastchart import DecoupledChart
+
+    g = group_from_spec("se3xr1" if k else "se3", chart="decoupled")
+    rng = np.random.default_rng(k)
+    x_h = g.random((), generator=torch.Generator().manual_seed(k))
+    xs = g.random((200,), generator=torch.Generator().manual_seed(10 + k))
+    # include a tiny and a nearly-π relative rotation
+    v = torch.zeros(2, g.dim, dtype=torch.float64)
+    v[0, 3] = 1e-9
+    v[1, 3:6] = torch.tensor([0.0, 0.0, np.pi - 1e-4])
+    xs = torch.cat([xs, g.exp_at(v, x_h)])
+    yd = torch.from_numpy(rng.standard_normal((xs.shape[0], g.dim)))
+    fc = DecoupledChart(x_h.numpy())
+    y, R = fc.chart(xs.numpy())
+    y_ref = g.log_at(xs, x_h)
+    np.testing.assert_allclose(y, y_ref.numpy(), atol=1e-9)
+    np.testing.assert_allclose(fc.to_body(y, yd.numpy(), R), g.chart_to_body(y_ref, yd).numpy(), atol=1e-9)
+    for i in (0, 5, 200, 201):
+        y1, R1 = fc.chart1(xs[i].tolist())
+        np.testing.assert_allclose(y1, y_ref[i].numpy(), atol=1e-9)
+        np.testing.assert_allclose(
+            fc.to_body1(y1, yd[i].tolist(), R1), g.chart_to_body(y_ref[i], yd[i]).numpy(), atol=1e-9
+        )

@@ -20,6 +20,7 @@ from torch import Tensor
 
 from lieskill.errors import ArtifactError, ModelError
 from lieskill.lie import LieGroup, group_from_spec, matrix_to_quat
+from lieskill.runtime.fastchart import DecoupledChart
 from lieskill.skill import FieldSpec, StableVectorField
 from lieskill.skill.fast import CompiledField
 
@@ -129,6 +130,8 @@ class Skill:
         self.compiled = compiled if compiled is not None else CompiledField(model, dtype=dtype)
         self.gripper_dims = self.group.rep_dim - 7 if self.group.name.startswith("se3xr") else 0
         self.is_cycle = model.spec.primitive == "limit_cycle"
+        decoupled = self.group.name.startswith("se3") and str(manifest.get("chart")) == "decoupled"
+        self._fast = DecoupledChart(tgt) if decoupled else None
 
     # ------------------------------------------------------------------ properties
     @property
@@ -211,8 +214,21 @@ class Skill:
         Returns:
             :class:`Velocity` ``(twist (..., 6), gripper (..., k))``.
         """
-        x, batch = self._tensor(self.state(pose, gripper))
-        xi = self._twist(x).to(torch.float64).numpy().reshape(*batch, -1)
+        xs = self.state(pose, gripper)
+        if self._fast is not None and xs.ndim == 1:
+            y1, rot = self._fast.chart1(xs.tolist())
+            yd1 = self.compiled(torch.tensor([y1], dtype=self.dtype))[0].tolist()
+            xi1 = np.array(self._fast.to_body1(y1, yd1, rot))
+            n = xi1.shape[0] - self.gripper_dims
+            return Velocity(xi1[:n], xi1[n:])
+        if self._fast is not None:
+            batch = xs.shape[:-1]
+            y, r_rel = self._fast.chart(xs.reshape(-1, self.state_dim))
+            yd = self.compiled(torch.from_numpy(y).to(self.dtype)).to(torch.float64).numpy()
+            xi = self._fast.to_body(y, yd, r_rel).reshape(*batch, -1)
+        else:
+            x, batch = self._tensor(xs)
+            xi = self._twist(x).to(torch.float64).numpy().reshape(*batch, -1)
         n = xi.shape[-1] - self.gripper_dims
         return Velocity(xi[..., :n], xi[..., n:])
 
