@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed
 export PIP_CONSTRAINT := $(CURDIR)/constraints.txt
 export LIESKILL_DATA ?= $(abspath $(CURDIR)/../shared/data)
 
-.PHONY: install check test test-fast demo bench bench-quick clean
+.PHONY: install sysdeps check test test-fast demo bench bench-quick clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -20,11 +20,21 @@ $(STAMP): pyproject.toml constraints.txt
 
 install: $(STAMP)
 
+# Debian packages the tests use: Chromium renders the HTML reports headless.
+# Installed when running as root (CI, the project's machines); elsewhere the
+# report-rendering test says it skipped and why.
+sysdeps:
+	@if command -v chromium >/dev/null 2>&1; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	  echo "installing Debian package chromium (headless report rendering)"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium >/dev/null; \
+	else echo "note: chromium not installed and not root: the report rendering test will skip"; fi
+
 check: install
 	$(BIN)/ruff check src tests bench
 	$(BIN)/mypy --strict src
 
-test: check
+test: check sysdeps
 	$(BIN)/python -m pytest -n 2 --dist loadgroup
 
 test-fast: install
