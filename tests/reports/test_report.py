@@ -82,7 +82,7 @@ def test_healthy_skill_passes_with_a_plain_language_verdict(
     v = rep["verdict"]
     assert isinstance(v, dict)
     assert v["ok"], v
-    assert v["failures"] == []
+    assert v["failures"] == [] and v["warnings"] == []
     assert "stable from every tested start" in v["text"] and "mm" in v["text"]
     html = (out / "index.html").read_text()
     assert "id='verdict'" in html and "Verdict: PASS" in html
@@ -140,6 +140,16 @@ def test_a_primitive_with_the_sign_flipped_fails_the_stability_check(
     assert rep["min_det_jacobian"] > 0
 
 
+def test_changed_data_since_training_is_a_provenance_warning(
+    tmp_path: Path, train_dir: Path, skill_data: SkillData, small: EvalSettings
+) -> None:
+    import dataclasses
+
+    changed = dataclasses.replace(skill_data, states=skill_data.states + 1e-4)
+    rep = report_skill(train_dir, changed, tmp_path / "r", settings=small)
+    assert any(w.startswith("Provenance: the skill data differs") for w in rep["verdict"]["warnings"])
+
+
 def test_warnings_for_conflicts_few_demos_and_overfitting() -> None:
     settings = EvalSettings().__dict__
     checks = {"n_random": 10, "n_converged": 10, "lyapunov_decrease_rate": 1.0, "rollouts_finite": True}
@@ -151,6 +161,10 @@ def test_warnings_for_conflicts_few_demos_and_overfitting() -> None:
     assert "Validation loss far above training loss" in text and "5.0×" in text
     v = assess({**metrics, "val_loss": 0.2}, checks, settings, {"n_demos": 5, "conflicts": 0})
     assert v.ok and v.warnings == []
+    coarse = {**checks, "pos_extent_m": 0.2}
+    v = assess({**metrics, "val_loss": 0.2, "rmse_pos_m": 0.05}, coarse, settings, {"n_demos": 5})
+    assert v.ok and len(v.warnings) == 1 and v.warnings[0].startswith("Coarse reproduction")
+    assert "50.0 mm" in v.text
 
 
 def test_task_index_links_its_skills_with_a_timeline(

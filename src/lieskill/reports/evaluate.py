@@ -494,6 +494,7 @@ def evaluate_skill(
         "det_points": len(dets),
         "det_nonfinite": int((~finite).sum()),
         "min_det_at": pts[k_min].tolist(),
+        "pos_extent_m": extent if pos else None,
         "horizon_steps": steps,
         "horizon_s": steps * dt,
         "grid_per_dim": max(3, int(s.grid_points ** (1.0 / m))),

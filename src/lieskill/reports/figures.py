@@ -93,7 +93,7 @@ def fig_detj_slices(ev: Evaluation, path: Path) -> Path:
 
 def fig_loss(rows: Sequence[dict[str, Any]], path: Path, best_epoch: int | None = None) -> Path:
     """Training and validation loss per epoch (``metrics.jsonl`` rows), log scale."""
-    fig = Figure(figsize=(6.4, 3.8))
+    fig = Figure(figsize=(6.4, 3.8), layout="constrained")
     ax = fig.add_subplot(1, 1, 1)
     ep = [int(r["epoch"]) for r in rows]
     for key, c in (("train_loss", TRAIN_C), ("val_loss", VAL_C)):
@@ -121,7 +121,7 @@ def _pos3(ev: Evaluation, a: F64) -> F64:
 
 def fig_rollouts_3d(ev: Evaluation, path: Path) -> Path:
     """Rollouts from every demo start (blue: training, orange: validation demos) against the demos."""
-    fig = Figure(figsize=(7.0, 6.0))
+    fig = Figure(figsize=(7.0, 6.0), layout="constrained")
     three = len(ev.pos_dims) >= 3
     ax: Any = fig.add_subplot(1, 1, 1, projection="3d" if three else None)
     dims = ev.pos_dims[:3] if ev.pos_dims else list(range(min(3, len(ev.dim_names))))
@@ -150,7 +150,7 @@ def fig_rollouts_time(ev: Evaluation, path: Path) -> Path:
     """Every chart dimension over time: demos dashed grey, rollouts coloured by split."""
     m = len(ev.dim_names)
     rows, cols = _grid_shape(m)
-    fig = Figure(figsize=(4.2 * cols, 2.6 * rows))
+    fig = Figure(figsize=(4.2 * cols, 2.6 * rows), layout="constrained")
     for i in range(m):
         ax = fig.add_subplot(rows, cols, i + 1)
         for k, (d, r) in enumerate(zip(ev.demo_chart, ev.rollout_chart, strict=True)):
@@ -181,7 +181,7 @@ def _err_series(ev: Evaluation, a: F64) -> F64:
 
 def fig_perturbed(ev: Evaluation, path: Path) -> Path:
     """Rollouts from perturbed starts and with a push in the middle, and how they return."""
-    fig = Figure(figsize=(12.0, 4.6))
+    fig = Figure(figsize=(12.0, 4.6), layout="constrained")
     ax = fig.add_subplot(1, 2, 1)
     p = ev.pos_dims[:2] if len(ev.pos_dims) >= 2 else [0, 1 if len(ev.dim_names) > 1 else 0]
     for d in ev.demo_chart:
@@ -246,7 +246,7 @@ def fig_streamplot(ev: Evaluation, path: Path) -> Path:
     """The field's velocity as streamlines on the position slices (other coordinates 0)."""
     sl = [s for s in ev.slices if s.dims[0] in ev.pos_dims and s.dims[1] in ev.pos_dims] or ev.slices
     rows, cols = _grid_shape(max(len(sl), 1))
-    fig = Figure(figsize=(4.4 * cols, 4.0 * rows))
+    fig = Figure(figsize=(4.4 * cols, 4.0 * rows), layout="constrained")
     for k, s in enumerate(sl):
         ax = fig.add_subplot(rows, cols, k + 1)
         u, v = s.vel[..., 0], s.vel[..., 1]
@@ -271,7 +271,7 @@ def fig_streamplot(ev: Evaluation, path: Path) -> Path:
 
 def fig_convergence(ev: Evaluation, path: Path) -> Path:
     """Random starts in the workspace box, coloured by whether they converged."""
-    fig = Figure(figsize=(6.0, 5.0))
+    fig = Figure(figsize=(6.0, 5.0), layout="constrained")
     ax = fig.add_subplot(1, 1, 1)
     p = ev.pos_dims[:2] if len(ev.pos_dims) >= 2 else [0, 1 if len(ev.dim_names) > 1 else 0]
     ys, ok = ev.random_starts, ev.random_converged
@@ -311,7 +311,7 @@ class DemoTimeline:
 def fig_task_timeline(task: str, rows: Sequence[DemoTimeline], path: Path) -> Path:
     """Every demo of a task: skill segments (bars), cuts, gripper signal and velocity conflicts."""
     n = max(len(rows), 1)
-    fig = Figure(figsize=(11.0, 0.45 * n + 1.6))
+    fig = Figure(figsize=(11.0, 0.45 * n + 1.6), layout="constrained")
     ax = fig.add_subplot(1, 1, 1)
     skills = sorted({s for r in rows for s, _, _ in r.segments})
     palette = ["#aec7e8", "#ffbb78", "#98df8a", "#ff9896", "#c5b0d5", "#c49c94"]
@@ -337,6 +337,6 @@ def fig_task_timeline(task: str, rows: Sequence[DemoTimeline], path: Path) -> Pa
     ax.set_yticklabels([r.name for r in rows], fontsize=7)
     ax.invert_yaxis()
     ax.set_xlabel("t (s)")
-    ax.legend(fontsize=7, loc="lower right", ncols=3)
+    fig.legend(fontsize=7, loc="outside lower center", ncols=6)
     ax.set_title(f"task {task}: demos, segment cuts, gripper and conflicts")
     return _save(fig, path)

@@ -40,8 +40,26 @@ HTML_FILE = "index.html"
 RRD_FILE = "rollouts.rrd"
 VAL_TRAIN_RATIO = 3.0
 MIN_DEMOS = 3
+COARSE = 0.1
+"""Position RMSE above this share of the demos' extent is reported as a coarse reproduction."""
 
 Progress = Callable[[str], None]
+"""A progress sink: called with a short message before each phase."""
+
+
+def _progress_fn(progress: Any, name: str) -> Callable[[str], None]:
+    """A message sink from ``None``, a callable, or a rich ``Progress`` (one task, described by phase)."""
+    if progress is None:
+        return lambda _m: None
+    if hasattr(progress, "add_task") and hasattr(progress, "update"):
+        task = progress.add_task(f"report {name}", total=None)
+
+        def update(msg: str) -> None:
+            progress.update(task, description=msg)
+
+        return update
+    fn: Callable[[str], None] = progress
+    return fn
 
 
 @dataclass
@@ -73,8 +91,9 @@ def assess(
     Failures: a failed stability check (a random, perturbed or pushed start that
     does not converge, a Lyapunov increase, a non-finite rollout) and det J ≤ 0
     anywhere tested. Warnings: velocity conflicts left in the data, fewer than 3
-    demonstrations, validation loss more than 3× the training loss, and the
-    training stage's own warnings.
+    demonstrations, validation loss more than 3× the training loss, a position RMSE
+    above 10 % of the demos' extent (point primitives), and the training stage's
+    own warnings.
 
     Args:
         metrics: the metrics (``convergence_rate``, ``min_det_jacobian``, losses, ...).
@@ -135,6 +154,12 @@ def assess(
         warn.append(
             f"Validation loss far above training loss: {vl:.3g} is {vl / tl:.1f}× the training loss {tl:.3g} "
             f"(> {VAL_TRAIN_RATIO:g}×); the skill may not generalise to new starts."
+        )
+    rp, ext = metrics.get("rmse_pos_m"), checks.get("pos_extent_m")
+    if not is_cycle and rp is not None and ext and math.isfinite(rp) and rp > COARSE * ext:
+        warn.append(
+            f"Coarse reproduction: the position RMSE {_mm(rp)} is {rp / ext:.0%} of the demos' extent "
+            f"({_mm(ext)}; > {COARSE:.0%}); compare the rollouts with the demos below before using the skill."
         )
     warn += [f"Training: {w}" for w in context.get("train_warnings", [])]
 
@@ -198,6 +223,15 @@ def _sha256(path: Path) -> str | None:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+def _data_hash(data: SkillData) -> str | None:
+    """The train stage's content hash of the skill data (``None`` if unavailable)."""
+    try:
+        from lieskill.stages.train.loop import data_hash
+    except ImportError:  # pragma: no cover - the train stage is part of the package
+        return None
+    return data_hash(data)
 
 
 def _read_json(path: Path) -> Any:
@@ -291,7 +325,7 @@ def report_skill(
     *,
     n_random: int = 1000,
     seed: int = 0,
-    progress: Progress | None = None,
+    progress: Progress | Any | None = None,
     model: StableVectorField | None = None,
     settings: EvalSettings | None = None,
 ) -> dict[str, Any]:
@@ -303,7 +337,8 @@ def report_skill(
         out_dir: the report folder (replaced as a whole).
         n_random: random starts for ``convergence_rate``.
         seed: seed of every random draw of the evaluation.
-        progress: called with a short message before each phase (e.g. the pipeline's echo).
+        progress: called with a short message before each phase (e.g. the pipeline's echo),
+            or a rich ``Progress`` (a task whose description follows the phases).
         model: evaluate this field instead of the trained one (tests, what-if reports).
         settings: all evaluation settings (``n_random`` and ``seed`` then come from it).
 
@@ -315,7 +350,7 @@ def report_skill(
     """
     from lieskill.stages.train import load_trained
 
-    say = progress or (lambda _m: None)
+    say = _progress_fn(progress, data.name)
     train_dir, out_dir = Path(train_dir), Path(out_dir)
     spec_d = _read_json(train_dir / "field_spec.json")
     summary: dict[str, Any] = _read_json(train_dir / "train_summary.json")
@@ -343,6 +378,13 @@ def report_skill(
         "has_val": not summary.get("val_is_train", False) and bool(set(split[1]) - set(split[0])),
     }
     verdict = assess(metrics, checks, ev.settings, context)
+    data_now = _data_hash(data)
+    if summary.get("data_sha256") and data_now and data_now != summary["data_sha256"]:
+        verdict.warnings.append(
+            "Provenance: the skill data differs from the data the model was trained on "
+            f"(sha256 {data_now[:12]}… now, {str(summary['data_sha256'])[:12]}… at training); "
+            "re-run `lieskill train`."
+        )
 
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = out_dir.parent / f".{out_dir.name}.tmp-{os.getpid()}"
@@ -392,6 +434,7 @@ def report_skill(
                 "model_sha256": _sha256(train_dir / "model.safetensors"),
                 "field_spec_sha256": _sha256(train_dir / "field_spec.json"),
                 "data_sha256": summary.get("data_sha256"),
+                "data_sha256_reported": data_now,
                 "run_key": summary.get("run_key"),
                 "lieskill_version": summary.get("lieskill_version"),
                 "demos": data.demo_names,
