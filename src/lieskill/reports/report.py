@@ -252,6 +252,11 @@ def _figures(
     ev: Evaluation, rows: list[dict[str, Any]], summary: dict[str, Any], tmp: Path
 ) -> list[FigureRef]:
     s = ev.settings
+    tol = (
+        f"latent orbital distance ≤ {s['tol_cycle']} (cycle radius 1)"
+        if ev.is_cycle
+        else f"{s['tol_pos_m']} m and {s['tol_rot_rad']} rad from the target"
+    )
     out = [
         FigureRef(
             F.fig_detj_slices(ev, tmp / "detj_slices.png"),
@@ -280,7 +285,8 @@ def _figures(
             f"{s['perturb_rot_rad']} rad in random directions; red: reactive rollouts (eq. 3.21) pushed by "
             f"{s['push_pos_frac']:.0%} and {s['push_rot_rad']} rad at t = {ev.push_step * ev.dt:.2f} s. "
             "Right: "
-            "how far they are from the target (cycle: from the demos' radius) over time.",
+            f"how far they are from the target (cycle: from the demos' cycle) over time. Convergence: {tol} "
+            f"within {ev.checks.get('horizon_s', 0):.3g} s.",
         ),
         FigureRef(
             F.fig_streamplot(ev, tmp / "streamplot.png"),
@@ -292,8 +298,8 @@ def _figures(
             F.fig_convergence(ev, tmp / "convergence.png"),
             "Convergence from random starts",
             f"{len(ev.random_starts)} random starts in the workspace box (projected on the first two "
-            "position "
-            "dims), green if they converged within the horizon, red crosses otherwise.",
+            "position dims), green if they converged within the horizon of "
+            f"{ev.checks.get('horizon_s', 0):.3g} s, red crosses otherwise. Tolerance: {tol}.",
         ),
     ]
     if rows:
@@ -328,6 +334,7 @@ def report_skill(
     progress: Progress | Any | None = None,
     model: StableVectorField | None = None,
     settings: EvalSettings | None = None,
+    provenance: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Write one skill's report (``index.html``, PNGs, ``metrics.json``, ``rollouts.rrd``) atomically.
 
@@ -341,6 +348,8 @@ def report_skill(
             or a rich ``Progress`` (a task whose description follows the phases).
         model: evaluate this field instead of the trained one (tests, what-if reports).
         settings: all evaluation settings (``n_random`` and ``seed`` then come from it).
+        provenance: extra provenance for the page and ``metrics.json`` (e.g. the pipeline's
+            source files and their content hashes, the workspace config); merged in.
 
     Returns:
         The content of ``metrics.json``.
@@ -442,6 +451,7 @@ def report_skill(
                 "target": np.asarray(data.target).tolist(),
                 "segment": {k: v for k, v in data.extra.items() if k != "bounds"},
                 "sources": data.extra.get("sources"),
+                **(provenance or {}),
             },
             "files": {
                 "html": HTML_FILE,
