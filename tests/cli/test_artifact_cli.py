@@ -34,19 +34,23 @@ def _ok(args: list[str], capsys: pytest.CaptureFixture[str]) -> str:
     return out
 
 
-@pytest.fixture(scope="module")
-def swipe_ws(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A tiny swipe workspace (2 demos, ψ 8×8, 2 epochs) run through the real pipeline."""
-    root = tmp_path_factory.mktemp("swipe_cli") / "ws"
-    cfg = example_config("swipe", 5.0, 2).model_dump(mode="json")
+def _tiny_workspace(root: Path, example: str) -> Path:
+    cfg = example_config(example, 5.0, 2).model_dump(mode="json")
     for s in cfg["skills"]:
         s["model"]["flow"]["hidden"] = [8, 8]
         s["model"]["primitive"].update(hidden=[8], omega_hidden=[8])
         s["train"]["threads"] = 1
         s["stride"] = 10
-    init_workspace(root, "swipe", 2, config=parse_config(cfg))
+    init_workspace(root, example, 2, config=parse_config(cfg))
     ws = Workspace.open(root)
     run_stages(build_stages(ws, ws.config(), lambda _: None), ws.lock_path, lambda _: None)
+    return root
+
+
+@pytest.fixture(scope="module")
+def swipe_ws(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A tiny swipe workspace (2 demos, ψ 8×8, 2 epochs) run through the real pipeline."""
+    root = _tiny_workspace(tmp_path_factory.mktemp("swipe_cli") / "ws", "swipe")
     main_args = ["package", str(root / "skills" / "swipe")]
     try:
         main(main_args)
@@ -139,7 +143,7 @@ def test_verify_reproduces_an_untouched_workspace(swipe_ws: Path, capsys: pytest
     out = _ok(
         ["verify", str(swipe_ws / "artifacts" / "swipe.lieskill"), "--workspace", str(swipe_ws)], capsys
     )
-    assert "weights: same" in out and "verify: reproduced" in out
+    assert "swipe: weights same" in out and "verify: reproduced" in out
     out = _ok(
         ["verify", str(swipe_ws / "artifacts" / "swipe"), "--workspace", str(swipe_ws), "--tolerant"], capsys
     )
@@ -190,3 +194,22 @@ def test_package_without_workspace_and_task(
     _ok(["rollout", str(tmp_path / "arts" / "wipe"), "--start", START, "--steps", "3", "--out", str(csv_out)],
         capsys)  # fmt: skip
     assert csv_out.read_text().splitlines()[0].endswith(",skill")
+
+
+def test_door_task_packaged_run_and_verified(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    root = _tiny_workspace(tmp_path / "door", "door")
+    out = _ok(["package", str(root / "skills" / "approach")], capsys)
+    assert "waiting for grasp_twist_pull" in out
+    out = _ok(["package", str(root / "skills" / "grasp_twist_pull")], capsys)
+    assert "packaged task" in out
+    task = root / "artifacts" / "open_door.lieskill"
+    out = _ok(["info", str(task)], capsys)
+    assert "approach" in out and "grasp_twist_pull" in out and "0.01" in out
+    traj = tmp_path / "door.csv"
+    _ok(["rollout", str(task), "--start", "0.5,0.1,0.4,0,0,0,1", "--gripper", "0.02", "--steps", "5",
+         "--out", str(traj)], capsys)  # fmt: skip
+    header = traj.read_text().splitlines()[0]
+    assert header == "t,x,y,z,qx,qy,qz,qw,gripper_0,skill"
+    out = _ok(["verify", str(task), "--workspace", str(root)], capsys)
+    assert "approach: weights same" in out and "grasp_twist_pull: weights same" in out
+    assert out.count("ingest: running") == 1  # one re-run for both skills

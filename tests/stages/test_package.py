@@ -33,6 +33,9 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     (report / "index.html").write_text("<html>report</html>")
     (report / "img" / "a.png").write_bytes(b"\x89PNG fake")
     (report / ".hidden").write_text("skip me")
+    (report / "metrics.json").write_text(
+        json.dumps({"metrics": {"convergence_rate": 0.99, "rmse": 0.004}, "verdict": {"ok": True}})
+    )
     folder = package_skill(
         train_dir,
         data,
@@ -56,6 +59,7 @@ def test_layout_and_zip_hold_the_same_files(built: tuple[Path, Path]) -> None:
         "model.safetensors",
         "report/img/a.png",
         "report/index.html",
+        "report/metrics.json",
     ]
     with zipfile.ZipFile(tmp / "artifacts" / "reach.lieskill") as zf:
         assert sorted(zf.namelist()) == names
@@ -93,6 +97,7 @@ def test_manifest_content(built: tuple[Path, Path]) -> None:
         ("sources/demo.csv", hashlib.sha256(src.read_bytes()).hexdigest())
     ]
     assert {"best_val_loss", "best_train_loss", "epochs_run"} <= set(m.metrics)
+    assert m.metrics["report.convergence_rate"] == 0.99 and m.metrics["report.verdict_ok"] == 1
     assert m.tolerances["best_val_loss"] > 0
     for rel, digest in m.files.items():
         assert hashlib.sha256((folder / rel).read_bytes()).hexdigest() == digest

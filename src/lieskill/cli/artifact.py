@@ -94,6 +94,9 @@ def package_command(
         Path | None,
         typer.Option("--workspace", help="Workspace whose config and sources to record (default: detected)."),
     ] = None,
+    tasks: Annotated[
+        bool, typer.Option("--tasks/--no-tasks", help="Also package the workspace's tasks that are complete.")
+    ] = True,
 ) -> None:
     """Package a trained skill as artifacts/<name>/ and <name>.lieskill (manifest, weights, config)."""
     from lieskill.stages.package import package_skill
@@ -120,6 +123,39 @@ def package_command(
     _echo(f"packaged {folder} and {folder.with_name(folder.name + '.lieskill')}")
     if root is None:
         _echo("note: no workspace recorded; `lieskill verify` cannot re-run this artifact")
+    elif tasks:
+        _package_workspace_tasks(root, out, name)
+
+
+def _package_workspace_tasks(root: Path, out: Path, skill: str) -> None:
+    """Package the workspace's tasks that use ``skill`` once all their skills are packaged.
+
+    Switching tolerances come from ``package.switch_tolerance`` in ``lieskill.yaml``: one
+    number for every skill, or a mapping skill → number (default 0.01).
+    """
+    from lieskill.schemas.config import load_config
+    from lieskill.stages.package import package_task
+
+    cfg = load_config(root / "lieskill.yaml")
+    tol_cfg = cfg.package.get("switch_tolerance", 0.01)
+    for task in cfg.tasks:
+        if skill not in task.skills:
+            continue
+        missing = [s for s in task.skills if not (out / s / "manifest.json").is_file()]
+        if missing:
+            _echo(f"task {task.name}: waiting for {', '.join(missing)} to be packaged")
+            continue
+        if isinstance(tol_cfg, dict):
+            tols = [float(tol_cfg.get(s, 0.01)) for s in task.skills]
+        elif isinstance(tol_cfg, (int, float)):
+            tols = [float(tol_cfg)] * len(task.skills)
+        else:
+            raise ConfigError(f"package.switch_tolerance: got {tol_cfg!r}; give a number or skill: number")
+        if task.name in task.skills and len(task.skills) == 1:
+            _echo(f"task {task.name}: same name as its only skill; the skill artifact serves as the task")
+            continue
+        folder = package_task(task.name, [out / s for s in task.skills], out, tolerances=tols)
+        _echo(f"packaged task {folder} and {folder.with_name(folder.name + '.lieskill')}")
 
 
 @app.command("package-task")

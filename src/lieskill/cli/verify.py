@@ -82,49 +82,88 @@ def _rel_diff(a: float, b: float) -> float:
     return abs(a - b) / max(abs(a), abs(b), 1e-12)
 
 
-def _verify_skill(
-    manifest: dict[str, Any],
-    files: dict[str, bytes],
+def _compare(manifest: dict[str, Any], ws: Any, skill: str, tolerant: bool, res: VerifyResult) -> None:
+    """Compare one re-trained skill in workspace ``ws`` with its manifest (appends to ``res``)."""
+    from lieskill.stages.skilldata import SkillData
+    from lieskill.stages.train.loop import data_hash
+
+    name = str(manifest["name"])
+    fp = data_hash(SkillData.load(ws.skill_data(skill)))
+    rec_fp = manifest.get("dataset", {}).get("fingerprint")
+    same_data = fp == rec_fp
+    res.lines.append(
+        f"{name}: training data {'same' if same_data else 'DIFFERS'} "
+        f"(fingerprint {fp[:12]}…, recorded {str(rec_fp)[:12]}…)"
+    )
+
+    def fail(cause: str) -> None:
+        if res.ok:
+            res.ok, res.cause = False, f"skill {name}: {cause}"
+
+    if not same_data and not tolerant:
+        fail("the re-segmented training data differs from the recorded one")
+    wh = hashlib.sha256((ws.skill(skill) / "model.safetensors").read_bytes()).hexdigest()
+    rec_wh = manifest["files"]["model.safetensors"]
+    same_w = wh == rec_wh
+    res.lines.append(
+        f"{name}: weights {'same' if same_w else 'DIFFER'} (sha256 {wh[:12]}…, recorded {rec_wh[:12]}…)"
+    )
+    if not same_w and not tolerant:
+        fail(f"the re-trained weights differ (sha256 {wh[:12]}… ≠ {rec_wh[:12]}…)")
+    summary = json.loads((ws.skill(skill) / "train_summary.json").read_text())
+    tols: dict[str, float] = manifest.get("tolerances", {})
+    for k, rec in manifest.get("metrics", {}).items():
+        if k not in summary or not isinstance(rec, (int, float)) or k == "train_seconds":
+            continue
+        now = summary[k]
+        tol = tols.get(k)
+        d = _rel_diff(float(rec), float(now))
+        within = d <= tol if tol is not None else now == rec
+        label = f"± {tol:.0%}" if tol is not None else "exact"
+        res.lines.append(
+            f"{name}: metric {k} {now:.6g} (recorded {rec:.6g}, {label}) {'ok' if within else 'DIFFERS'}"
+        )
+        if tolerant and not within and tol is not None:
+            fail(f"metric {k} {now:.6g} differs from the recorded {rec:.6g} by {d:.1%} > {tol:.0%}")
+
+
+def _verify_group(
+    entries: list[tuple[dict[str, Any], str]],
+    workspace_cfg: dict[str, Any],
     root: Path,
     tolerant: bool,
     keep: Path | None,
     echo: Echo,
 ) -> VerifyResult:
+    """Re-run one recorded workspace for its skills ``(manifest, skill name)`` and compare each."""
     from lieskill import __version__
     from lieskill.pipeline import Workspace, build_stages, run_stages
     from lieskill.schemas.config import dump_config, parse_config
-    from lieskill.stages.skilldata import SkillData
-    from lieskill.stages.train.loop import data_hash
 
-    name = str(manifest["name"])
     res = VerifyResult(ok=True)
-    cfg_doc = json.loads(files["config.json"])
-    if not cfg_doc.get("workspace"):
-        return VerifyResult(
-            False,
-            f"skill {name}: the artifact records no workspace configuration (packaged without one); "
-            "re-package it from its workspace to make it verifiable",
-        )
-    skill = str(cfg_doc.get("skill", name))
-    if manifest.get("lieskill_version") != __version__:
-        res.lines.append(
-            f"note: packaged with lieskill {manifest.get('lieskill_version')}, verifying with {__version__}"
-        )
-    cfg = parse_config(cfg_doc["workspace"], f"{name}: config.json")
-    sources = manifest.get("dataset", {}).get("sources", [])
+    names = ", ".join(str(m["name"]) for m, _ in entries)
+    for m, _ in entries:
+        if m.get("lieskill_version") != __version__:
+            res.lines.append(f"note: {m['name']} was packaged with lieskill {m.get('lieskill_version')}, "
+                             f"verifying with {__version__}")  # fmt: skip
+    cfg = parse_config(workspace_cfg, f"{names}: config.json")
+    sources: dict[str, str] = {}
+    for m, _ in entries:
+        for s in m.get("dataset", {}).get("sources", []):
+            sources[str(s["path"])] = str(s["sha256"])
     if not sources:
-        return VerifyResult(False, f"skill {name}: the artifact records no input files")
+        return VerifyResult(False, f"skill {names}: the artifact records no input files")
     tmp = keep if keep is not None else Path(tempfile.mkdtemp(prefix="lieskill-verify-"))
     try:
         if keep is not None and keep.exists():
             shutil.rmtree(keep)
         tmp.mkdir(parents=True, exist_ok=True)
-        for s in sources:
-            found, why = find_input(root, s["path"], s["sha256"])
+        for rel, digest in sorted(sources.items()):
+            found, why = find_input(root, rel, digest)
             if found is None:
-                return VerifyResult(False, f"skill {name}: input {s['path']} not found: {why}", res.lines)
-            res.lines.append(f"input {s['path']}: found {found} (sha256 {s['sha256'][:12]}…)")
-            dst = tmp / s["path"]
+                return VerifyResult(False, f"skill {names}: input {rel} not found: {why}", res.lines)
+            res.lines.append(f"input {rel}: found {found} (sha256 {digest[:12]}…)")
+            dst = tmp / rel
             dst.parent.mkdir(parents=True, exist_ok=True)
             if found.is_dir():
                 shutil.copytree(found, dst)
@@ -133,53 +172,13 @@ def _verify_skill(
         (tmp / "lieskill.yaml").write_text(dump_config(cfg))
         ws = Workspace.open(tmp)
         stages = build_stages(ws, cfg, echo)
-        only = {"ingest", "prepare", "segment", f"train:{skill}"}
+        only = {"ingest", "prepare", "segment"} | {f"train:{sk}" for _, sk in entries}
         try:
             run_stages(stages, ws.lock_path, echo, only=only)
         except LieskillError as exc:
-            return VerifyResult(False, f"skill {name}: the re-run failed: {exc}", res.lines)
-        fp = data_hash(SkillData.load(ws.skill_data(skill)))
-        rec_fp = manifest.get("dataset", {}).get("fingerprint")
-        same_data = fp == rec_fp
-        res.lines.append(
-            f"training data: {'same' if same_data else 'DIFFERS'} "
-            f"(fingerprint {fp[:12]}…, recorded {str(rec_fp)[:12]}…)"
-        )
-        if not same_data and not tolerant:
-            res.ok, res.cause = (
-                False,
-                f"skill {name}: the re-segmented training data differs from the recorded one",
-            )
-        wh = hashlib.sha256((ws.skill(skill) / "model.safetensors").read_bytes()).hexdigest()
-        rec_wh = manifest["files"]["model.safetensors"]
-        same_w = wh == rec_wh
-        res.lines.append(
-            f"weights: {'same' if same_w else 'DIFFER'} (sha256 {wh[:12]}…, recorded {rec_wh[:12]}…)"
-        )
-        if not same_w and not tolerant and res.ok:
-            res.ok, res.cause = (
-                False,
-                f"skill {name}: the re-trained weights differ (sha256 {wh[:12]}… ≠ {rec_wh[:12]}…)",
-            )
-        summary = json.loads((ws.skill(skill) / "train_summary.json").read_text())
-        tols: dict[str, float] = manifest.get("tolerances", {})
-        for k, rec in manifest.get("metrics", {}).items():
-            if k not in summary or not isinstance(rec, (int, float)) or k == "train_seconds":
-                continue
-            now = summary[k]
-            tol = tols.get(k)
-            d = _rel_diff(float(rec), float(now))
-            within = d <= tol if tol is not None else now == rec
-            label = f"± {tol:.0%}" if tol is not None else "exact"
-            res.lines.append(
-                f"metric {k}: {now:.6g} (recorded {rec:.6g}, {label}) {'ok' if within else 'DIFFERS'}"
-            )
-            if tolerant and not within and (tol is not None) and res.ok:
-                res.ok = False
-                res.cause = (
-                    f"skill {name}: metric {k} {now:.6g} differs from the recorded {rec:.6g} "
-                    f"by {d:.1%} > {tol:.0%}"
-                )
+            return VerifyResult(False, f"skill {names}: the re-run failed: {exc}", res.lines)
+        for m, sk in entries:
+            _compare(m, ws, sk, tolerant, res)
         return res
     finally:
         if keep is None:
@@ -213,13 +212,25 @@ def verify_artifact(
 
     art = read_artifact(artifact)
     root = (workspace or Path.cwd()).resolve()
-    if art.manifest.get("kind") != "task":
-        return _verify_skill(art.manifest, art.files, root, tolerant, keep, echo)
+    subs = [art] if art.manifest.get("kind") != "task" else [
+        art.sub(f"skills/{e['name']}") for e in art.manifest.get("skills", [])
+    ]  # fmt: skip
+    groups: dict[str, tuple[dict[str, Any], list[tuple[dict[str, Any], str]]]] = {}
+    for sub in subs:
+        doc = json.loads(sub.files["config.json"])
+        name = str(sub.manifest["name"])
+        if not doc.get("workspace"):
+            return VerifyResult(
+                False,
+                f"skill {name}: the artifact records no workspace configuration (packaged without one); "
+                "re-package it from its workspace to make it verifiable",
+            )
+        key = json.dumps(doc["workspace"], sort_keys=True)
+        groups.setdefault(key, (doc["workspace"], []))[1].append((sub.manifest, str(doc.get("skill", name))))
     out = VerifyResult(ok=True)
-    for e in art.manifest.get("skills", []):
-        sub = art.sub(f"skills/{e['name']}")
-        r = _verify_skill(sub.manifest, sub.files, root, tolerant, keep, echo)
-        out.lines += [f"{e['name']}: {line}" for line in r.lines]
+    for cfg, entries in groups.values():
+        r = _verify_group(entries, cfg, root, tolerant, keep, echo)
+        out.lines += r.lines
         if not r.ok and out.ok:
             out.ok, out.cause = False, r.cause
     return out

@@ -23,6 +23,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import math
 import os
 import shutil
 import uuid
@@ -92,6 +93,25 @@ def _read_tree(folder: Path, prefix: str) -> dict[str, bytes]:
         if any(part.startswith(".") for part in rel.parts) or p.is_symlink() or not p.is_file():
             continue
         out[f"{prefix}/{rel.as_posix()}"] = p.read_bytes()
+    return out
+
+
+def _report_metrics(report_dir: Path) -> dict[str, float | int | str | None]:
+    """Scalar headline metrics of a bundled report's ``metrics.json`` (``report.<name>``)."""
+    try:
+        rep = json.loads((report_dir / "metrics.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    out: dict[str, float | int | str | None] = {}
+    inner = rep.get("metrics") if isinstance(rep, dict) else None
+    for k, v in (inner if isinstance(inner, dict) else {}).items():
+        if isinstance(v, bool):
+            out[f"report.{k}"] = int(v)
+        elif isinstance(v, (int, float)) and math.isfinite(v):
+            out[f"report.{k}"] = v
+    verdict = rep.get("verdict") if isinstance(rep, dict) else None
+    if isinstance(verdict, dict) and isinstance(verdict.get("ok"), bool):
+        out["report.verdict_ok"] = int(verdict["ok"])
     return out
 
 
@@ -218,11 +238,13 @@ def package_skill(
         "lieskill_version": __version__,
     }
     files: dict[str, bytes] = {MODEL_FILE: weights, CONFIG_FILE: _json_bytes(cfg_doc)}
+    headline: dict[str, float | int | str | None] = {k: summary[k] for k in _METRIC_KEYS if k in summary}
     if report_dir is not None:
         rd = Path(report_dir)
         if not rd.is_dir():
             raise InputError(f"{rd}: no such report folder; run `lieskill report` or drop --report")
         files.update(_read_tree(rd, REPORT_DIR))
+        headline.update(_report_metrics(rd))
     target = [float(v) for v in data.target.reshape(-1)]
     n_pose = 7 if data.group.startswith("se3") else len(target)
     state = net.state_dict()
@@ -260,7 +282,7 @@ def package_skill(
             dt=float(data.dt),
             sources=_source_entries(sources, segments_key),
         ),
-        metrics={k: summary[k] for k in _METRIC_KEYS if k in summary},
+        metrics=headline,
         tolerances=dict(DEFAULT_TOLERANCES if tolerances is None else tolerances),
         files={k: _sha(v) for k, v in sorted(files.items())},
     )
