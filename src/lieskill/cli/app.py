@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Sequence
 
@@ -35,6 +36,15 @@ def main(argv: Sequence[str] | None = None) -> None:
     except KeyboardInterrupt:
         print("lieskill: interrupted", file=sys.stderr)
         sys.exit(130)
+    except Exception as exc:  # a bug, not bad input: one line, traceback on request
+        if os.environ.get("LIESKILL_DEBUG"):
+            raise
+        print(
+            f"lieskill: internal error: {type(exc).__name__}: {exc} "
+            "(this is a bug; set LIESKILL_DEBUG=1 for the traceback and report it)",
+            file=sys.stderr,
+        )
+        sys.exit(70)
 
 def _print_version(value: bool) -> None:
     if value:
