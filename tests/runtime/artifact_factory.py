@@ -89,3 +89,36 @@ def packaged(tmp: Path, data: SkillData, primitive: str = "tanh", **kw: object) 
     """Train and package ``data``; returns the artifact folder ``tmp/artifacts/<name>``."""
     train_dir = trained(tmp, data, primitive)
     return package_skill(train_dir, data, tmp / "artifacts", **kw)  # type: ignore[arg-type]
+
+
+def r2_skill_data(n_demos: int = 4, n: int = 40, seed: int = 0) -> SkillData:
+    """Demos on R² spiralling into the target (2, -1)."""
+    rng = np.random.default_rng(seed)
+    A = np.array([[-1.0, -2.0], [2.0, -1.0]])
+    t = np.linspace(0.0, 3.0, n)
+    states, vels = [], []
+    for _ in range(n_demos):
+        y = rng.uniform(-0.5, 0.5, 2)
+        ys = [y]
+        for _ in range(n - 1):
+            y = y + (t[1] - t[0]) * (A @ y)
+            ys.append(y)
+        arr = np.stack(ys)
+        states.append(arr)
+        vels.append(arr @ A.T)
+    st = np.concatenate(states)
+    N = st.shape[0]
+    return SkillData(
+        name="plane",
+        group="r2",
+        chart="decoupled",
+        target=np.array([2.0, -1.0]),
+        states=st,
+        velocities=np.concatenate(vels),
+        poses=np.zeros((N, 7)),
+        gripper=np.zeros((N, 0)),
+        demo_index=np.repeat(np.arange(n_demos), n).astype(np.int64),
+        frame_index=np.tile(np.arange(n), n_demos).astype(np.int64),
+        demo_names=[f"demo_{d}" for d in range(n_demos)],
+        dt=float(t[1] - t[0]),
+    )

@@ -183,3 +183,22 @@ def test_fast_chart_matches_the_group(k: int) -> None:
         np.testing.assert_allclose(
             fc.to_body1(y1, yd[i].tolist(), R1), g.chart_to_body(y_ref[i], yd[i]).numpy(), atol=1e-9
         )
+
+
+def test_r2_skill_through_the_generic_path(tmp_path: Path) -> None:
+    from artifact_factory import packaged, r2_skill_data
+
+    data = r2_skill_data()
+    art = packaged(tmp_path, data)
+    sk = load_skill(art.with_name("plane.lieskill"), dtype=torch.float64)
+    assert sk.state_dim == 2 and sk.gripper_dims == 0
+    _, net = load_trained(tmp_path / "skills" / "plane")
+    x = data.states[::7] + data.target
+    ref = GroupField(group_from_spec("r2"), torch.tensor(data.target), net.double()).twist(
+        torch.from_numpy(x)
+    )
+    np.testing.assert_allclose(sk.velocity(x).twist, ref.detach().numpy(), atol=1e-6)
+    end = sk.rollout(x[:3], 0.05, 400).desired[-1]
+    np.testing.assert_allclose(end, np.broadcast_to(data.target, (3, 2)), atol=1e-2)
+    with pytest.raises(ModelError, match="no gripper"):
+        sk.velocity(x[0], gripper=0.1)

@@ -175,3 +175,11 @@ def test_tampered_skill_inside_task_refused(task_artifact: Path, tmp_path: Path)
     p.write_bytes(bytes(raw))
     with pytest.raises(ArtifactError, match=r"skills/pull/model\.safetensors was modified"):
         load_task(art)
+
+
+def test_symlink_in_folder_refused(skill_artifact: Path, tmp_path: Path) -> None:
+    art = _copy(skill_artifact, tmp_path)
+    (tmp_path / "secret").write_text("x")
+    (art / "link").symlink_to(tmp_path / "secret")
+    with pytest.raises(ArtifactError, match="symbolic link"):
+        load_skill(art)

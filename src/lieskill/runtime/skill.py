@@ -169,7 +169,9 @@ class Skill:
         k = self.gripper_dims
         if x.ndim == 0 or not np.isfinite(x).all():
             raise ModelError(f"skill {self.name!r}: poses must be finite arrays, got {x!r}")
-        if x.shape[-1] == self.state_dim and (gripper is None or k == 0):
+        if gripper is not None and k == 0:
+            raise ModelError(f"skill {self.name!r} ({self.group.name}) has no gripper; drop gripper=")
+        if x.shape[-1] == self.state_dim and gripper is None:
             return x
         if k and x.shape[-1] == 7:
             g = self.target[7:] if gripper is None else np.asarray(gripper, dtype=np.float64)
