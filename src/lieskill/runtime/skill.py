@@ -196,6 +196,10 @@ class Skill:
 
     def _twist(self, x: Tensor) -> Tensor:
         """Body twists (N, m) at states (N, rep_dim) in ``self.dtype``."""
+        if self._fast is not None:
+            y_np, r_rel = self._fast.chart(x.to(torch.float64).numpy())
+            yd_np = self.compiled(torch.from_numpy(y_np).to(self.dtype)).to(torch.float64).numpy()
+            return torch.from_numpy(self._fast.to_body(y_np, yd_np, r_rel)).to(self.dtype)
         with torch.no_grad():
             y = self.group.log_at(x, self._target)
             yd = self.compiled(y)
