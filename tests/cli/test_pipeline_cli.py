@@ -101,13 +101,18 @@ def _weights(root: Path) -> dict[str, str]:
 @pytest.mark.skipif(not HAS_TRAIN, reason="lieskill.stages.train has not landed yet")
 def test_demo_end_to_end_cached_and_deterministic(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     args = ["demo", "--example", "door", "--demos", "3", "--epochs", "3", "--budget", "30"]
+    args += ["--random-starts", "20"]
     code, out, err = _cli([*args, "--out", str(tmp_path / "a")], capsys)
     assert code == 0, err
     assert "train:approach: running (never run)" in out and "demo: done" in out
     for name in ("approach", "grasp_twist_pull"):
         assert (tmp_path / "a" / "skills" / name / "model.safetensors").is_file()
+        assert (tmp_path / "a" / "reports" / name / "index.html").is_file()
+        assert (tmp_path / "a" / "artifacts" / f"{name}.lieskill").is_file()
+    assert (tmp_path / "a" / "reports" / "task-open_door" / "index.html").is_file()
+    assert (tmp_path / "a" / "artifacts" / "open_door.lieskill").is_file()
     code, out, _ = _cli([*args, "--out", str(tmp_path / "a")], capsys)
-    assert code == 0 and "0 of 5 stages ran" in out
+    assert code == 0 and "0 of 11 stages ran" in out
     code, _, err = _cli([*args, "--out", str(tmp_path / "c")], capsys)
     assert code == 0, err
     assert _weights(tmp_path / "a") == _weights(tmp_path / "c") and _weights(tmp_path / "a")

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import yaml
 
 from lieskill.pipeline import atomic_dir
 from lieskill.pipeline.examples import init_workspace
@@ -19,6 +20,12 @@ from lieskill.pipeline.examples import init_workspace
 def door_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("door_ws")
     init_workspace(root, "door", n_demos=3)
+    # these runner tests use a stand-in train stage: no report or artifact of it
+    cfg = root / "lieskill.yaml"
+    data = yaml.safe_load(cfg.read_text())
+    data["report"] = {"enabled": False}
+    data["package"] = {"enabled": False}
+    cfg.write_text(yaml.safe_dump(data, sort_keys=False))
     return root
 
 

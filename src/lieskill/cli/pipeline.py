@@ -108,6 +108,10 @@ def demo_command(
         float | None, typer.Option("--budget", min=1.0, help="Training seconds per skill.")
     ] = None,
     epochs: Annotated[int | None, typer.Option("--epochs", min=1, help="Epochs per skill.")] = None,
+    random_starts: Annotated[
+        int | None,
+        typer.Option("--random-starts", min=1, help="Random starts of the report's stability check."),
+    ] = None,
 ) -> None:
     """Init + generate the example's demos + run every stage, with progress output."""
     from lieskill.pipeline.examples import EXAMPLE_NAMES, example_config, init_workspace
@@ -119,7 +123,7 @@ def demo_command(
     t0 = time.perf_counter()
     if not (root / CONFIG_FILE).exists():
         _echo(f"demo: generating the {example} example in {root / 'sources'} ...")
-        init_workspace(root, example, demos, config=example_config(example, budget, epochs))
+        init_workspace(root, example, demos, config=example_config(example, budget, epochs, random_starts))
         _echo(f"demo: wrote {root / CONFIG_FILE} ({time.perf_counter() - t0:.1f} s)")
     else:
         _echo(f"demo: reusing the workspace {root}")

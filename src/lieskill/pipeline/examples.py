@@ -43,7 +43,10 @@ def _train(max_seconds: float, epochs: int) -> dict[str, Any]:
 
 
 def example_config(
-    example: str | None, budget_s: float | None = None, epochs: int | None = None
+    example: str | None,
+    budget_s: float | None = None,
+    epochs: int | None = None,
+    random_starts: int | None = None,
 ) -> WorkspaceConfig:
     """The workspace config of an example (``None``: a generic template).
 
@@ -51,6 +54,7 @@ def example_config(
         example: ``"swipe"``, ``"door"`` or ``None``.
         budget_s: Override of every skill's ``train.max_seconds``.
         epochs: Override of every skill's ``train.epochs``.
+        random_starts: Override of ``report.n_random`` (random starts of the stability check).
 
     Raises:
         ConfigError: Unknown example.
@@ -70,7 +74,6 @@ def example_config(
                     "train": _train(budget_s or 400.0, epochs or 400),
                 }
             ],
-            "tasks": [{"name": "swipe", "skills": ["swipe"]}],
         }
     elif example == "door":
         data = {
@@ -103,6 +106,8 @@ def example_config(
         }
     else:
         raise ConfigError(f"--example: got {example!r}; allowed: {list(EXAMPLE_NAMES)}")
+    if random_starts is not None:
+        data["report"] = {"n_random": random_starts}
     return parse_config(data, f"example {example}")
 
 

@@ -6,7 +6,11 @@ Config keys each stage reads (recorded in ``lieskill.lock``):
 * ``prepare``: ``prepare.*``; input ``store/``;
 * ``segment``: ``segment.*`` and, per skill, ``skills.<name>.{segment,target,stride,model.group,
   model.chart}``, ``tasks``; inputs ``prepared/`` and the segments file;
-* ``train:<name>``: ``skills.<name>.{model,train}``; input ``segments/skills/<name>/``.
+* ``train:<name>``: ``skills.<name>.{model,train}``; input ``segments/skills/<name>/``;
+* ``report:<name>``: ``report.*``; inputs ``skills/<name>/`` and its skill data;
+* ``package:<name>``: ``package.*`` and the whole config (recorded in the artifact);
+  inputs the trained skill, its data, its report and the sources;
+* ``report:task:<t>`` / ``package:task:<t>``: a task's index page / artifact from its skills'.
 """
 
 from __future__ import annotations
@@ -21,10 +25,19 @@ from lieskill.pipeline.runner import Stage
 from lieskill.pipeline.workspace import Workspace
 from lieskill.schemas.config import WorkspaceConfig
 
-__all__ = ["STAGE_NAMES", "build_stages", "run_ingest", "run_prepare", "run_segment", "run_train"]
+__all__ = [
+    "STAGE_NAMES",
+    "build_stages",
+    "run_ingest",
+    "run_package",
+    "run_prepare",
+    "run_report",
+    "run_segment",
+    "run_train",
+]
 
-#: Stage names in order (``train`` expands to one ``train:<skill>`` per skill).
-STAGE_NAMES = ("ingest", "prepare", "segment", "train")
+#: Stage names in order (``train``, ``report``, ``package`` expand to one stage per skill).
+STAGE_NAMES = ("ingest", "prepare", "segment", "train", "report", "package")
 
 Echo = Callable[[str], None]
 
@@ -116,6 +129,87 @@ def run_train(ws: Workspace, cfg: WorkspaceConfig, skill: str, echo: Echo = prin
         echo(f"  train: warning: {msg}")
 
 
+def run_report(ws: Workspace, cfg: WorkspaceConfig, skill: str, echo: Echo = print) -> None:
+    """Write ``reports/<skill>/`` (index.html, figures, metrics.json, rollouts.rrd) from the trained run."""
+    from lieskill.reports.report import report_skill
+    from lieskill.stages.skilldata import SkillData
+
+    data = SkillData.load(ws.skill_data(skill))
+    rep = report_skill(
+        ws.skill(skill),
+        data,
+        ws.reports / skill,
+        n_random=cfg.report.n_random,
+        seed=cfg.report.seed,
+        progress=lambda m: echo(f"  report: {skill}: {m}"),
+    )
+    verdict = rep.get("verdict", {})
+    status = "PASS" if verdict.get("ok") else "FAIL"
+    echo(f"  report: {skill}: {status}: {verdict.get('text', '')} ({ws.reports / skill / 'index.html'})")
+
+
+def _source_map(ws: Workspace, cfg: WorkspaceConfig) -> dict[str, Path]:
+    out: dict[str, Path] = {}
+    for p in ws.source_paths(cfg):
+        try:
+            key = p.resolve().relative_to(ws.root.resolve()).as_posix()
+        except ValueError:
+            key = str(p)
+        out[key] = p
+    if cfg.segment.segments_file:
+        out[cfg.segment.segments_file] = ws.resolve(cfg.segment.segments_file)
+    return out
+
+
+def run_package(ws: Workspace, cfg: WorkspaceConfig, skill: str, echo: Echo = print) -> None:
+    """Write ``artifacts/<skill>/`` and ``artifacts/<skill>.lieskill`` (manifest, weights, config, report)."""
+    from lieskill.stages.package import package_skill
+    from lieskill.stages.skilldata import SkillData
+
+    data = SkillData.load(ws.skill_data(skill))
+    report = ws.reports / skill
+    folder = package_skill(
+        ws.skill(skill),
+        data,
+        ws.artifacts,
+        report_dir=report if report.is_dir() else None,
+        sources=_source_map(ws, cfg),
+        config=cfg.model_dump(mode="json"),
+        segments_key=cfg.segment.segments_file,
+        frame_id=cfg.package.frame_id,
+        child_frame_id=cfg.package.child_frame_id,
+    )
+    echo(f"  package: {skill}: {folder} and {folder.with_suffix('.lieskill')}")
+
+
+def run_task_outputs(ws: Workspace, cfg: WorkspaceConfig, task: str, kind: str, echo: Echo = print) -> None:
+    """A task's report index (``kind='report'``) or task artifact (``kind='package'``)."""
+    t = next(t for t in cfg.tasks if t.name == task)
+    if kind == "report":
+        from lieskill.reports.report import report_task
+        from lieskill.stages.skilldata import SkillData
+
+        data = {s: SkillData.load(ws.skill_data(s)) for s in t.skills}
+        page = report_task(
+            task,
+            {s: ws.reports / s for s in t.skills},
+            ws.reports / f"task-{task}",
+            segments_dir=ws.segments,
+            skills_data=data,
+        )
+        echo(f"  report: task {task}: {page}")
+    else:
+        from lieskill.stages.package import package_task
+
+        folder = package_task(
+            task,
+            [ws.artifacts / s for s in t.skills],
+            ws.artifacts,
+            tolerances=cfg.package.switching_tolerance,
+        )
+        echo(f"  package: task {task}: {folder}")
+
+
 def _skill_seg_keys(cfg: WorkspaceConfig) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for s in cfg.skills:
@@ -170,7 +264,77 @@ def build_stages(ws: Workspace, cfg: WorkspaceConfig, echo: Echo = print) -> lis
     )
     for s in cfg.skills:
         stages.append(_train_stage(ws, cfg, s.name, echo))
+    if cfg.report.enabled:
+        rep_keys = flatten(dump["report"], "report")
+        for s in cfg.skills:
+            stages.append(_report_stage(ws, cfg, s.name, rep_keys, echo))
+        for t in cfg.tasks:
+            stages.append(_task_stage(ws, cfg, t.name, t.skills, "report", rep_keys, echo))
+    if cfg.package.enabled:
+        # the artifact records the whole config, so every key is an input of packaging
+        pkg_keys = flatten(dump, "")
+        for s in cfg.skills:
+            stages.append(_package_stage(ws, cfg, s.name, pkg_keys, echo))
+        for t in cfg.tasks:
+            stages.append(_task_stage(ws, cfg, t.name, t.skills, "package", pkg_keys, echo))
     return stages
+
+
+def _report_stage(ws: Workspace, cfg: WorkspaceConfig, name: str, keys: dict[str, Any], echo: Echo) -> Stage:
+    return Stage(
+        f"report:{name}",
+        lambda: [ws.skill(name), ws.skill_data(name)],
+        [ws.reports / name],
+        keys,
+        lambda: run_report(ws, cfg, name, echo),
+        ws.root,
+        [f"train:{name}"],
+    )
+
+
+def _package_stage(ws: Workspace, cfg: WorkspaceConfig, name: str, keys: dict[str, Any], echo: Echo) -> Stage:
+    def inputs() -> list[Path]:
+        out = [ws.skill(name), ws.skill_data(name), *ws.source_paths(cfg)]
+        if (ws.reports / name).is_dir():
+            out.append(ws.reports / name)
+        return out
+
+    deps = [f"train:{name}"] + ([f"report:{name}"] if cfg.report.enabled else [])
+    return Stage(
+        f"package:{name}",
+        inputs,
+        [ws.artifacts / name, ws.artifacts / f"{name}.lieskill"],
+        keys,
+        lambda: run_package(ws, cfg, name, echo),
+        ws.root,
+        deps,
+    )
+
+
+def _task_stage(
+    ws: Workspace,
+    cfg: WorkspaceConfig,
+    task: str,
+    skills: list[str],
+    kind: str,
+    keys: dict[str, Any],
+    echo: Echo,
+) -> Stage:
+    if kind == "report":
+        ins = [ws.reports / s for s in skills]
+        outs = [ws.reports / f"task-{task}"]
+    else:
+        ins = [ws.artifacts / s for s in skills]
+        outs = [ws.artifacts / task, ws.artifacts / f"{task}.lieskill"]
+    return Stage(
+        f"{kind}:task:{task}",
+        lambda: ins,
+        outs,
+        keys | {f"tasks.{task}": skills},
+        lambda: run_task_outputs(ws, cfg, task, kind, echo),
+        ws.root,
+        [f"{kind}:{s}" for s in skills],
+    )
 
 
 def _train_stage(ws: Workspace, cfg: WorkspaceConfig, name: str, echo: Echo) -> Stage:

@@ -17,7 +17,7 @@ Sections:
   the :class:`~lieskill.schemas.skill.ModelConfig` (group, chart, constraint,
   flow, primitive) and :class:`~lieskill.schemas.skill.TrainConfig`;
 * ``tasks``: ordered lists of skills;
-* ``report`` / ``package``: option sections of the later stages (free-form
+* ``report`` / ``package``: options of the report and package stages (formerly free-form
   mappings until those stages define them).
 """
 
@@ -201,6 +201,36 @@ class TaskConfig(_Strict):
     skills: list[str] = Field(min_length=1)
 
 
+class ReportConfig(_Strict):
+    """Options of the report stage (issue 4).
+
+    Attributes:
+        enabled: Write a report per skill (and per task) in ``reports/``.
+        n_random: Random starts in the workspace for ``convergence_rate``.
+        seed: Seed of every random draw of the evaluation.
+    """
+
+    enabled: bool = True
+    n_random: int = Field(1000, ge=1)
+    seed: int = 0
+
+
+class PackageConfig(_Strict):
+    """Options of the package stage (issue 5).
+
+    Attributes:
+        enabled: Write ``artifacts/<skill>/`` and ``<skill>.lieskill`` per skill (and per task).
+        frame_id: Frame the skills' target poses are expressed in.
+        child_frame_id: Frame whose pose the skills move (the end effector).
+        switching_tolerance: A task switches to its next skill when ‖Log_{x_H}(x)‖ is below this.
+    """
+
+    enabled: bool = True
+    frame_id: str = "world"
+    child_frame_id: str = "end_effector"
+    switching_tolerance: float = Field(0.01, gt=0.0)
+
+
 class WorkspaceConfig(_Strict):
     """The whole ``lieskill.yaml``.
 
@@ -211,8 +241,8 @@ class WorkspaceConfig(_Strict):
         segment: Cut options.
         skills: The skills to build (at least one).
         tasks: Ordered skill lists.
-        report: Options of the report stage (free-form until it lands).
-        package: Options of the package stage (free-form until it lands).
+        report: Options of the report stage.
+        package: Options of the package stage.
     """
 
     version: Literal[1] = 1
@@ -221,8 +251,8 @@ class WorkspaceConfig(_Strict):
     segment: SegmentConfig = SegmentConfig()
     skills: list[SkillConfig] = Field(min_length=1)
     tasks: list[TaskConfig] = Field(default_factory=list)
-    report: dict[str, Any] = Field(default_factory=dict)
-    package: dict[str, Any] = Field(default_factory=dict)
+    report: ReportConfig = ReportConfig()
+    package: PackageConfig = PackageConfig()
 
     @model_validator(mode="after")
     def _names(self) -> WorkspaceConfig:
@@ -231,6 +261,8 @@ class WorkspaceConfig(_Strict):
         if dup:
             raise ValueError(f"skill names must be unique, repeated: {dup}")
         for t in self.tasks:
+            if t.name in names:
+                raise ValueError(f"task {t.name!r} has the name of a skill; artifacts share one folder")
             unknown = [s for s in t.skills if s not in names]
             if unknown:
                 raise ValueError(f"task {t.name!r} names unknown skills {unknown}; known: {names}")
