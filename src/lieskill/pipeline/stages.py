@@ -205,7 +205,7 @@ def run_task_outputs(ws: Workspace, cfg: WorkspaceConfig, task: str, kind: str, 
             task,
             [ws.artifacts / s for s in t.skills],
             ws.artifacts,
-            tolerances=cfg.package.switching_tolerance,
+            tolerances=[cfg.package.tolerance(s) for s in t.skills],
         )
         echo(f"  package: task {task}: {folder}")
 

@@ -222,13 +222,19 @@ class PackageConfig(_Strict):
         enabled: Write ``artifacts/<skill>/`` and ``<skill>.lieskill`` per skill (and per task).
         frame_id: Frame the skills' target poses are expressed in.
         child_frame_id: Frame whose pose the skills move (the end effector).
-        switching_tolerance: A task switches to its next skill when ‖Log_{x_H}(x)‖ is below this.
+        switch_tolerance: A task switches to its next skill when ‖Log_{x_H}(x)‖ is below
+            this: one number for every skill, or ``{skill: number}`` (0.01 for skills not named).
     """
 
     enabled: bool = True
     frame_id: str = "world"
     child_frame_id: str = "end_effector"
-    switching_tolerance: float = Field(0.01, gt=0.0)
+    switch_tolerance: float | dict[str, float] = 0.01
+
+    def tolerance(self, skill: str) -> float:
+        """The switching tolerance of one skill."""
+        tol = self.switch_tolerance
+        return float(tol.get(skill, 0.01)) if isinstance(tol, dict) else float(tol)
 
 
 class WorkspaceConfig(_Strict):
