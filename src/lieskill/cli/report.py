@@ -1,7 +1,8 @@
 """`lieskill` commands of the report area (registered on the root app).
 
-``lieskill report TRAIN_DIR --data SKILLDATA_DIR --out DIR`` regenerates one
-skill's report from a trained run, without retraining.
+``lieskill report [WORKSPACE]`` runs the report stages of the workspace's pipeline;
+``lieskill report TRAIN_DIR --data SKILLDATA_DIR --out DIR`` regenerates one skill's
+report from a trained run. Neither retrains.
 """
 
 from __future__ import annotations
@@ -19,24 +20,46 @@ __all__ = ["app"]
 
 @app.command("report")
 def report_command(
-    train_dir: Annotated[
-        Path, typer.Argument(help="The skill's train output folder (model.safetensors, ...).")
-    ],
-    data: Annotated[Path, typer.Option("--data", help="The skill's data folder (segments/skills/<skill>).")],
-    out: Annotated[Path, typer.Option("--out", help="Report folder to write (replaced atomically).")],
+    path: Annotated[
+        Path,
+        typer.Argument(
+            help="A workspace (runs the report stages of `lieskill run`) or a skill's train output folder."
+        ),
+    ] = Path("."),
+    data: Annotated[
+        Path | None,
+        typer.Option("--data", help="With a train folder: the skill's data (segments/skills/<skill>)."),
+    ] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", help="With a train folder: report folder to write (replaced atomically)."),
+    ] = None,
     n_random: Annotated[
         int, typer.Option("--n-random", min=1, help="Random starts for the convergence rate.")
     ] = 1000,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the evaluation's random draws.")] = 0,
+    force: Annotated[bool, typer.Option("--force", help="Workspace: rerun even if up to date.")] = False,
 ) -> None:
-    """Write a skill's report: index.html, PNG figures, metrics.json and rollouts.rrd."""
+    """Write skill reports: index.html, PNG figures, metrics.json and rollouts.rrd (no retraining)."""
+    from lieskill.pipeline.workspace import CONFIG_FILE
+
+    if (path / CONFIG_FILE).is_file():
+        from lieskill.cli.pipeline import _run
+
+        _run(path, None, force, "report")
+        return
     from lieskill.reports.report import report_skill
     from lieskill.stages.skilldata import SkillData
 
-    if not (train_dir / "field_spec.json").is_file():
-        raise InputError(f"{train_dir}: not a train output folder (no field_spec.json); run `lieskill train`")
+    if not (path / "field_spec.json").is_file():
+        raise InputError(
+            f"{path}: neither a workspace ({CONFIG_FILE}) nor a train output folder (field_spec.json); "
+            "run `lieskill train` first"
+        )
+    if data is None or out is None:
+        raise InputError(f"{path}: a train folder needs --data SKILLDATA_DIR and --out DIR")
     skill = SkillData.load(data)
-    rep = report_skill(train_dir, skill, out, n_random=n_random, seed=seed, progress=typer.echo)
+    rep = report_skill(path, skill, out, n_random=n_random, seed=seed, progress=typer.echo)
     v = rep["verdict"]
     typer.echo(f"{'PASS' if v['ok'] else 'FAIL'}: {v['text']}")
     for w in v["failures"] + v["warnings"]:

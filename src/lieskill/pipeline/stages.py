@@ -131,10 +131,12 @@ def run_train(ws: Workspace, cfg: WorkspaceConfig, skill: str, echo: Echo = prin
 
 def run_report(ws: Workspace, cfg: WorkspaceConfig, skill: str, echo: Echo = print) -> None:
     """Write ``reports/<skill>/`` (index.html, figures, metrics.json, rollouts.rrd) from the trained run."""
+    from lieskill.pipeline.cache import content_hash
     from lieskill.reports.report import report_skill
     from lieskill.stages.skilldata import SkillData
 
     data = SkillData.load(ws.skill_data(skill))
+    sources = {k: content_hash(p) for k, p in _source_map(ws, cfg).items()}
     rep = report_skill(
         ws.skill(skill),
         data,
@@ -142,6 +144,7 @@ def run_report(ws: Workspace, cfg: WorkspaceConfig, skill: str, echo: Echo = pri
         n_random=cfg.report.n_random,
         seed=cfg.report.seed,
         progress=lambda m: echo(f"  report: {skill}: {m}"),
+        provenance={"workspace": str(ws.root), "sources": sources},
     )
     verdict = rep.get("verdict", {})
     status = "PASS" if verdict.get("ok") else "FAIL"
