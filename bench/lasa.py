@@ -55,7 +55,7 @@ STABLE_TOL_MM = 1.0
 # One configuration for every shape (no per-shape tuning), see bench/results/README.md.
 MODEL = ModelConfig(
     group="r2",
-    flow=FlowConfig(hidden=[128, 128], activation="elu", steps=10, kappa=0.95),
+    flow=FlowConfig(hidden=[128, 128], activation="relu", steps=10, kappa=0.95),
     primitive=PrimitiveConfig(kind="tanh"),
 )
 
@@ -74,7 +74,7 @@ def train_config(max_seconds: float) -> TrainConfig:
     )
 
 
-FULL_SECONDS = 75.0
+FULL_SECONDS = 70.0
 QUICK_SECONDS = 25.0
 
 Shape = dict[str, Any]
