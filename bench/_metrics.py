@@ -24,7 +24,8 @@ def pairwise_distances(a: NDArray[np.floating], b: NDArray[np.floating]) -> F64:
     """Euclidean distances (n, m) between the rows of a (n, d) and b (m, d)."""
     a = np.asarray(a, np.float64)
     b = np.asarray(b, np.float64)
-    return np.sqrt(((a[:, None, :] - b[None, :, :]) ** 2).sum(-1))  # exact (no Gram cancellation)
+    d: F64 = np.sqrt(((a[:, None, :] - b[None, :, :]) ** 2).sum(-1))  # exact (no Gram cancellation)
+    return d
 
 
 @functools.lru_cache(maxsize=8)
@@ -84,4 +85,5 @@ def quat_angle(q1: NDArray[np.floating], q2: NDArray[np.floating]) -> F64:
     bv, bw = b[..., :3], b[..., 3:]
     w = aw[..., 0] * bw[..., 0] - (av * bv).sum(-1)
     v = aw * bv + bw * av + np.cross(av, bv)
-    return 2.0 * np.arctan2(np.linalg.norm(v, axis=-1), np.abs(w))
+    ang: F64 = 2.0 * np.arctan2(np.linalg.norm(v, axis=-1), np.abs(w))
+    return ang

@@ -72,7 +72,7 @@ def model_config(primitive: str = PRIMITIVE) -> ModelConfig:
         group="se3",
         chart="decoupled",
         flow=FlowConfig(hidden=[128, 128], activation="relu", steps=10, kappa=0.95),
-        primitive=PrimitiveConfig(kind=primitive),  # type: ignore[arg-type]
+        primitive=PrimitiveConfig(kind=primitive),
     )
 
 
