@@ -41,9 +41,12 @@ def _tiny_workspace(root: Path, example: str) -> Path:
         s["model"]["primitive"].update(hidden=[8], omega_hidden=[8])
         s["train"]["threads"] = 1
         s["stride"] = 10
+    cfg["report"]["enabled"] = False
     init_workspace(root, example, 2, config=parse_config(cfg))
     ws = Workspace.open(root)
-    run_stages(build_stages(ws, ws.config(), lambda _: None), ws.lock_path, lambda _: None)
+    stages = build_stages(ws, ws.config(), lambda _: None)
+    only = {s.name for s in stages if s.name.split(":")[0] in ("ingest", "prepare", "segment", "train")}
+    run_stages(stages, ws.lock_path, lambda _: None, only=only)
     return root
 
 
@@ -202,6 +205,11 @@ def test_door_task_packaged_run_and_verified(tmp_path: Path, capsys: pytest.Capt
     assert "waiting for grasp_twist_pull" in out
     out = _ok(["package", str(root / "skills" / "grasp_twist_pull")], capsys)
     assert "packaged task" in out
+    # the workspace form runs the pipeline's package stages (same artifacts, byte for byte)
+    first = (root / "artifacts" / "open_door.lieskill").read_bytes()
+    out = _ok(["package", str(root)], capsys)
+    assert "package:task:open_door" in out
+    assert (root / "artifacts" / "open_door.lieskill").read_bytes() == first
     task = root / "artifacts" / "open_door.lieskill"
     out = _ok(["info", str(task)], capsys)
     assert "approach" in out and "grasp_twist_pull" in out and "0.01" in out

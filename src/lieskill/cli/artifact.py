@@ -54,7 +54,7 @@ def _workspace_of(train_dir: Path) -> Path | None:
 
 
 def _workspace_inputs(root: Path) -> tuple[dict[str, Any], dict[str, Path], str | None, tuple[str, str]]:
-    """(config dump, recorded inputs, segments key, frame ids) of a workspace."""
+    """(config dump, recorded inputs, segments key, frame ids), as the package stage records them."""
     from lieskill.pipeline import Workspace
 
     ws = Workspace.open(root)
@@ -62,13 +62,10 @@ def _workspace_inputs(root: Path) -> tuple[dict[str, Any], dict[str, Path], str 
     sources: dict[str, Path] = {}
     for p in ws.source_paths(cfg):
         sources[_rel(p, ws.root)] = p
-    seg_key = None
-    if cfg.segment.segments_file:
-        sp = ws.resolve(cfg.segment.segments_file)
-        seg_key = _rel(sp, ws.root)
-        sources[seg_key] = sp
-    frame = cfg.sources.ingest.frame
-    frames = (frame[0], frame[1]) if frame else ("world", "end_effector")
+    seg_key = cfg.segment.segments_file
+    if seg_key:
+        sources[seg_key] = ws.resolve(seg_key)
+    frames = (cfg.package.frame_id, cfg.package.child_frame_id)
     return cfg.model_dump(mode="json"), sources, seg_key, frames
 
 
@@ -81,7 +78,13 @@ def _rel(p: Path, root: Path) -> str:
 
 @app.command("package")
 def package_command(
-    train_dir: Annotated[Path, typer.Argument(help="A trained skill folder (skills/<name>/).")],
+    train_dir: Annotated[
+        Path,
+        typer.Argument(
+            help="A workspace (runs the package stages of `lieskill run`) "
+            "or a trained skill folder (skills/<name>/)."
+        ),
+    ] = Path("."),
     data: Annotated[
         Path | None,
         typer.Option("--data", help="Its skill data (segments/skills/<name>/); default: the workspace's."),
@@ -97,10 +100,28 @@ def package_command(
     tasks: Annotated[
         bool, typer.Option("--tasks/--no-tasks", help="Also package the workspace's tasks that are complete.")
     ] = True,
+    force: Annotated[bool, typer.Option("--force", help="Workspace: rerun even if up to date.")] = False,
 ) -> None:
-    """Package a trained skill as artifacts/<name>/ and <name>.lieskill (manifest, weights, config)."""
+    """Package skills as artifacts/<name>/ and <name>.lieskill (manifest, weights, config, report).
+
+    Given a workspace, runs its package stages (skills and tasks, cached like `lieskill run`);
+    given a train folder, packages that skill (recording its workspace's config and inputs
+    when it lies in one, so that `lieskill verify` can re-run it).
+    """
+    from lieskill.pipeline.workspace import CONFIG_FILE
     from lieskill.stages.package import package_skill
     from lieskill.stages.skilldata import SkillData
+
+    if (train_dir / CONFIG_FILE).is_file():
+        from lieskill.cli.pipeline import _run
+
+        _run(train_dir, None, force, "package")
+        return
+    if not (train_dir / "field_spec.json").is_file():
+        raise InputError(
+            f"{train_dir}: neither a workspace ({CONFIG_FILE}) nor a train output folder (field_spec.json); "
+            "run `lieskill train` first"
+        )
 
     root = workspace.resolve() if workspace is not None else _workspace_of(train_dir)
     name = train_dir.resolve().name
@@ -137,7 +158,6 @@ def _package_workspace_tasks(root: Path, out: Path, skill: str) -> None:
     from lieskill.stages.package import package_task
 
     cfg = load_config(root / "lieskill.yaml")
-    tol_cfg = cfg.package.get("switch_tolerance", 0.01)
     for task in cfg.tasks:
         if skill not in task.skills:
             continue
@@ -145,14 +165,9 @@ def _package_workspace_tasks(root: Path, out: Path, skill: str) -> None:
         if missing:
             _echo(f"task {task.name}: waiting for {', '.join(missing)} to be packaged")
             continue
-        if isinstance(tol_cfg, dict):
-            tols = [float(tol_cfg.get(s, 0.01)) for s in task.skills]
-        elif isinstance(tol_cfg, (int, float)):
-            tols = [float(tol_cfg)] * len(task.skills)
-        else:
-            raise ConfigError(f"package.switch_tolerance: got {tol_cfg!r}; give a number or skill: number")
-        if task.name in task.skills and len(task.skills) == 1:
-            _echo(f"task {task.name}: same name as its only skill; the skill artifact serves as the task")
+        tols = [cfg.package.tolerance(s) for s in task.skills]
+        if task.name in {s.name for s in cfg.skills}:
+            _echo(f"task {task.name}: same name as a skill; not packaged (rename the task)")
             continue
         folder = package_task(task.name, [out / s for s in task.skills], out, tolerances=tols)
         _echo(f"packaged task {folder} and {folder.with_name(folder.name + '.lieskill')}")

@@ -163,6 +163,23 @@ def _verify_group(
             if found is None:
                 return VerifyResult(False, f"skill {names}: input {rel} not found: {why}", res.lines)
             res.lines.append(f"input {rel}: found {found} (sha256 {digest[:12]}…)")
+            if ".." in Path(rel).parts:
+                return VerifyResult(
+                    False,
+                    f"skill {names}: input {rel} is recorded relative to, but outside, its workspace; "
+                    "verify cannot place it (keep inputs inside the workspace or give absolute paths)",
+                    res.lines,
+                )
+            if Path(rel).is_absolute():
+                # the recorded config reads it from there; it can only be used in place
+                if found.resolve() != Path(rel).resolve():
+                    return VerifyResult(
+                        False,
+                        f"skill {names}: input {rel} is recorded outside the workspace and was found at "
+                        f"{found}; put it back at {rel} (the recorded config reads it from there)",
+                        res.lines,
+                    )
+                continue
             dst = tmp / rel
             dst.parent.mkdir(parents=True, exist_ok=True)
             if found.is_dir():
