@@ -221,3 +221,15 @@ def test_door_task_packaged_run_and_verified(tmp_path: Path, capsys: pytest.Capt
     out = _ok(["verify", str(task), "--workspace", str(root)], capsys)
     assert "approach: weights same" in out and "grasp_twist_pull: weights same" in out
     assert out.count("ingest: running") == 1  # one re-run for both skills
+
+
+def test_verify_refuses_a_tampered_artifact(
+    swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    art = tmp_path / "swipe"
+    shutil.copytree(swipe_ws / "artifacts" / "swipe", art)
+    raw = bytearray((art / "model.safetensors").read_bytes())
+    raw[-2] ^= 0x10
+    (art / "model.safetensors").write_bytes(bytes(raw))
+    code, out, err = _cli(["verify", str(art), "--workspace", str(swipe_ws)], capsys)
+    assert code == 8 and "model.safetensors was modified" in err and "ingest" not in out
