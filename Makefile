@@ -46,6 +46,13 @@ demo: install
 bench: install
 	$(PIP) install --disable-pip-version-check -q -e '.[dev,bench]'
 	$(BIN)/python bench/query_latency.py
+	$(BIN)/python bench/lasa.py --shapes all
+	$(BIN)/python bench/pouring.py
+
+bench-quick: install
+	$(PIP) install --disable-pip-version-check -q -e '.[dev,bench]'
+	$(BIN)/python bench/lasa.py --quick
+	$(BIN)/python bench/pouring.py --quick
 
 clean:
 	rm -rf $(VENV) demo-workspace .pytest_cache .mypy_cache .ruff_cache
