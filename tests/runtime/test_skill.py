@@ -126,6 +126,9 @@ def test_retarget_to_a_picked_point(skill_artifact: Path) -> None:
     sk = load_skill(skill_artifact, dtype=torch.float64)
     moved = sk.retarget([0.6, 0.4, 0.1])
     np.testing.assert_allclose(moved.target, operator_frame([0.6, 0.4, 0.1]), atol=1e-12)
+    behind = sk.retarget([0.6, 0.4, 0.1], robot=[1.0, 0.4, 0.0])  # robot on the +x side: x points to -x
+    R = quat_to_matrix(torch.from_numpy(behind.target[3:])).numpy()
+    np.testing.assert_allclose(R[:, 0], [-1, 0, 0], atol=1e-12)
 
 
 def test_task_switches_skills(task_artifact: Path) -> None:

@@ -322,7 +322,9 @@ class Skill:
         shape = (steps + 1, *batch, self.state_dim)
         return Rollout(np.stack(des).reshape(shape), np.stack(meas).reshape(shape))
 
-    def retarget(self, pose: ArrayLike, gripper: ArrayLike | None = None) -> Skill:
+    def retarget(
+        self, pose: ArrayLike, gripper: ArrayLike | None = None, robot: ArrayLike = (0.0, 0.0, 0.0)
+    ) -> Skill:
         """The same skill executed at a new target frame (thesis §5.4).
 
         The chart at the target is left-invariant (``Log_{x_H}(x)`` depends on
@@ -335,13 +337,14 @@ class Skill:
                 (then :func:`operator_frame`: z up, x pointing away from the robot at
                 the origin), or a full state.
             gripper: the target's gripper values (default: unchanged).
+            robot: the robot base position a picked point's x axis points away from.
 
         Returns:
             A new :class:`Skill` sharing the network.
         """
         p = np.asarray(pose, dtype=np.float64).reshape(-1)
         if p.shape[0] == 3 and self.state_dim >= 7:
-            p = operator_frame(p)
+            p = operator_frame(p, robot)
         if self.gripper_dims and p.shape[0] == 7:
             g = self.target[7:] if gripper is None else np.asarray(gripper, dtype=np.float64).reshape(-1)
             p = np.concatenate([p, g])
