@@ -51,10 +51,7 @@ def write_bag(path: Path, kind: str, n: int, distractor_bytes: int = 0) -> Path:
     Pt, Q = ts.types["geometry_msgs/msg/Point"], ts.types["geometry_msgs/msg/Quaternion"]
     U8 = ts.types["std_msgs/msg/UInt8MultiArray"]
     Lay = ts.types["std_msgs/msg/MultiArrayLayout"]
-    if kind == "ros1":
-        writer = Writer1(path)
-    else:
-        writer = Writer2(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    writer = Writer1(path) if kind == "ros1" else Writer2(path, version=9, storage_plugin=StoragePlugin.MCAP)
     s = np.linspace(0, 1, n)
     xyz = np.stack([np.sin(6 * s), np.cos(4 * s), s], 1)
     half = 0.5 * (3 * s)

@@ -42,7 +42,9 @@ from _common import (
     train_field,
     write_results,
 )
-from _metrics import dtw_distance, final_error, frechet_distance, rmse
+from lieskill.reports.metrics import dtw_distance, frechet_distance
+from lieskill.reports.metrics import final_pos_err as final_error
+from lieskill.reports.metrics import rmse_pos as rmse
 from lieskill.schemas.skill import FlowConfig, ModelConfig, PrimitiveConfig, TrainConfig
 from lieskill.stages.skilldata import SkillData
 

@@ -48,8 +48,10 @@ from _common import (
     train_field,
     write_results,
 )
-from _metrics import dtw_distance, final_error, quat_angle, rmse
 from lieskill.lie import SE3
+from lieskill.reports.metrics import dtw_distance, quat_angle
+from lieskill.reports.metrics import final_pos_err as final_error
+from lieskill.reports.metrics import rmse_pos as rmse
 from lieskill.schemas.skill import FlowConfig, ModelConfig, PrimitiveConfig, TrainConfig
 from lieskill.stages.skilldata import SkillData
 

@@ -14,9 +14,9 @@ import torch
 BENCH = Path(__file__).resolve().parents[2] / "bench"
 sys.path.insert(0, str(BENCH))
 
-import _metrics  # noqa: E402
 import lasa  # noqa: E402
 import pouring  # noqa: E402
+from lieskill.reports import metrics as _metrics  # noqa: E402
 from lieskill.schemas.skill import FlowConfig, ModelConfig, PrimitiveConfig  # noqa: E402
 
 TINY_FLOW = FlowConfig(hidden=[16, 16], activation="relu", steps=2, kappa=0.9)
