@@ -48,7 +48,8 @@ def test_metrics_match_brute_force() -> None:
         for j in range(1, m + 1):
             D[i, j] = c[i - 1, j - 1] + min(D[i - 1, j - 1], D[i - 1, j], D[i, j - 1])
             F[i, j] = max(c[i - 1, j - 1], min(F[i - 1, j - 1], F[i - 1, j], F[i, j - 1]))
-    assert _metrics.dtw_distance(a, b) == pytest.approx(D[n, m])
+    assert _metrics.dtw_distance(a, b, normalise=1) == pytest.approx(D[n, m])
+    assert _metrics.dtw_distance(a, b) == pytest.approx(D[n, m] / m)  # default: per demo sample
     assert _metrics.dtw_distance(a, b, normalise=13) == pytest.approx(D[n, m] / 13)
     assert _metrics.frechet_distance(a, b) == pytest.approx(F[n, m])
     assert _metrics.dtw_distance(a, a) == 0.0
