@@ -53,18 +53,24 @@ def make(layout: list[list[object]], constraint: str) -> StableVectorField:
 
 
 def floor(model: StableVectorField, n_states: int, repeat: int) -> float:
-    """Seconds for the K × 3 matrix products of one call on ``n_states`` states."""
+    """Seconds for the K × 3 matrix products of one call on ``n_states`` states.
+
+    The same products in the same form as the query's (``torch.mm`` of contiguous
+    [value | tangents] rows by the pre-transposed, contiguous weights), into
+    preallocated outputs.
+    """
     m = model.dim
     n_points = 1 + sum(model.flow.constraint.pinned(b) for b in model.layout.blocks)
     rows = n_states * n_points * (m + 1)
-    ws = [w.contiguous() for w, _ in model.flow.psi.layer_weights()]
-    xs = [torch.randn(rows, w.shape[1]) for w in ws]
+    wts = [w.t().contiguous() for w, _ in model.flow.psi.layer_weights()]
+    xs = [torch.randn(rows, w.shape[0]) for w in wts]
+    outs = [torch.empty(rows, w.shape[1]) for w in wts]
     steps = model.flow.steps
 
     def products() -> None:
         for _ in range(steps):
-            for x, w in zip(xs, ws, strict=True):
-                x @ w.t()
+            for x, w, o in zip(xs, wts, outs, strict=True):
+                torch.mm(x, w, out=o)
 
     return _time(products, repeat)
 
