@@ -6,12 +6,12 @@ import contextlib
 import hashlib
 import json
 import os
-import shutil
 import uuid
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
+from lieskill.datasets._atomic import atomic_directory
 from lieskill.errors import PipelineError
 
 __all__ = ["atomic_dir", "content_hash", "flatten", "read_lock", "stage_key", "write_lock"]
@@ -77,23 +77,10 @@ def atomic_dir(target: Path) -> Iterator[Path]:
     """Yield a hidden temporary sibling of ``target`` that replaces it when the block succeeds.
 
     On an exception (or interruption) the temporary folder is removed and the
-    previous ``target`` stays as it was.
+    previous ``target`` stays as it was (a stage's outputs are always replaceable).
     """
-    target = Path(target)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tag = uuid.uuid4().hex[:8]
-    tmp = target.parent / f".{target.name}.tmp-{tag}"
-    tmp.mkdir()
-    try:
+    with atomic_directory(target, replaceable=lambda _p: True) as tmp:
         yield tmp
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    old = target.parent / f".{target.name}.old-{tag}"
-    if target.exists():
-        os.replace(target, old)
-    os.replace(tmp, target)
-    shutil.rmtree(old, ignore_errors=True)
 
 
 def read_lock(path: Path) -> dict[str, Any]:
