@@ -15,7 +15,7 @@ export LIESKILL_DATA ?= $(abspath $(CURDIR)/../shared/data)
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(PIP) install --disable-pip-version-check -q torch==2.13.0
-	$(PIP) install --disable-pip-version-check -q -e '.[dev]'
+	$(PIP) install --disable-pip-version-check -q -e '.[dev,bench]'
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -44,13 +44,11 @@ demo: install
 	$(BIN)/lieskill demo --example swipe --out demo-workspace
 
 bench: install
-	$(PIP) install --disable-pip-version-check -q -e '.[dev,bench]'
 	$(BIN)/python bench/query_latency.py
 	$(BIN)/python bench/lasa.py --shapes all
 	$(BIN)/python bench/pouring.py
 
 bench-quick: install
-	$(PIP) install --disable-pip-version-check -q -e '.[dev,bench]'
 	$(BIN)/python bench/lasa.py --quick
 	$(BIN)/python bench/pouring.py --quick
 
