@@ -45,7 +45,7 @@ demo: install
 
 bench: install
 	$(BIN)/python bench/query_latency.py
-	$(BIN)/python bench/lasa.py --shapes all
+	$(BIN)/python bench/lasa.py --shapes all --jobs 2
 	$(BIN)/python bench/pouring.py
 
 bench-quick: install

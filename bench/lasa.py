@@ -194,13 +194,30 @@ COLS = ("shape", "rmse_mm", "dtwd_mm", "frechet_mm", "final_err_mm", "stable", "
 MEAN_KEYS = ("rmse_mm", "dtwd_mm", "frechet_mm", "final_err_mm", "stable", "train_s")
 
 
-def run(shapes: dict[str, Shape], model: ModelConfig, train: TrainConfig, quick: bool) -> dict[str, Any]:
-    """Evaluate every shape; print a row per shape as it finishes; return the JSON payload."""
+def _evaluate_item(args: tuple[str, Shape, ModelConfig, TrainConfig]) -> dict[str, Any]:
+    import torch
+
+    torch.set_num_threads(1)
+    return evaluate_shape(*args)
+
+
+def run(
+    shapes: dict[str, Shape], model: ModelConfig, train: TrainConfig, quick: bool, jobs: int = 1
+) -> dict[str, Any]:
+    """Evaluate every shape (``jobs`` processes, one torch thread each); print a row per shape."""
     machine = machine_info()
     rows = []
     t0 = time.perf_counter()
-    for name, shape in shapes.items():
-        row = evaluate_shape(name, shape, model, train)
+    items = [(name, shape, model, train) for name, shape in shapes.items()]
+    if jobs > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"))
+        results = pool.map(_evaluate_item, items)
+    else:
+        pool, results = None, map(_evaluate_item, items)
+    for (name, _, _, _), row in zip(items, results, strict=True):
         rows.append(row)
         print(
             f"{name:>18}: rmse {row['rmse_mm']:.2f} mm, dtwd {row['dtwd_mm']:.2f}, "
@@ -208,6 +225,8 @@ def run(shapes: dict[str, Shape], model: ModelConfig, train: TrainConfig, quick:
             f"train {row['train_s']:.0f} s ({row['epochs']} epochs, {row['stop']})",
             flush=True,
         )
+    if pool is not None:
+        pool.shutdown()
     mean = {"shape": "mean", **{k: float(np.mean([r[k] for r in rows])) for k in MEAN_KEYS}}
     return {
         "benchmark": "lasa",
@@ -255,6 +274,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="5 shapes, shorter training")
     ap.add_argument("--max-seconds", type=float, default=None, help="training budget per shape (s)")
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results")
+    ap.add_argument("--jobs", type=int, default=1, help="shapes evaluated in parallel (one process each)")
     a = ap.parse_args(argv)
     names: list[str] | None
     if a.shapes is None:
@@ -265,7 +285,7 @@ def main(argv: list[str] | None = None) -> int:
     shapes = load_lasa(names)
     train = train_config(budget)
     print(f"LASA: {len(shapes)} shapes, ≤ {budget:.0f} s training each", flush=True)
-    payload = run(shapes, MODEL, train, a.quick)
+    payload = run(shapes, MODEL, train, a.quick, a.jobs)
     print()
     print(text_table([*payload["shapes"], payload["mean"]], COLS))
     stem = "lasa_quick" if a.quick else "lasa"
