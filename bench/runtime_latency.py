@@ -35,19 +35,7 @@ from lieskill.runtime import load_skill
 from lieskill.skill import FieldSpec, StableVectorField
 from lieskill.stages.package import package_skill
 from lieskill.stages.skilldata import SkillData
-from query_latency import floor  # type: ignore[import-not-found]
-
-
-def _time(fn, repeat: int) -> float:  # type: ignore[no-untyped-def]
-    for _ in range(max(3, repeat // 20)):
-        fn()
-    best = float("inf")
-    for _ in range(5):
-        t = time.perf_counter()
-        for _ in range(repeat):
-            fn()
-        best = min(best, (time.perf_counter() - t) / repeat)
-    return best
+from query_latency import _time, floor  # type: ignore[import-not-found]
 
 
 def build(tmp: Path, constraint: str) -> Path:
