@@ -65,8 +65,8 @@ def r2_cycle_skill(n_demos: int = 3, n: int = 120, seed: int = 0) -> SkillData:
     dt = 0.05
     t = np.arange(n) * dt
     w = np.pi
-    states, vels, idx, frames = [], [], [], []
-    for d in range(n_demos):
+    states, vels = [], []
+    for _ in range(n_demos):
         r0, ph0 = rng.uniform(0.03, 0.2), rng.uniform(0, 2 * np.pi)
         r = 0.1 + (r0 - 0.1) * np.exp(-2.0 * t)
         rd = -2.0 * (r0 - 0.1) * np.exp(-2.0 * t)
@@ -75,23 +75,7 @@ def r2_cycle_skill(n_demos: int = 3, n: int = 120, seed: int = 0) -> SkillData:
         vs = np.stack([rd * np.cos(ph) - r * w * np.sin(ph), rd * np.sin(ph) + r * w * np.cos(ph)], 1)
         states.append(ys)
         vels.append(vs)
-        idx.append(np.full(n, d))
-        frames.append(np.arange(n))
-    N = n * n_demos
-    return SkillData(
-        name="circle",
-        group="r2",
-        chart="decoupled",
-        target=np.zeros(2),
-        states=np.concatenate(states),
-        velocities=np.concatenate(vels),
-        poses=np.zeros((N, 7)),
-        gripper=np.zeros((N, 0)),
-        demo_index=np.concatenate(idx).astype(np.int64),
-        frame_index=np.concatenate(frames).astype(np.int64),
-        demo_names=[f"demo_{d}" for d in range(n_demos)],
-        dt=dt,
-    )
+    return SkillData.from_demos("circle", "r2", np.zeros(2), states, vels, dt)
 
 
 def train_tiny_cycle(data: SkillData, out: Path, epochs: int = 3) -> Path:

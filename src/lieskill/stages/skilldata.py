@@ -57,6 +57,42 @@ class SkillData:
     dt: float
     extra: dict[str, Any] = field(default_factory=dict)
 
+    @classmethod
+    def from_demos(
+        cls,
+        name: str,
+        group: str,
+        target: NDArray[np.float64],
+        states: list[NDArray[np.float64]],
+        velocities: list[NDArray[np.float64]],
+        dt: float,
+        *,
+        chart: str = "decoupled",
+        poses: list[NDArray[np.float64]] | None = None,
+        gripper: list[NDArray[np.float64]] | None = None,
+        demo_names: list[str] | None = None,
+    ) -> SkillData:
+        """Concatenate per-demo arrays (each (T_d, ·)) and index them by demo and frame.
+
+        Missing ``poses`` become zeros (N, 7) and missing ``gripper`` an empty (N, 0).
+        """
+        lengths = [len(s) for s in states]
+        n = sum(lengths)
+        return cls(
+            name=name,
+            group=group,
+            chart=chart,
+            target=np.asarray(target, dtype=np.float64),
+            states=np.concatenate(states),
+            velocities=np.concatenate(velocities),
+            poses=np.concatenate(poses) if poses is not None else np.zeros((n, 7)),
+            gripper=np.concatenate(gripper) if gripper is not None else np.zeros((n, 0)),
+            demo_index=np.concatenate([np.full(k, d, dtype=np.int64) for d, k in enumerate(lengths)]),
+            frame_index=np.concatenate([np.arange(k, dtype=np.int64) for k in lengths]),
+            demo_names=demo_names or [f"demo_{d}" for d in range(len(states))],
+            dt=dt,
+        )
+
     def demo_slices(self) -> list[NDArray[np.int64]]:
         """Sample indices of each demo, in time order."""
         return [np.flatnonzero(self.demo_index == i) for i in range(len(self.demo_names))]

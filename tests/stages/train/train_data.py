@@ -10,7 +10,7 @@ from lieskill.stages.skilldata import SkillData
 def r2_skill(n_demos: int = 6, n: int = 60, seed: int = 0) -> SkillData:
     """Point-to-point demos on R² spiralling into the origin (analytic velocities)."""
     rng = np.random.default_rng(seed)
-    states, vels, idx, frames = [], [], [], []
+    states, vels = [], []
     t = np.linspace(0.0, 4.0, n)
     A = np.array([[-1.0, -2.0], [2.0, -1.0]])
     for d in range(n_demos):
@@ -19,23 +19,7 @@ def r2_skill(n_demos: int = 6, n: int = 60, seed: int = 0) -> SkillData:
         ys = np.stack([_expm(A * ti) @ y0 for ti in t])
         states.append(ys)
         vels.append(ys @ A.T)
-        idx.append(np.full(n, d))
-        frames.append(np.arange(n))
-    N = n * n_demos
-    return SkillData(
-        name="reach",
-        group="r2",
-        chart="decoupled",
-        target=np.zeros(2),
-        states=np.concatenate(states),
-        velocities=np.concatenate(vels),
-        poses=np.zeros((N, 7)),
-        gripper=np.zeros((N, 0)),
-        demo_index=np.concatenate(idx).astype(np.int64),
-        frame_index=np.concatenate(frames).astype(np.int64),
-        demo_names=[f"demo_{d}" for d in range(n_demos)],
-        dt=float(t[1] - t[0]),
-    )
+    return SkillData.from_demos("reach", "r2", np.zeros(2), states, vels, float(t[1] - t[0]))
 
 
 def _expm(M: np.ndarray) -> np.ndarray:
