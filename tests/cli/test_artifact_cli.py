@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import shutil
 from pathlib import Path
 
@@ -15,6 +16,7 @@ from rosbags.typesys import Stores, get_typestore
 from lieskill.cli import main
 from lieskill.pipeline import Workspace, build_stages, run_stages
 from lieskill.pipeline.examples import example_config, init_workspace
+from lieskill.runtime.artifact import manifest_digest
 from lieskill.schemas.config import parse_config
 
 START = "0.62,0.0,0.75,1,0,0,0"
@@ -163,6 +165,46 @@ def test_verify_fails_after_an_input_changed(
     code, out, _ = _cli(["verify", str(ws / "artifacts" / "swipe"), "--workspace", str(ws)], capsys)
     assert code == 1
     assert "NOT reproduced" in out and "sources/swipe_001" in out and "content changed" in out
+
+
+def _with_recorded_metric(src: Path, dst: Path, key: str, factor: float) -> float:
+    """Copy artifact folder ``src`` to ``dst`` with metric ``key`` recorded ``factor`` × its value.
+
+    The manifest is re-hashed as the packager hashes it, so the copy is an intact artifact
+    whose recorded headline differs from what the (bit-identical) re-run produces, as
+    when it was packaged on a machine whose training came out differently.
+    """
+    shutil.copytree(src, dst)
+    m = json.loads((dst / "manifest.json").read_text())
+    m["metrics"][key] = m["metrics"][key] * factor
+    m["manifest_sha256"] = manifest_digest(m)
+    (dst / "manifest.json").write_text(json.dumps(m, indent=2, sort_keys=True) + "\n")
+    return float(m["tolerances"][key])
+
+
+def test_verify_tolerant_fails_when_a_metric_is_outside_its_tolerance(
+    swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    src = swipe_ws / "artifacts" / "swipe"
+    tol = _with_recorded_metric(src, tmp_path / "far" / "swipe", "best_val_loss", 2.0)
+    assert tol < 0.5  # the re-run's value is half the recorded one: 50 % off
+    art = str(tmp_path / "far" / "swipe")
+    code, out, _ = _cli(["verify", art, "--workspace", str(swipe_ws), "--tolerant"], capsys)
+    assert code == 1, out
+    (verdict,) = [ln for ln in out.splitlines() if "NOT reproduced" in ln]
+    assert "metric best_val_loss" in verdict and f"> {tol:.0%}" in verdict
+    metric = {ln.split()[2]: ln for ln in out.splitlines() if ln.startswith("swipe: metric ")}
+    assert metric["best_val_loss"].endswith("DIFFERS")
+    assert metric["initial_val_loss"].endswith("ok") and metric["best_train_loss"].endswith("ok")
+    assert "swipe: weights same" in out  # not what --tolerant compares
+    # without --tolerant the weights decide, and they are the same: reproduced
+    out = _ok(["verify", art, "--workspace", str(swipe_ws)], capsys)
+    assert "verify: reproduced" in out
+    # inside its tolerance the same edit passes
+    _with_recorded_metric(src, tmp_path / "near" / "swipe", "best_val_loss", 1 + tol / 2)
+    near = str(tmp_path / "near" / "swipe")
+    out = _ok(["verify", near, "--workspace", str(swipe_ws), "--tolerant"], capsys)
+    assert "verify: reproduced" in out
 
 
 def test_verify_finds_moved_inputs_and_reports_missing(
