@@ -38,32 +38,26 @@ def se3_skill_data(
     group = group_from_spec("se3xr1" if k else "se3", chart="decoupled")
     x_h = np.concatenate([target, [gripper]]) if k else np.asarray(target, dtype=np.float64)
     t = np.linspace(0.0, 4.0, n)
-    states, vels, idx, frames = [], [], [], []
-    for d in range(n_demos):
+    states, vels = [], []
+    for _ in range(n_demos):
         y0 = np.concatenate(
             [rng.uniform(-0.2, 0.2, 3), rng.uniform(-0.5, 0.5, 3), rng.uniform(-0.03, 0.03, k)]
         )
         ys = np.exp(-t)[:, None] * y0[None, :]
         states.append(ys)
         vels.append(-ys)
-        idx.append(np.full(n, d))
-        frames.append(np.arange(n))
-    st = np.concatenate(states)
-    xs = group.exp_at(torch.from_numpy(st), torch.from_numpy(x_h)).numpy()
-    N = st.shape[0]
-    return SkillData(
-        name=name,
-        group=group.name,
-        chart="decoupled",
-        target=x_h,
-        states=st,
-        velocities=np.concatenate(vels),
-        poses=xs[:, :7],
-        gripper=xs[:, 7:] if k else np.zeros((N, 0)),
-        demo_index=np.concatenate(idx).astype(np.int64),
-        frame_index=np.concatenate(frames).astype(np.int64),
-        demo_names=[f"demo_{d}" for d in range(n_demos)],
-        dt=float(t[1] - t[0]),
+    # one exp_at over all samples (as before), then split back into the equal-length demos
+    xs = group.exp_at(torch.from_numpy(np.concatenate(states)), torch.from_numpy(x_h)).numpy()
+    per_demo = np.split(xs, n_demos)
+    return SkillData.from_demos(
+        name,
+        group.name,
+        x_h,
+        states,
+        vels,
+        float(t[1] - t[0]),
+        poses=[x[:, :7] for x in per_demo],
+        gripper=[x[:, 7:] for x in per_demo] if k else None,
     )
 
 
@@ -106,19 +100,4 @@ def r2_skill_data(n_demos: int = 4, n: int = 40, seed: int = 0) -> SkillData:
         arr = np.stack(ys)
         states.append(arr)
         vels.append(arr @ A.T)
-    st = np.concatenate(states)
-    N = st.shape[0]
-    return SkillData(
-        name="plane",
-        group="r2",
-        chart="decoupled",
-        target=np.array([2.0, -1.0]),
-        states=st,
-        velocities=np.concatenate(vels),
-        poses=np.zeros((N, 7)),
-        gripper=np.zeros((N, 0)),
-        demo_index=np.repeat(np.arange(n_demos), n).astype(np.int64),
-        frame_index=np.tile(np.arange(n), n_demos).astype(np.int64),
-        demo_names=[f"demo_{d}" for d in range(n_demos)],
-        dt=float(t[1] - t[0]),
-    )
+    return SkillData.from_demos("plane", "r2", np.array([2.0, -1.0]), states, vels, float(t[1] - t[0]))
