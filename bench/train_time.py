@@ -44,32 +44,23 @@ def swipe_skill(n_demos: int, seed: int = 0) -> SkillData:
     demos, truth = swipe_trajectories(n_demos=n_demos, seed=seed)
     target = np.array([*truth.center, *truth.tool_quat_xyzw], dtype=np.float64)
     g = SE3(chart="decoupled")
-    states, vels, idx, frames, poses = [], [], [], [], []
-    for i, d in enumerate(demos):
+    states, vels, poses = [], [], []
+    for d in demos:
         x = np.concatenate([d.position, d.quat], 1)
         y = g.log_at(torch.from_numpy(x), torch.from_numpy(target)).numpy()
         dt = float(np.median(np.diff(d.stamps_ns))) * 1e-9
-        ys = savgol_filter(y, 25, 3, axis=0)
-        yd = savgol_filter(y, 25, 3, deriv=1, delta=dt, axis=0)
-        states.append(ys)
-        vels.append(yd)
-        idx.append(np.full(len(y), i))
-        frames.append(np.arange(len(y)))
+        states.append(savgol_filter(y, 25, 3, axis=0))
+        vels.append(savgol_filter(y, 25, 3, deriv=1, delta=dt, axis=0))
         poses.append(x)
-    n = sum(len(s) for s in states)
-    return SkillData(
-        name="swipe",
-        group="se3",
-        chart="decoupled",
-        target=target,
-        states=np.concatenate(states),
-        velocities=np.concatenate(vels),
-        poses=np.concatenate(poses),
-        gripper=np.zeros((n, 0)),
-        demo_index=np.concatenate(idx).astype(np.int64),
-        frame_index=np.concatenate(frames).astype(np.int64),
+    return SkillData.from_demos(
+        "swipe",
+        "se3",
+        target,
+        states,
+        vels,
+        1.0 / truth.rate_hz,
+        poses=poses,
         demo_names=[d.name for d in demos],
-        dt=1.0 / truth.rate_hz,
     )
 
 
