@@ -30,13 +30,13 @@ def test_compiled_field_matches_module(variant: tuple[str, str, str]) -> None:
 
 def test_single_state_query() -> None:
     model = StableVectorField(make_spec("se3", "lieflows", "tanh")).eval()
-    fast = CompiledField(model)
+    fast = CompiledField(model, backend="torch")  # the traced torch path (the native one: test_native)
     y = 0.1 * torch.randn(1, 6)
     with torch.no_grad():
         ref = model(y)
         for _ in range(3):  # first call traces, later calls run the traced graph
             assert torch.allclose(fast(y), ref, atol=1e-6)
-        eager = CompiledField(model, trace_single=False)
+        eager = CompiledField(model, trace_single=False, backend="torch")
         assert torch.equal(eager(y), fast(y))
         y2 = 0.1 * torch.randn(1, 6)  # a traced graph is not specialised on values
         assert torch.allclose(fast(y2), model(y2), atol=1e-6)

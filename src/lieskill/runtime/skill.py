@@ -223,7 +223,7 @@ class Skill:
         xs = self.state(pose, gripper)
         if self._fast is not None and xs.ndim == 1:
             y1, rot = self._fast.chart1(xs.tolist())
-            yd1 = self.compiled(torch.tensor([y1], dtype=self.dtype))[0].tolist()
+            yd1 = self.compiled.velocity1(y1).tolist()
             xi1 = np.array(self._fast.to_body1(y1, yd1, rot))
             n = xi1.shape[0] - self.gripper_dims
             return Velocity(xi1[:n], xi1[n:])

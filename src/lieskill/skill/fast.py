@@ -7,6 +7,10 @@ extracted once, the value and tangent rows of every state in one GEMM per layer,
 and activations, bounds and updates applied in place. A test checks it against
 the module to 1e-6. The certificate is unchanged: the weights are the module's
 spectrally normalised ones.
+
+Single-state queries (the control loop's) go through the fused C kernel of
+:mod:`lieskill.skill.native` when a C compiler is available (``backend="auto"``),
+else through a ``torch.jit`` trace of the same computation.
 """
 
 from __future__ import annotations
@@ -16,10 +20,13 @@ import math
 import warnings
 from collections.abc import Callable
 
+import numpy as np
 import torch
+from numpy.typing import NDArray
 from torch import Tensor
 
 from lieskill.skill.field import StableVectorField
+from lieskill.skill.native import NativeField, kernel
 
 __all__ = ["CompiledField"]
 
@@ -38,13 +45,22 @@ class CompiledField:
             compiled field after changing them).
         dtype: evaluation dtype (float32 for control loops).
         trace_single: trace the single-state query with ``torch.jit.trace`` on first
-            use (about half the per-operation overhead of eager mode; the traced
-            graph computes the same operations, bit for bit).
+            use when the native kernel is not used (about half the per-operation
+            overhead of eager mode; the traced graph computes the same operations).
+        backend: single-state evaluator: ``"auto"`` (the native kernel when it
+            builds, else torch), ``"native"`` (required: raises if unavailable) or
+            ``"torch"``.
     """
 
     def __init__(
-        self, model: StableVectorField, dtype: torch.dtype = torch.float32, trace_single: bool = True
+        self,
+        model: StableVectorField,
+        dtype: torch.dtype = torch.float32,
+        trace_single: bool = True,
+        backend: str = "auto",
     ) -> None:
+        if backend not in ("auto", "native", "torch"):
+            raise ValueError(f"backend must be 'auto', 'native' or 'torch', got {backend!r}")
         flow = model.flow
         self.model = model
         self.dtype = dtype
@@ -72,9 +88,34 @@ class CompiledField:
         self.steps = flow.steps
         self.scale = model.scale.detach().to(dtype)
         self.inv_scale = 1.0 / self.scale
-        self.primitive = copy.deepcopy(model.primitive).requires_grad_(False)
+        self.primitive = copy.deepcopy(model.primitive).requires_grad_(False).to(dtype)
         self.trace_single = trace_single
         self._traced: Callable[[Tensor], Tensor] | None = None
+        self._native: NativeField | None = None
+        if backend != "torch":
+            k = kernel(dtype)
+            if k is None and backend == "native":
+                raise RuntimeError(
+                    "the native kernel is unavailable (no C compiler, or LIESKILL_NATIVE=0); "
+                    "use backend='auto' or 'torch'"
+                )
+            if k is not None:
+                self._native = NativeField(self, k)
+
+    @property
+    def backend(self) -> str:
+        """The single-state evaluator in use: ``native (torch-blas|loops)`` or ``torch``."""
+        if self._native is not None:
+            return f"native ({self._native.kernel.blas})"
+        return "torch"
+
+    def velocity1(self, y: NDArray[np.float64] | list[float]) -> NDArray[np.float64]:
+        """Chart velocity (m,) float64 at one chart point (m,): the control loop's query (eq. 3.9)."""
+        if self._native is not None:
+            return self._native(y)
+        t = torch.as_tensor(np.asarray(y, dtype=np.float64), dtype=self.dtype)[None]
+        out: NDArray[np.float64] = self(t)[0].to(torch.float64).numpy()
+        return out
 
     def _alpha(self, b: object, yb: Tensor) -> tuple[Tensor, Tensor]:
         from lieskill.skill.layout import Block
@@ -146,6 +187,8 @@ class CompiledField:
         """Chart velocities ẏ̂ (N, m) at chart points ŷ (N, m) (eq. 3.9)."""
         with torch.no_grad():
             y = y.to(self.dtype)
+            if self._native is not None and y.shape[0] == 1:
+                return torch.from_numpy(self._native(y[0].to(torch.float64).numpy())).to(self.dtype)[None]
             if self.trace_single and y.shape[0] == 1:
                 if self._traced is None:
                     with warnings.catch_warnings():  # deprecated, but the leanest CPU path here
@@ -160,7 +203,6 @@ class CompiledField:
     def _velocity(self, y: Tensor) -> Tensor:
         with torch.no_grad():
             z, J = self.latent_and_jacobian(y * self.inv_scale)
-            pdtype = self.model.scale.dtype
-            zdot = self.primitive(z.to(pdtype)).to(self.dtype)
+            zdot = self.primitive(z)
             udot: Tensor = torch.linalg.solve(J, zdot[..., None])[..., 0]
             return udot * self.scale

@@ -1,0 +1,301 @@
+"""The fused single-state velocity kernel (``_native/field_kernel.c``), built and loaded on demand.
+
+A single velocity query of a 2×512 ψ with K = 5 needs 15 matrix products and a
+few hundred tiny element-wise operations; in a tensor library each of those costs
+about a microsecond of dispatch, several times the products themselves. The C
+kernel does the same computation as :class:`lieskill.skill.fast.CompiledField`
+(thesis eq. 3.9, 3.14, 4.5–4.9; a test checks it to 1e-6) in one call: the
+products go through the BLAS ``?gemm_`` that PyTorch itself links (so the floor
+of ``bench/query_latency.py`` is the same library), everything else through
+tight loops.
+
+The kernel is compiled once per machine with the system C compiler (``$CC`` or
+``cc``) into ``$LIESKILL_CACHE/native`` (default ``~/.cache/lieskill/native``),
+keyed by the source, the flags and the CPU; building into a temporary file and
+renaming keeps concurrent processes safe. Without a compiler, or with
+``LIESKILL_NATIVE=0``, :func:`kernel` returns ``None`` and callers use the torch
+path: the results are the same, only slower. ``LIESKILL_NATIVE_BLAS=0`` makes the
+kernel use its own loops for the products instead of PyTorch's BLAS.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from lieskill.skill.fast import CompiledField
+
+__all__ = ["ABI", "NativeField", "NativeKernel", "kernel"]
+
+#: Version of the flat configuration layout shared with the C source (``LS_ABI``).
+ABI = 1
+_SOURCE = Path(__file__).with_name("_native") / "field_kernel.c"
+_FLAGS = ("-O3", "-march=native", "-shared", "-fPIC", "-fno-math-errno")
+_ACT = {"relu": 0, "tanh": 1, "elu": 2, "softplus": 3}
+_BLOCK = {"pos": 0, "rot": 1, "lin": 2}
+_PRIM = {"linear": 0, "tanh": 1, "limit_cycle": 2}
+_REAL = {torch.float32: ("float", np.float32, "sgemm_"), torch.float64: ("double", np.float64, "dgemm_")}
+
+
+def _cache_dir() -> Path:
+    root = os.environ.get("LIESKILL_CACHE")
+    return (Path(root) if root else Path.home() / ".cache" / "lieskill") / "native"
+
+
+def _cpu_signature() -> str:
+    """What ``-march=native`` depends on: the CPU model and flags (a cache shared by machines stays safe)."""
+    try:
+        text = Path("/proc/cpuinfo").read_text(errors="replace")
+    except OSError:
+        return platform.processor()
+    keys = ("model name", "flags", "Features", "CPU part")
+    lines = {ln.split(":", 1)[0].strip(): ln for ln in text.splitlines() if ":" in ln}
+    return "\n".join(lines.get(k, "") for k in keys)
+
+
+def _compiler() -> str | None:
+    cc = os.environ.get("CC", "cc")
+    return shutil.which(cc)
+
+
+def _build(real: str) -> Path | None:
+    """Compile the kernel for ``real`` (float|double) into the cache; its path, or None."""
+    cc = _compiler()
+    if cc is None or not _SOURCE.is_file():
+        return None
+    try:
+        version = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30).stdout
+    except (OSError, subprocess.SubprocessError):
+        return None
+    flags = (*_FLAGS, f"-DLS_REAL={real}")
+    key = hashlib.sha256(
+        b"\0".join(s.encode() for s in (_SOURCE.read_text(), version, " ".join(flags), _cpu_signature(), cc))
+    ).hexdigest()[:20]
+    out = _cache_dir() / f"field_kernel_{real}_{key}.so"
+    if out.is_file():
+        return out
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".build-", suffix=".so", dir=out.parent)
+        os.close(fd)
+        res = subprocess.run(
+            [cc, *flags, "-o", tmp, str(_SOURCE), "-lm"], capture_output=True, text=True, timeout=120
+        )
+        if res.returncode != 0:
+            os.unlink(tmp)
+            return None
+        os.replace(tmp, out)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out
+
+
+def _torch_gemm(symbol: str) -> int | None:
+    """Address of PyTorch's own BLAS ``symbol`` (MKL in the x86 wheels), or None."""
+    if os.environ.get("LIESKILL_NATIVE_BLAS", "1") == "0":
+        return None
+    lib_dir = Path(torch.__file__).parent / "lib"
+    for name in ("libtorch_cpu.so", "libtorch_cpu.dylib"):
+        path = lib_dir / name
+        if not path.is_file():
+            continue
+        try:
+            fn = getattr(ctypes.CDLL(str(path)), symbol)
+        except (OSError, AttributeError):
+            continue
+        addr = ctypes.cast(fn, ctypes.c_void_p).value
+        return int(addr) if addr else None
+    return None
+
+
+@dataclass(frozen=True)
+class NativeKernel:
+    """The loaded kernel for one floating-point type.
+
+    Attributes:
+        lib: the shared library.
+        dtype: its torch dtype.
+        np_dtype: its NumPy dtype.
+        gemm: address of the BLAS ``?gemm_`` it calls (None: its own loops).
+        path: the shared library's file.
+    """
+
+    lib: ctypes.CDLL
+    dtype: torch.dtype
+    np_dtype: np.dtype[Any]
+    gemm: int | None
+    path: Path
+
+    @property
+    def blas(self) -> str:
+        """``"torch-blas"`` when the products use PyTorch's BLAS, else ``"loops"``."""
+        return "torch-blas" if self.gemm else "loops"
+
+
+@functools.cache
+def _load(dtype: torch.dtype, use_blas: bool) -> NativeKernel | None:
+    real, np_dtype, symbol = _REAL[dtype]
+    path = _build(real)
+    if path is None:
+        return None
+    try:
+        lib = ctypes.CDLL(str(path))
+    except OSError:
+        return None
+    if lib.lieskill_abi() != ABI or lib.lieskill_real_size() != np.dtype(np_dtype).itemsize:
+        return None
+    vp = ctypes.c_void_p
+    lib.lieskill_velocity.argtypes = [vp, vp, vp, vp, vp, vp]
+    lib.lieskill_velocity.restype = ctypes.c_int
+    lib.lieskill_work_size.argtypes = [vp]
+    lib.lieskill_work_size.restype = ctypes.c_int
+    gemm = _torch_gemm(symbol) if use_blas else None
+    return NativeKernel(lib, dtype, np.dtype(np_dtype), gemm, path)
+
+
+def kernel(dtype: torch.dtype = torch.float32) -> NativeKernel | None:
+    """The native kernel for ``dtype`` (float32 or float64), building it on first use; None if unavailable."""
+    if os.environ.get("LIESKILL_NATIVE", "1") == "0" or dtype not in _REAL:
+        return None
+    return _load(dtype, os.environ.get("LIESKILL_NATIVE_BLAS", "1") != "0")
+
+
+def _mlp_parts(net: torch.nn.Module) -> tuple[list[int], list[NDArray[np.float64]]]:
+    """(cfg ints, [bound], parameter arrays) of a primitive :class:`~lieskill.skill.networks.MLP`."""
+    linears = list(net.linears)  # type: ignore[arg-type]
+    dims = [int(linears[0].in_features), *[int(lin.out_features) for lin in linears]]
+    cfg = [len(linears), *dims, _ACT[str(net.activation)]]
+    arrays: list[NDArray[np.float64]] = [np.array([float(net.bound)])]  # type: ignore[arg-type]
+    for lin in linears:
+        arrays.append(lin.weight.detach().double().numpy().ravel())
+        arrays.append(lin.bias.detach().double().numpy().ravel())
+    return cfg, arrays
+
+
+def pack(cf: CompiledField) -> tuple[NDArray[np.int32], NDArray[np.float64]]:
+    """The flat configuration and parameters of ``cf`` in the kernel's reading order.
+
+    The layout (ABI 1): ints ``[ABI, m, L, dims(L+1), act, K, n_bound, bound idx…,
+    has_origin, n_blocks, (start, size, kind, pinned, identity)…, δ, has_box,
+    primitive, n_nets, (layers, dims…, act)…, −ABI]`` and reals ``[h, (Wᵀ_l, b_l)…,
+    B…, ψ(0)?, box (c, w)?, scale, 1/scale, ε, s, (bound, (W, b)…)…, A?, A⁻¹?]``.
+    """
+    wt = [w.double().numpy() for w in cf.wt]
+    dims = [wt[0].shape[0], *[w.shape[1] for w in wt]]
+    m = cf.m
+    bound_idx: list[int] = []
+    bound_b: list[float] = []
+    if cf.bound is not None:
+        idx, B = cf.bound
+        cols = list(range(m))[idx] if isinstance(idx, slice) else [int(i) for i in idx]
+        bound_idx = [int(i) for i in cols]
+        bound_b = [float(v) for v in B.flatten()]
+    box = cf.constraint.box
+    cfg: list[int] = [ABI, m, len(wt), *dims, _ACT[cf.act], cf.steps, len(bound_idx), *bound_idx]
+    cfg += [int(cf.origin is not None), len(cf.blocks)]
+    for b in cf.blocks:
+        cfg += [
+            b.start,
+            b.size,
+            _BLOCK[b.kind],
+            int(cf.constraint.pinned(b)),
+            int(cf.constraint.is_identity(b)),
+        ]
+    prim = cf.primitive
+    kind = str(prim.kind)
+    nets: list[torch.nn.Module] = []
+    if kind == "tanh":
+        nets = [prim.beta_net]  # type: ignore[list-item]
+    elif kind == "limit_cycle":
+        nets = [prim.beta_net, prim.omega_net]  # type: ignore[list-item]
+    elif kind != "linear":
+        raise ValueError(f"no native kernel for primitive {kind!r}")
+    cfg += [int(cf.constraint.delta), int(box is not None), _PRIM[kind], len(nets)]
+    net_arrays: list[NDArray[np.float64]] = []
+    for net in nets:
+        c, arrs = _mlp_parts(net)
+        cfg += c
+        net_arrays += arrs
+    cfg.append(-ABI)
+    reals: list[NDArray[np.float64]] = [np.array([float(cf.h)])]
+    for w, bias in zip(wt, cf.b, strict=True):
+        reals += [w.ravel(), bias.double().numpy().ravel()]
+    reals.append(np.array(bound_b, dtype=np.float64))
+    if cf.origin is not None:
+        reals.append(cf.origin.double().numpy().ravel())
+    if box is not None:
+        reals.append(np.array([*box.center, *box.half_width], dtype=np.float64))
+    reals += [cf.scale.double().numpy().ravel(), cf.inv_scale.double().numpy().ravel()]
+    eps = float(getattr(prim, "eps", 0.0))
+    direction = float(getattr(prim, "direction", 1))
+    reals.append(np.array([eps, direction]))
+    reals += net_arrays
+    if kind == "limit_cycle":
+        for name in ("A", "A_inv"):
+            mat = getattr(prim, name)
+            assert isinstance(mat, torch.Tensor)
+            reals.append(mat.detach().double().numpy().ravel())
+    par = np.concatenate(reals)
+    if not np.all(np.isfinite(par)):
+        raise ValueError("non-finite model parameters")
+    return np.asarray(cfg, dtype=np.int32), par
+
+
+class NativeField:
+    """``ẏ̂ = scale ⊙ J⁻¹ g(f(ŷ/scale))`` for one chart point through the C kernel.
+
+    Args:
+        cf: the compiled field to mirror (weights, constraint, primitive).
+        k: the loaded kernel (its dtype is the evaluation dtype).
+    """
+
+    def __init__(self, cf: CompiledField, k: NativeKernel) -> None:
+        cfg, par = pack(cf)
+        self.kernel = k
+        self.m = cf.m
+        self._cfg = np.ascontiguousarray(cfg)
+        self._par = np.ascontiguousarray(par.astype(k.np_dtype))
+        size = int(k.lib.lieskill_work_size(self._cfg.ctypes.data))
+        if size <= 0:
+            raise ValueError(f"native kernel refused the configuration (code {size})")
+        self._work = np.zeros(size, dtype=k.np_dtype)
+        self.y = np.zeros(cf.m, dtype=k.np_dtype)
+        self.ydot = np.zeros(cf.m, dtype=k.np_dtype)
+        self._args = (
+            self._cfg.ctypes.data,
+            self._par.ctypes.data,
+            self._work.ctypes.data,
+            k.gemm,
+            self.y.ctypes.data,
+            self.ydot.ctypes.data,
+        )
+        self._fn = k.lib.lieskill_velocity
+
+    def run(self) -> None:
+        """Evaluate at :attr:`y` into :attr:`ydot` (the preallocated buffers)."""
+        code = self._fn(*self._args)
+        if code != 0:
+            raise FloatingPointError(
+                "singular flow Jacobian" if code == -10 else f"native kernel failed (code {code})"
+            )
+
+    def __call__(self, y: NDArray[np.float64] | list[float]) -> NDArray[np.float64]:
+        """Chart velocity (m,) at one chart point (m,)."""
+        self.y[:] = y
+        self.run()
+        out: NDArray[np.float64] = self.ydot.astype(np.float64)
+        return out
