@@ -6,7 +6,9 @@ batched throughput (states/s, batch 1000) for the thesis swipe configuration
 the poly and the lieflows constraint, and, timed in the same run with the same
 library, the floor: the bare matrix products that query needs (each of the K
 steps multiplies [value | m tangents] rows of every ψ evaluation point by the
-three weight matrices).
+three weight matrices). Single queries go through the runtime's evaluator
+(the fused native kernel when it builds; 'torch µs' is the traced torch path for
+comparison), batches through torch.
 
     python bench/query_latency.py [--repeat 2000]
 """
@@ -81,8 +83,13 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     print(f"machine: {platform.machine()} {platform.processor() or ''}, torch {torch.__version__}, 1 thread")
+    probe = CompiledField(make([["pos", 3], ["rot", 3]], "lieflows"))
     print(
-        f"{'config':34s} {'query µs':>9s} {'floor µs':>9s} {'ratio':>6s}  "
+        f"single query: {probe.backend} (query µs; 'torch µs' is the traced torch path); "
+        "batches: torch"
+    )
+    print(
+        f"{'config':34s} {'query µs':>9s} {'floor µs':>9s} {'ratio':>6s} {'torch µs':>9s}  "
         f"{'batch st/s':>11s} {'floor st/s':>11s} {'eff.':>5s}"
     )
     configs = {
@@ -96,15 +103,20 @@ def main() -> None:
                 y1 = 0.05 * torch.randn(1, model.dim)
                 yb = 0.05 * torch.randn(1000, model.dim)
                 fast = CompiledField(model)
+                traced = CompiledField(model, backend="torch")
                 err = float((fast(yb) - model(yb)).abs().max() / model(yb).abs().max())
                 assert err < 1e-5, f"compiled field differs from the module by {err:.1e}"
-                q = _time(lambda f=fast, y=y1: f(y), args.repeat)
+                y1n = y1[0].double().numpy()
+                err1 = float(abs(fast.velocity1(y1n) - model(y1)[0].double().numpy()).max())
+                assert err1 < 1e-5 * float(model(y1).abs().max()), f"single query differs by {err1:.1e}"
+                q = _time(lambda f=fast, y=y1n: f.velocity1(y), args.repeat)
+                qt = _time(lambda f=traced, y=y1: f(y), args.repeat)
                 f1 = floor(model, 1, args.repeat)
                 qb = _time(lambda f=fast, y=yb: f(y), max(5, args.repeat // 200))
                 fb = floor(model, 1000, max(5, args.repeat // 200))
                 name = f"{cname}, {constraint}"
                 print(
-                    f"{name:34s} {q * 1e6:9.0f} {f1 * 1e6:9.0f} {q / f1:6.2f}  "
+                    f"{name:34s} {q * 1e6:9.0f} {f1 * 1e6:9.0f} {q / f1:6.2f} {qt * 1e6:9.0f}  "
                     f"{1000 / qb:11.0f} {1000 / fb:11.0f} {fb / qb:5.0%}"
                 )
 

@@ -99,9 +99,11 @@ def main() -> None:
             t0 = time.perf_counter()
             skill = load_skill(z)
             load_ms = (time.perf_counter() - t0) * 1e3
-            y1 = torch.from_numpy(skill.chart(pose).reshape(1, 6)).float()
+            y1 = skill.chart(pose)
+            if constraint == "lieflows":
+                print(f"  single-query evaluator: {skill.compiled.backend}")
             q = _time(lambda: skill.velocity(pose), args.repeat)  # noqa: B023
-            c = _time(lambda: skill.compiled(y1), args.repeat)  # noqa: B023
+            c = _time(lambda: skill.compiled.velocity1(y1), args.repeat)  # noqa: B023
             f1 = floor(skill.model, 1, args.repeat)
             qb = _time(lambda: skill.velocity(poses), max(5, args.repeat // 200))  # noqa: B023
             name = f"  {constraint}"
