@@ -20,15 +20,18 @@ $(STAMP): pyproject.toml constraints.txt
 
 install: $(STAMP)
 
-# Debian packages the tests use: Chromium renders the HTML reports headless.
+# Debian packages the tests use: Chromium renders the HTML reports headless, and a
+# C compiler builds the fused single-query kernel (lieskill.skill.native).
 # Installed when running as root (CI, the project's machines); elsewhere the
-# report-rendering test says it skipped and why.
+# tests that need them say they skipped and why.
 sysdeps:
-	@if command -v chromium >/dev/null 2>&1; then :; \
+	@missing=""; command -v chromium >/dev/null 2>&1 || missing="chromium"; \
+	command -v cc >/dev/null 2>&1 || missing="$$missing gcc libc6-dev"; \
+	if [ -z "$$missing" ]; then :; \
 	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
-	  echo "installing Debian package chromium (headless report rendering)"; \
-	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium >/dev/null; \
-	else echo "note: chromium not installed and not root: the report rendering test will skip"; fi
+	  echo "installing Debian packages:$$missing"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $$missing >/dev/null; \
+	else echo "note: not root, missing$$missing: the tests that need them will skip"; fi
 
 check: install
 	$(BIN)/ruff check src tests bench

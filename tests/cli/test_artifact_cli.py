@@ -207,6 +207,23 @@ def test_verify_tolerant_fails_when_a_metric_is_outside_its_tolerance(
     assert "verify: reproduced" in out
 
 
+def test_verify_tolerant_does_not_compare_metrics_without_a_tolerance(
+    swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """best_epoch has no stated tolerance: across machines it is shown, not compared."""
+    dst = tmp_path / "epoch" / "swipe"
+    shutil.copytree(swipe_ws / "artifacts" / "swipe", dst)
+    m = json.loads((dst / "manifest.json").read_text())
+    assert "best_epoch" not in m["tolerances"]
+    m["metrics"]["best_epoch"] += 3
+    m["manifest_sha256"] = manifest_digest(m)
+    (dst / "manifest.json").write_text(json.dumps(m, indent=2, sort_keys=True) + "\n")
+    out = _ok(["verify", str(dst), "--workspace", str(swipe_ws), "--tolerant"], capsys)
+    (line,) = [ln for ln in out.splitlines() if ln.startswith("swipe: metric best_epoch")]
+    assert line.endswith("differs (not compared)") and "no tolerance" in line
+    assert "verify: reproduced" in out
+
+
 def test_verify_finds_moved_inputs_and_reports_missing(
     swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -78,8 +78,9 @@ def find_input(root: Path, rel: str, sha256: str) -> tuple[Path | None, str]:
     return None, f"no file with the recorded sha256 {sha256[:12]}… under {root} (looked for {rel})"
 
 
-def _rel_diff(a: float, b: float) -> float:
-    return abs(a - b) / max(abs(a), abs(b), 1e-12)
+def _rel_diff(recorded: float, now: float) -> float:
+    """|now − recorded| relative to the recorded value (the tolerances are stated that way)."""
+    return abs(now - recorded) / max(abs(recorded), 1e-12)
 
 
 def _compare(manifest: dict[str, Any], ws: Any, skill: str, tolerant: bool, res: VerifyResult) -> None:
@@ -113,16 +114,25 @@ def _compare(manifest: dict[str, Any], ws: Any, skill: str, tolerant: bool, res:
     summary = json.loads((ws.skill(skill) / "train_summary.json").read_text())
     tols: dict[str, float] = manifest.get("tolerances", {})
     for k, rec in manifest.get("metrics", {}).items():
-        if k not in summary or not isinstance(rec, (int, float)) or k == "train_seconds":
+        if not isinstance(rec, (int, float)) or k == "train_seconds":
+            continue
+        tol = tols.get(k)
+        if k not in summary:
+            res.lines.append(f"{name}: metric {k} missing from the re-run (recorded {rec:.6g})")
+            if tolerant and tol is not None:
+                fail(f"metric {k} is missing from the re-run's training summary")
             continue
         now = summary[k]
-        tol = tols.get(k)
         d = _rel_diff(float(rec), float(now))
-        within = d <= tol if tol is not None else now == rec
-        label = f"± {tol:.0%}" if tol is not None else "exact"
-        res.lines.append(
-            f"{name}: metric {k} {now:.6g} (recorded {rec:.6g}, {label}) {'ok' if within else 'DIFFERS'}"
-        )
+        if tol is not None:
+            within = d <= tol
+            status = "ok" if within else "DIFFERS"
+            label = f"± {tol:.0%}"
+        else:  # no stated tolerance: exact on the same machine, informational across machines
+            within = now == rec
+            status = "same" if within else ("differs (not compared)" if tolerant else "DIFFERS")
+            label = "exact" if not tolerant else "no tolerance"
+        res.lines.append(f"{name}: metric {k} {now:.6g} (recorded {rec:.6g}, {label}) {status}")
         if tolerant and not within and tol is not None:
             fail(f"metric {k} {now:.6g} differs from the recorded {rec:.6g} by {d:.1%} > {tol:.0%}")
 
