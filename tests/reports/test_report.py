@@ -124,8 +124,15 @@ def test_a_flow_with_a_fold_fails_with_the_det_j_warning(
 
 
 def test_a_primitive_with_the_sign_flipped_fails_the_stability_check(
-    tmp_path: Path, train_dir: Path, skill_data: SkillData, small: EvalSettings
+    tmp_path: Path,
+    train_dir: Path,
+    skill_data: SkillData,
+    small: EvalSettings,
+    monkeypatch: pytest.MonkeyPatch,
 ) -> None:
+    # no weights make the primitive unstable (that is the point of it), so the test patches its
+    # Python forward; the native evaluator packs the real primitive, so use the torch one here
+    monkeypatch.setenv("LIESKILL_NATIVE", "0")
     _, model = load_trained(train_dir)
     prim = model.primitive
     orig = prim.forward

@@ -14,7 +14,7 @@ def test_compiled_field_matches_module(variant: tuple[str, str, str]) -> None:
     torch.manual_seed(0)
     model = perturb(StableVectorField(make_spec(group, constraint, primitive)).double(), seed=3, scale=1.0)
     model.eval()
-    fast = CompiledField(model, dtype=torch.float64)
+    fast = CompiledField(model, dtype=torch.float64, backend="torch")
     y = 0.5 * torch.randn(200, model.dim, dtype=torch.float64) * model.scale.double()
     with torch.no_grad():
         ref = model(y)
@@ -24,7 +24,7 @@ def test_compiled_field_matches_module(variant: tuple[str, str, str]) -> None:
     assert torch.allclose(J, J_ref, atol=1e-10)
     assert torch.allclose(fast(y), ref, atol=1e-9 * float(ref.abs().max()))
     # float32 evaluation of the same model stays within 1e-6 (relative)
-    fast32 = CompiledField(model, dtype=torch.float32)
+    fast32 = CompiledField(model, dtype=torch.float32, backend="torch")
     assert ((fast32(y).double() - ref).abs().max() / ref.abs().max()) < 1e-5
 
 

@@ -47,6 +47,19 @@ def test_native_matches_module(variant: tuple[str, str, str]) -> None:
     _check(_model(*variant))
 
 
+def test_native_batches_match_single_queries(variant: tuple[str, str, str]) -> None:
+    """Batches run in chunks of 32 states: 70 states cross two chunk boundaries."""
+    model = _model(*variant)
+    y = _points(model, 70)
+    cf = CompiledField(model, dtype=torch.float64, backend="native")
+    batch = cf(y).numpy()
+    single = np.stack([cf.velocity1(row) for row in y.numpy()])
+    np.testing.assert_allclose(batch, single, rtol=1e-12, atol=1e-14)
+    with torch.no_grad():
+        ref = model(y).numpy()
+    assert np.abs(batch - ref).max() / np.abs(ref).max() < 1e-10
+
+
 @pytest.mark.parametrize("activation", ["tanh", "elu", "softplus"])
 def test_native_smooth_activations(activation: str) -> None:
     _check(_model("se3xr1", "poly", "tanh", activation=activation, prim_activation=activation))

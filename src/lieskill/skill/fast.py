@@ -8,9 +8,10 @@ and activations, bounds and updates applied in place. A test checks it against
 the module to 1e-6. The certificate is unchanged: the weights are the module's
 spectrally normalised ones.
 
-Single-state queries (the control loop's) go through the fused C kernel of
-:mod:`lieskill.skill.native` when a C compiler is available (``backend="auto"``),
-else through a ``torch.jit`` trace of the same computation.
+Velocity queries go through the fused C kernel of :mod:`lieskill.skill.native`
+when a C compiler is available (``backend="auto"``): one state in a single call
+(the control loop's query), batches in chunks of 32 states per matrix product.
+Without it single states use a ``torch.jit`` trace of the torch computation.
 """
 
 from __future__ import annotations
@@ -47,9 +48,9 @@ class CompiledField:
         trace_single: trace the single-state query with ``torch.jit.trace`` on first
             use when the native kernel is not used (about half the per-operation
             overhead of eager mode; the traced graph computes the same operations).
-        backend: single-state evaluator: ``"auto"`` (the native kernel when it
+        backend: velocity evaluator: ``"auto"`` (the native kernel when it
             builds, else torch), ``"native"`` (required: raises if unavailable) or
-            ``"torch"``.
+            ``"torch"``. :meth:`latent_and_jacobian` is always torch.
     """
 
     def __init__(
@@ -104,7 +105,7 @@ class CompiledField:
 
     @property
     def backend(self) -> str:
-        """The single-state evaluator in use: ``native (torch-blas|loops)`` or ``torch``."""
+        """The velocity evaluator in use: ``native (torch-blas|loops)`` or ``torch``."""
         if self._native is not None:
             return f"native ({self._native.kernel.blas})"
         return "torch"
@@ -187,8 +188,10 @@ class CompiledField:
         """Chart velocities ẏ̂ (N, m) at chart points ŷ (N, m) (eq. 3.9)."""
         with torch.no_grad():
             y = y.to(self.dtype)
-            if self._native is not None and y.shape[0] == 1:
-                return torch.from_numpy(self._native(y[0].to(torch.float64).numpy())).to(self.dtype)[None]
+            if self._native is not None and y.shape[0] > 0:
+                if y.shape[0] == 1:
+                    return torch.from_numpy(self._native(y[0].to(torch.float64).numpy())).to(self.dtype)[None]
+                return torch.from_numpy(self._native.batch(y.contiguous().numpy()))
             if self.trace_single and y.shape[0] == 1:
                 if self._traced is None:
                     with warnings.catch_warnings():  # deprecated, but the leanest CPU path here

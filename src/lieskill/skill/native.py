@@ -42,7 +42,7 @@ if TYPE_CHECKING:
 __all__ = ["ABI", "NativeField", "NativeKernel", "kernel"]
 
 #: Version of the flat configuration layout shared with the C source (``LS_ABI``).
-ABI = 1
+ABI = 2
 _SOURCE = Path(__file__).with_name("_native") / "field_kernel.c"
 _FLAGS = ("-O3", "-march=native", "-shared", "-fPIC", "-fno-math-errno")
 _ACT = {"relu": 0, "tanh": 1, "elu": 2, "softplus": 3}
@@ -161,6 +161,8 @@ def _load(dtype: torch.dtype, use_blas: bool) -> NativeKernel | None:
     vp = ctypes.c_void_p
     lib.lieskill_velocity.argtypes = [vp, vp, vp, vp, vp, vp]
     lib.lieskill_velocity.restype = ctypes.c_int
+    lib.lieskill_velocity_batch.argtypes = [vp, vp, vp, vp, ctypes.c_int, vp, vp]
+    lib.lieskill_velocity_batch.restype = ctypes.c_int
     lib.lieskill_work_size.argtypes = [vp]
     lib.lieskill_work_size.restype = ctypes.c_int
     gemm = _torch_gemm(symbol) if use_blas else None
@@ -189,7 +191,7 @@ def _mlp_parts(net: torch.nn.Module) -> tuple[list[int], list[NDArray[np.float64
 def pack(cf: CompiledField) -> tuple[NDArray[np.int32], NDArray[np.float64]]:
     """The flat configuration and parameters of ``cf`` in the kernel's reading order.
 
-    The layout (ABI 1): ints ``[ABI, m, L, dims(L+1), act, K, n_bound, bound idx…,
+    The layout (ABI 2): ints ``[ABI, m, L, dims(L+1), act, K, n_bound, bound idx…,
     has_origin, n_blocks, (start, size, kind, pinned, identity)…, δ, has_box,
     primitive, n_nets, (layers, dims…, act)…, −ABI]`` and reals ``[h, (Wᵀ_l, b_l)…,
     B…, ψ(0)?, box (c, w)?, scale, 1/scale, ε, s, (bound, (W, b)…)…, A?, A⁻¹?]``.
@@ -285,13 +287,30 @@ class NativeField:
         )
         self._fn = k.lib.lieskill_velocity
 
-    def run(self) -> None:
-        """Evaluate at :attr:`y` into :attr:`ydot` (the preallocated buffers)."""
-        code = self._fn(*self._args)
+    @staticmethod
+    def _check(code: int) -> None:
         if code != 0:
             raise FloatingPointError(
                 "singular flow Jacobian" if code == -10 else f"native kernel failed (code {code})"
             )
+
+    def run(self) -> None:
+        """Evaluate at :attr:`y` into :attr:`ydot` (the preallocated buffers)."""
+        self._check(self._fn(*self._args))
+
+    def batch(self, y: NDArray[Any]) -> NDArray[Any]:
+        """Chart velocities (N, m) at chart points (N, m), in the kernel's dtype."""
+        yc = np.ascontiguousarray(y, dtype=self.kernel.np_dtype)
+        if yc.ndim != 2 or yc.shape[1] != self.m:
+            raise ValueError(f"expected (N, {self.m}) chart points, got {yc.shape}")
+        out = np.empty_like(yc)
+        a = self._args
+        self._check(
+            self.kernel.lib.lieskill_velocity_batch(
+                a[0], a[1], a[2], a[3], yc.shape[0], yc.ctypes.data, out.ctypes.data
+            )
+        )
+        return out
 
     def __call__(self, y: NDArray[np.float64] | list[float]) -> NDArray[np.float64]:
         """Chart velocity (m,) at one chart point (m,)."""

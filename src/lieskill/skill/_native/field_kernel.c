@@ -32,7 +32,7 @@
 #endif
 typedef LS_REAL real;
 
-#define LS_ABI 1
+#define LS_ABI 2
 #define LS_MAX_LAYERS 16
 #define LS_MAX_DIM 32
 #define LS_MAX_BLOCKS 16
@@ -206,212 +206,145 @@ static real block_alpha(int kind, int pinned, int delta, int has_box, const real
     return a;
 }
 
-/* ---- the query ---------------------------------------------------------------------------- */
-/*
- * cfg / par: see lieskill.skill.native.pack.  work: at least lieskill_work_size(cfg) reals.
- * y: the chart point (m), ydot: the chart velocity (m).  Returns 0, or a negative code for a
- * configuration this build does not understand, -10 for a singular Jacobian.
- */
-int lieskill_work_size(const int *cfg) {
-    cursor cu = {cfg, NULL};
-    if (ci(&cu) != LS_ABI) return -1;
-    const int m = ci(&cu), L = ci(&cu);
-    int wmax = m;
-    for (int l = 0; l <= L; ++l) {
-        const int d = ci(&cu);
-        if (d > wmax) wmax = d;
-    }
-    (void)ci(&cu); /* act */
-    (void)ci(&cu); /* steps */
-    const int n_bound = ci(&cu);
-    cu.c += n_bound;
-    (void)ci(&cu); /* origin */
-    const int n_blocks = ci(&cu);
-    int P = 1;
-    for (int k = 0; k < n_blocks; ++k) {
-        cu.c += 3;
-        P += ci(&cu);
-        cu.c += 1;
-    }
-    return 2 * P * (m + 1) * wmax + 4 * (m + 1) * m + wmax + 4096;
-}
+/* ---- the parsed model ----------------------------------------------------------------- */
+typedef struct {
+    int m, L, wmax, act, steps, n_bound, has_origin, n_blocks, n_pinned, delta, has_box, prim, n_nets;
+    int dims[LS_MAX_LAYERS + 1];
+    const int *bound_idx;
+    int bs[LS_MAX_BLOCKS], bn[LS_MAX_BLOCKS], bk[LS_MAX_BLOCKS], bp[LS_MAX_BLOCKS], bi[LS_MAX_BLOCKS];
+    int pinned_blocks[LS_MAX_BLOCKS];
+    small_mlp nets[LS_MAX_NETS];
+    real h, eps, direction;
+    const real *wt[LS_MAX_LAYERS], *bias[LS_MAX_LAYERS];
+    const real *bound_B, *origin, *box, *scale, *inv_scale, *A, *A_inv;
+} model;
 
-int lieskill_velocity(const int *cfg, const real *par, real *work, gemm_fn gemm, const real *y,
-                      real *ydot) {
+/* Parse cfg (and par when not NULL); 0 or a negative code. */
+static int parse(const int *cfg, const real *par, model *md) {
     cursor cu = {cfg, par};
     if (ci(&cu) != LS_ABI) return -1;
-    const int m = ci(&cu), L = ci(&cu);
-    if (m < 1 || m > LS_MAX_DIM || L < 1 || L > LS_MAX_LAYERS) return -2;
-    int dims[LS_MAX_LAYERS + 1];
-    int wmax = m;
-    for (int l = 0; l <= L; ++l) {
-        dims[l] = ci(&cu);
-        if (dims[l] > wmax) wmax = dims[l];
+    md->m = ci(&cu);
+    md->L = ci(&cu);
+    if (md->m < 1 || md->m > LS_MAX_DIM || md->L < 1 || md->L > LS_MAX_LAYERS) return -2;
+    md->wmax = md->m;
+    for (int l = 0; l <= md->L; ++l) {
+        md->dims[l] = ci(&cu);
+        if (md->dims[l] < 1) return -2;
+        if (md->dims[l] > md->wmax) md->wmax = md->dims[l];
     }
-    const int act = ci(&cu), steps = ci(&cu);
-    const int n_bound = ci(&cu);
-    const int *bound_idx = cu.c;
-    cu.c += n_bound;
-    const int has_origin = ci(&cu);
-    const int n_blocks = ci(&cu);
-    if (n_blocks > LS_MAX_BLOCKS) return -3;
-    int bs[LS_MAX_BLOCKS], bn[LS_MAX_BLOCKS], bk[LS_MAX_BLOCKS], bp[LS_MAX_BLOCKS], bi[LS_MAX_BLOCKS];
-    int pinned_blocks[LS_MAX_BLOCKS], n_pinned = 0;
-    for (int k = 0; k < n_blocks; ++k) {
-        bs[k] = ci(&cu);
-        bn[k] = ci(&cu);
-        bk[k] = ci(&cu);
-        bp[k] = ci(&cu);
-        bi[k] = ci(&cu);
-        if (bp[k]) pinned_blocks[n_pinned++] = k;
+    if (md->dims[0] != md->m || md->dims[md->L] != md->m) return -2;
+    md->act = ci(&cu);
+    md->steps = ci(&cu);
+    md->n_bound = ci(&cu);
+    if (md->n_bound < 0 || md->n_bound > md->m) return -2;
+    md->bound_idx = cu.c;
+    cu.c += md->n_bound;
+    md->has_origin = ci(&cu);
+    md->n_blocks = ci(&cu);
+    if (md->n_blocks < 1 || md->n_blocks > LS_MAX_BLOCKS) return -3;
+    md->n_pinned = 0;
+    for (int k = 0; k < md->n_blocks; ++k) {
+        md->bs[k] = ci(&cu);
+        md->bn[k] = ci(&cu);
+        md->bk[k] = ci(&cu);
+        md->bp[k] = ci(&cu);
+        md->bi[k] = ci(&cu);
+        if (md->bs[k] < 0 || md->bn[k] < 1 || md->bs[k] + md->bn[k] > md->m) return -3;
+        if (md->bp[k]) md->pinned_blocks[md->n_pinned++] = k;
     }
-    const int delta = ci(&cu), has_box = ci(&cu), prim = ci(&cu), n_nets = ci(&cu);
-    if (n_nets > LS_MAX_NETS) return -4;
-    small_mlp nets[LS_MAX_NETS];
-    for (int t = 0; t < n_nets; ++t) {
-        nets[t].n_layers = ci(&cu);
-        if (nets[t].n_layers < 1 || nets[t].n_layers > LS_MAX_LAYERS) return -5;
-        for (int l = 0; l <= nets[t].n_layers; ++l) nets[t].dims[l] = ci(&cu);
-        nets[t].act = ci(&cu);
+    md->delta = ci(&cu);
+    md->has_box = ci(&cu);
+    md->prim = ci(&cu);
+    md->n_nets = ci(&cu);
+    if (md->n_nets < 0 || md->n_nets > LS_MAX_NETS) return -4;
+    if (md->n_nets != (md->prim == PRIM_LINEAR ? 0 : md->prim == PRIM_TANH ? 1 : 2)) return -4;
+    for (int t = 0; t < md->n_nets; ++t) {
+        small_mlp *n = &md->nets[t];
+        n->n_layers = ci(&cu);
+        if (n->n_layers < 1 || n->n_layers > LS_MAX_LAYERS) return -5;
+        for (int l = 0; l <= n->n_layers; ++l) {
+            n->dims[l] = ci(&cu);
+            if (n->dims[l] < 1 || n->dims[l] > 1024) return -5;
+        }
+        n->act = ci(&cu);
     }
     if (ci(&cu) != -LS_ABI) return -6; /* end marker */
-
-    /* parameters */
-    const real h = *cp(&cu, 1);
-    const real *wt[LS_MAX_LAYERS], *bias[LS_MAX_LAYERS];
-    for (int l = 0; l < L; ++l) {
-        wt[l] = cp(&cu, dims[l] * dims[l + 1]);
-        bias[l] = cp(&cu, dims[l + 1]);
+    if (!par) return 0;
+    md->h = *cp(&cu, 1);
+    for (int l = 0; l < md->L; ++l) {
+        md->wt[l] = cp(&cu, md->dims[l] * md->dims[l + 1]);
+        md->bias[l] = cp(&cu, md->dims[l + 1]);
     }
-    const real *bound_B = cp(&cu, n_bound);
-    const real *origin = has_origin ? cp(&cu, m) : NULL;
-    const real *box = has_box ? cp(&cu, 6) : NULL;
-    const real *scale = cp(&cu, m), *inv_scale = cp(&cu, m);
-    const real eps = *cp(&cu, 1), direction = *cp(&cu, 1);
-    for (int t = 0; t < n_nets; ++t) {
-        nets[t].bound = *cp(&cu, 1);
-        for (int l = 0; l < nets[t].n_layers; ++l) {
-            nets[t].w[l] = cp(&cu, nets[t].dims[l] * nets[t].dims[l + 1]);
-            nets[t].b[l] = cp(&cu, nets[t].dims[l + 1]);
+    md->bound_B = cp(&cu, md->n_bound);
+    md->origin = md->has_origin ? cp(&cu, md->m) : NULL;
+    md->box = md->has_box ? cp(&cu, 6) : NULL;
+    md->scale = cp(&cu, md->m);
+    md->inv_scale = cp(&cu, md->m);
+    md->eps = *cp(&cu, 1);
+    md->direction = *cp(&cu, 1);
+    for (int t = 0; t < md->n_nets; ++t) {
+        small_mlp *n = &md->nets[t];
+        n->bound = *cp(&cu, 1);
+        for (int l = 0; l < n->n_layers; ++l) {
+            n->w[l] = cp(&cu, n->dims[l] * n->dims[l + 1]);
+            n->b[l] = cp(&cu, n->dims[l + 1]);
         }
     }
-    const real *A = prim == PRIM_CYCLE ? cp(&cu, m * m) : NULL;
-    const real *A_inv = prim == PRIM_CYCLE ? cp(&cu, m * m) : NULL;
+    md->A = md->prim == PRIM_CYCLE ? cp(&cu, md->m * md->m) : NULL;
+    md->A_inv = md->prim == PRIM_CYCLE ? cp(&cu, md->m * md->m) : NULL;
+    return 0;
+}
 
-    /* workspace */
-    const int c = m + 1, P = 1 + n_pinned, rows = P * c;
-    real *H0 = work, *H1 = work + (size_t)rows * wmax;
-    real *X = H1 + (size_t)rows * wmax; /* c x m */
-    real *D = X + c * m;                /* c x m */
-    real *grad = D + c * m;             /* m */
-    real *dslope = grad + m;            /* wmax: activation slopes */
-    real *tmp = dslope + wmax;          /* small buffers */
+/* States evaluated together (one GEMM per layer for all of them). */
+#define LS_CHUNK 32
 
-    for (int j = 0; j < m; ++j) X[j] = y[j] * inv_scale[j];
-    for (int r = 1; r < c; ++r)
-        for (int j = 0; j < m; ++j) X[r * m + j] = (real)(r - 1 == j);
+static size_t work_reals(const model *md, int nb) {
+    const size_t c = (size_t)md->m + 1, P = 1 + (size_t)md->n_pinned;
+    return 2 * nb * P * c * md->wmax + 2 * nb * c * md->m + md->wmax + 8 * LS_MAX_DIM + 2048 + 64;
+}
 
-    for (int step = 0; step < steps; ++step) {
-        /* psi points: rows [p*c, (p+1)*c) of H0 */
-        for (int p = 0; p < P; ++p) {
-            memcpy(H0 + (size_t)p * c * m, X, sizeof(real) * c * m);
-            if (p > 0) {
-                const int k = pinned_blocks[p - 1];
-                for (int r = 0; r < c; ++r)
-                    memset(H0 + (size_t)(p * c + r) * m + bs[k], 0, sizeof(real) * bn[k]);
-            }
-        }
-        real *in = H0, *out = H1;
-        for (int l = 0; l < L; ++l) {
-            const int dout = dims[l + 1];
-            matmul(gemm, rows, dims[l], dout, in, wt[l], out);
-            for (int p = 0; p < P; ++p) {
-                real *v = out + (size_t)p * c * dout;
-                for (int j = 0; j < dout; ++j) v[j] += bias[l][j];
-                if (l < L - 1) {
-                    activate(act, v, dslope, dout);
-                    for (int r = 1; r < c; ++r) {
-                        real *row = v + (size_t)r * dout;
-                        for (int j = 0; j < dout; ++j) row[j] *= dslope[j];
-                    }
-                }
-            }
-            real *t = in;
-            in = out;
-            out = t;
-        }
-        real *O = in; /* rows x m */
-        for (int p = 0; p < P; ++p) {
-            real *v = O + (size_t)p * c * m;
-            for (int q = 0; q < n_bound; ++q) {
-                const int j = bound_idx[q];
-                const real B = bound_B[q];
-                const real t = (real)tanh(v[j] / B);
-                for (int r = 1; r < c; ++r) v[(size_t)r * m + j] *= (real)1 - t * t;
-                v[j] = B * t;
-            }
-        }
-        memcpy(D, O, sizeof(real) * c * m);
-        for (int p = 1; p < P; ++p) {
-            const int k = pinned_blocks[p - 1];
-            const real *v = O + (size_t)p * c * m;
-            for (int r = 0; r < c; ++r)
-                for (int j = bs[k]; j < bs[k] + bn[k]; ++j) D[r * m + j] -= v[r * m + j];
-        }
-        if (origin)
-            for (int j = 0; j < m; ++j) D[j] -= origin[j];
-        for (int k = 0; k < n_blocks; ++k) {
-            if (bi[k]) continue;
-            const int s0 = bs[k], n = bn[k];
-            const real a = block_alpha(bk[k], bp[k], delta, has_box, box, X + s0, n, grad);
-            for (int r = 1; r < c; ++r) {
-                real da = 0;
-                for (int i = 0; i < n; ++i) da += X[r * m + s0 + i] * grad[i];
-                for (int i = 0; i < n; ++i) D[r * m + s0 + i] = a * D[r * m + s0 + i] + da * D[s0 + i];
-            }
-            for (int i = 0; i < n; ++i) D[s0 + i] *= a;
-        }
-        for (int i = 0; i < c * m; ++i) X[i] += h * D[i];
-    }
+/*
+ * cfg / par: see lieskill.skill.native.pack.  work: at least lieskill_work_size(cfg) reals.
+ */
+int lieskill_work_size(const int *cfg) {
+    model md;
+    const int code = parse(cfg, NULL, &md);
+    return code < 0 ? code : (int)work_reals(&md, LS_CHUNK);
+}
 
-    /* the latent primitive zdot = g(z), z = X[0:m] */
+/* The primitive g and the solve for one state: X (c x m) -> ydot (m). */
+static int finish_state(const model *md, const real *X, real *tmp, real *ydot) {
+    const int m = md->m;
     const real *z = X;
-    real *zdot = tmp;              /* m */
-    real *nout = tmp + LS_MAX_DIM; /* net outputs */
-    real *na = nout + LS_MAX_DIM, *nb = na + 1024; /* hidden buffers (<= 1024 wide) */
-    for (int t = 0; t < n_nets; ++t)
-        for (int l = 1; l < nets[t].n_layers; ++l)
-            if (nets[t].dims[l] > 1024) return -7;
-    if (prim == PRIM_LINEAR) {
+    real *zdot = tmp, *nout = tmp + LS_MAX_DIM, *na = nout + LS_MAX_DIM, *nb = na + 1024;
+    if (md->prim == PRIM_LINEAR) {
         for (int j = 0; j < m; ++j) zdot[j] = -z[j];
-    } else if (prim == PRIM_TANH) {
-        if (n_nets != 1) return -8;
-        mlp_eval(&nets[0], z, nout, na, nb);
-        for (int j = 0; j < m; ++j) zdot[j] = -((real)exp(nout[j]) + eps) * (real)tanh(z[j]);
+    } else if (md->prim == PRIM_TANH) {
+        mlp_eval(&md->nets[0], z, nout, na, nb);
+        for (int j = 0; j < m; ++j) zdot[j] = -((real)exp(nout[j]) + md->eps) * (real)tanh(z[j]);
     } else {
-        if (n_nets != 2 || m < 2) return -8;
+        if (m < 2) return -8;
         real w[LS_MAX_DIM], gw[LS_MAX_DIM], om;
         for (int i = 0; i < m; ++i) {
             real s = 0;
-            for (int j = 0; j < m; ++j) s += A[i * m + j] * z[j];
+            for (int j = 0; j < m; ++j) s += md->A[i * m + j] * z[j];
             w[i] = s;
         }
-        mlp_eval(&nets[0], z, nout, na, nb); /* beta, gamma */
-        mlp_eval(&nets[1], z, &om, na, nb);  /* omega */
+        mlp_eval(&md->nets[0], z, nout, na, nb); /* beta, gamma */
+        mlp_eval(&md->nets[1], z, &om, na, nb);  /* omega */
         const real u = w[0], v = w[1];
         const real d = (real)sqrt(u * u + v * v);
         const real beta = (real)exp(nout[0]), omega = (real)exp(om);
         const real radial = -beta * (real)tanh(d - (real)1);
-        gw[0] = radial * u - direction * omega * v;
-        gw[1] = radial * v + direction * omega * u;
+        gw[0] = radial * u - md->direction * omega * v;
+        gw[1] = radial * v + md->direction * omega * u;
         for (int i = 2; i < m; ++i) gw[i] = -(real)exp(nout[i - 1]) * (real)tanh(w[i]);
         for (int i = 0; i < m; ++i) {
             real s = 0;
-            for (int j = 0; j < m; ++j) s += A_inv[i * m + j] * gw[j];
+            for (int j = 0; j < m; ++j) s += md->A_inv[i * m + j] * gw[j];
             zdot[i] = s;
         }
     }
-
     /* solve J udot = zdot with J_ij = dz_i/du_j = X[1 + j][i], partial pivoting, in double */
     double M[LS_MAX_DIM][LS_MAX_DIM + 1];
     for (int i = 0; i < m; ++i) {
@@ -422,7 +355,7 @@ int lieskill_velocity(const int *cfg, const real *par, real *work, gemm_fn gemm,
         int piv = col;
         for (int r = col + 1; r < m; ++r)
             if (fabs(M[r][col]) > fabs(M[piv][col])) piv = r;
-        if (M[piv][col] == 0.0) return -10;
+        if (!(M[piv][col] != 0.0)) return -10;
         if (piv != col)
             for (int j = col; j <= m; ++j) {
                 const double t = M[col][j];
@@ -439,6 +372,122 @@ int lieskill_velocity(const int *cfg, const real *par, real *work, gemm_fn gemm,
         for (int j = i + 1; j < m; ++j) s -= M[i][j] * M[j][m];
         M[i][m] = s / M[i][i];
     }
-    for (int i = 0; i < m; ++i) ydot[i] = (real)M[i][m] * scale[i];
+    for (int i = 0; i < m; ++i) ydot[i] = (real)M[i][m] * md->scale[i];
     return 0;
+}
+
+/* nb <= LS_CHUNK states y (nb x m) -> ydot (nb x m). */
+static int eval_chunk(const model *md, gemm_fn gemm, int nb, const real *y, real *ydot, real *work) {
+    const int m = md->m, c = m + 1, P = 1 + md->n_pinned, L = md->L;
+    const size_t pts = (size_t)nb * P, rows = pts * c, cm = (size_t)c * m;
+    real *H0 = work, *H1 = work + rows * md->wmax;
+    real *X = H1 + rows * md->wmax; /* nb x c x m */
+    real *D = X + nb * cm;          /* nb x c x m */
+    real *dslope = D + nb * cm;     /* wmax */
+    real *grad = dslope + md->wmax; /* m */
+    real *tmp = grad + LS_MAX_DIM;  /* primitive buffers */
+
+    for (int n = 0; n < nb; ++n) {
+        real *Xn = X + n * cm;
+        for (int j = 0; j < m; ++j) Xn[j] = y[(size_t)n * m + j] * md->inv_scale[j];
+        for (int r = 1; r < c; ++r)
+            for (int j = 0; j < m; ++j) Xn[r * m + j] = (real)(r - 1 == j);
+    }
+    for (int step = 0; step < md->steps; ++step) {
+        /* psi points: point (n, p) is rows [(n P + p) c, (n P + p + 1) c) of H0 */
+        for (int n = 0; n < nb; ++n)
+            for (int p = 0; p < P; ++p) {
+                real *dst = H0 + ((size_t)n * P + p) * cm;
+                memcpy(dst, X + n * cm, sizeof(real) * cm);
+                if (p > 0) {
+                    const int k = md->pinned_blocks[p - 1];
+                    for (int r = 0; r < c; ++r) memset(dst + r * m + md->bs[k], 0, sizeof(real) * md->bn[k]);
+                }
+            }
+        real *in = H0, *out = H1;
+        for (int l = 0; l < L; ++l) {
+            const int dout = md->dims[l + 1];
+            matmul(gemm, (int)rows, md->dims[l], dout, in, md->wt[l], out);
+            for (size_t q = 0; q < pts; ++q) {
+                real *v = out + q * c * dout;
+                for (int j = 0; j < dout; ++j) v[j] += md->bias[l][j];
+                if (l < L - 1) {
+                    activate(md->act, v, dslope, dout);
+                    for (int r = 1; r < c; ++r) {
+                        real *row = v + (size_t)r * dout;
+                        for (int j = 0; j < dout; ++j) row[j] *= dslope[j];
+                    }
+                }
+            }
+            real *t = in;
+            in = out;
+            out = t;
+        }
+        real *O = in; /* rows x m */
+        for (size_t q = 0; q < pts; ++q) {
+            real *v = O + q * cm;
+            for (int b = 0; b < md->n_bound; ++b) {
+                const int j = md->bound_idx[b];
+                const real B = md->bound_B[b];
+                const real t = (real)tanh(v[j] / B);
+                for (int r = 1; r < c; ++r) v[(size_t)r * m + j] *= (real)1 - t * t;
+                v[j] = B * t;
+            }
+        }
+        for (int n = 0; n < nb; ++n) {
+            real *Dn = D + n * cm, *Xn = X + n * cm;
+            const real *On = O + (size_t)n * P * cm;
+            memcpy(Dn, On, sizeof(real) * cm);
+            for (int p = 1; p < P; ++p) {
+                const int k = md->pinned_blocks[p - 1];
+                const real *v = On + p * cm;
+                for (int r = 0; r < c; ++r)
+                    for (int j = md->bs[k]; j < md->bs[k] + md->bn[k]; ++j) Dn[r * m + j] -= v[r * m + j];
+            }
+            if (md->origin)
+                for (int j = 0; j < m; ++j) Dn[j] -= md->origin[j];
+            for (int k = 0; k < md->n_blocks; ++k) {
+                if (md->bi[k]) continue;
+                const int s0 = md->bs[k], w = md->bn[k];
+                const real a =
+                    block_alpha(md->bk[k], md->bp[k], md->delta, md->has_box, md->box, Xn + s0, w, grad);
+                for (int r = 1; r < c; ++r) {
+                    real da = 0;
+                    for (int i = 0; i < w; ++i) da += Xn[r * m + s0 + i] * grad[i];
+                    for (int i = 0; i < w; ++i) Dn[r * m + s0 + i] = a * Dn[r * m + s0 + i] + da * Dn[s0 + i];
+                }
+                for (int i = 0; i < w; ++i) Dn[s0 + i] *= a;
+            }
+            for (size_t i = 0; i < cm; ++i) Xn[i] += md->h * Dn[i];
+        }
+    }
+    for (int n = 0; n < nb; ++n) {
+        const int code = finish_state(md, X + n * cm, tmp, ydot + (size_t)n * m);
+        if (code) return code;
+    }
+    return 0;
+}
+
+/*
+ * The chart velocities ydot (n x m) at the chart points y (n x m), row-major.
+ * Returns 0, a negative code for a configuration this build does not understand,
+ * or -10 for a singular Jacobian (not reachable for a certified flow; checked anyway).
+ */
+int lieskill_velocity_batch(const int *cfg, const real *par, real *work, gemm_fn gemm, int n,
+                            const real *y, real *ydot) {
+    model md;
+    const int code = parse(cfg, par, &md);
+    if (code) return code;
+    for (int s = 0; s < n; s += LS_CHUNK) {
+        const int nb = n - s < LS_CHUNK ? n - s : LS_CHUNK;
+        const int e = eval_chunk(&md, gemm, nb, y + (size_t)s * md.m, ydot + (size_t)s * md.m, work);
+        if (e) return e;
+    }
+    return 0;
+}
+
+/* One state: lieskill_velocity_batch with n = 1. */
+int lieskill_velocity(const int *cfg, const real *par, real *work, gemm_fn gemm, const real *y,
+                      real *ydot) {
+    return lieskill_velocity_batch(cfg, par, work, gemm, 1, y, ydot);
 }
