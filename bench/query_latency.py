@@ -6,9 +6,9 @@ batched throughput (states/s, batch 1000) for the thesis swipe configuration
 the poly and the lieflows constraint, and, timed in the same run with the same
 library, the floor: the bare matrix products that query needs (each of the K
 steps multiplies [value | m tangents] rows of every ψ evaluation point by the
-three weight matrices). Single queries go through the runtime's evaluator
-(the fused native kernel when it builds; 'torch µs' is the traced torch path for
-comparison), batches through torch.
+three weight matrices). Queries go through the runtime's evaluator (the fused
+native kernel when it builds); the 'torch' columns time the torch path of the
+same queries for comparison.
 
     python bench/query_latency.py [--repeat 2000]
 """
@@ -84,13 +84,10 @@ def main() -> None:
     torch.set_num_threads(1)
     print(f"machine: {platform.machine()} {platform.processor() or ''}, torch {torch.__version__}, 1 thread")
     probe = CompiledField(make([["pos", 3], ["rot", 3]], "lieflows"))
-    print(
-        f"single query: {probe.backend} (query µs; 'torch µs' is the traced torch path); "
-        "batches: torch"
-    )
+    print(f"evaluator: {probe.backend}; the 'torch' columns time the torch path of the same queries")
     print(
         f"{'config':34s} {'query µs':>9s} {'floor µs':>9s} {'ratio':>6s} {'torch µs':>9s}  "
-        f"{'batch st/s':>11s} {'floor st/s':>11s} {'eff.':>5s}"
+        f"{'batch st/s':>11s} {'floor st/s':>11s} {'eff.':>5s} {'torch st/s':>11s}"
     )
     configs = {
         "swipe SE3 6-D": [["pos", 3], ["rot", 3]],
@@ -113,11 +110,12 @@ def main() -> None:
                 qt = _time(lambda f=traced, y=y1: f(y), args.repeat)
                 f1 = floor(model, 1, args.repeat)
                 qb = _time(lambda f=fast, y=yb: f(y), max(5, args.repeat // 200))
+                qbt = _time(lambda f=traced, y=yb: f(y), max(5, args.repeat // 200))
                 fb = floor(model, 1000, max(5, args.repeat // 200))
                 name = f"{cname}, {constraint}"
                 print(
                     f"{name:34s} {q * 1e6:9.0f} {f1 * 1e6:9.0f} {q / f1:6.2f} {qt * 1e6:9.0f}  "
-                    f"{1000 / qb:11.0f} {1000 / fb:11.0f} {fb / qb:5.0%}"
+                    f"{1000 / qb:11.0f} {1000 / fb:11.0f} {fb / qb:5.0%} {1000 / qbt:11.0f}"
                 )
 
 
