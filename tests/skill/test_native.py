@@ -137,3 +137,24 @@ def test_kernel_refuses_a_foreign_configuration() -> None:
     bad = cfg.copy()
     bad[0] = 99  # another ABI version
     assert k.lib.lieskill_work_size(bad.ctypes.data) < 0
+
+
+def test_blas_thread_count_is_restored() -> None:
+    """The kernel runs its small products on one BLAS thread and leaves the setting as it was."""
+    import ctypes
+
+    addr = native_mod._torch_symbol("mkl_get_max_threads")
+    if addr is None or kernel(torch.float64) is None or kernel(torch.float64).gemm is None:  # type: ignore[union-attr]
+        pytest.skip("PyTorch here does not use MKL")
+    max_threads = ctypes.CFUNCTYPE(ctypes.c_int)(addr)
+    before_torch = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        before = max_threads()
+        model = _model("se3", "lieflows", "tanh")
+        cf = CompiledField(model, dtype=torch.float64, backend="native")
+        cf(_points(model, 40))
+        cf.velocity1(_points(model, 1)[0].numpy())
+        assert max_threads() == before
+    finally:
+        torch.set_num_threads(before_torch)

@@ -104,10 +104,8 @@ def _build(real: str) -> Path | None:
     return out
 
 
-def _torch_gemm(symbol: str) -> int | None:
-    """Address of PyTorch's own BLAS ``symbol`` (MKL in the x86 wheels), or None."""
-    if os.environ.get("LIESKILL_NATIVE_BLAS", "1") == "0":
-        return None
+def _torch_symbol(symbol: str) -> int | None:
+    """Address of ``symbol`` in PyTorch's CPU library (its BLAS: MKL in the x86 wheels), or None."""
     lib_dir = Path(torch.__file__).parent / "lib"
     for name in ("libtorch_cpu.so", "libtorch_cpu.dylib"):
         path = lib_dir / name
@@ -165,7 +163,11 @@ def _load(dtype: torch.dtype, use_blas: bool) -> NativeKernel | None:
     lib.lieskill_velocity_batch.restype = ctypes.c_int
     lib.lieskill_work_size.argtypes = [vp]
     lib.lieskill_work_size.restype = ctypes.c_int
-    gemm = _torch_gemm(symbol) if use_blas else None
+    gemm = _torch_symbol(symbol) if use_blas else None
+    threads = _torch_symbol("MKL_SET_NUM_THREADS_LOCAL") if gemm else None
+    lib.lieskill_set_blas_threads_fn.argtypes = [vp]
+    lib.lieskill_set_blas_threads_fn.restype = None
+    lib.lieskill_set_blas_threads_fn(threads)
     return NativeKernel(lib, dtype, np.dtype(np_dtype), gemm, path)
 
 

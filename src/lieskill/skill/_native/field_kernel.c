@@ -46,6 +46,13 @@ enum { ACT_RELU = 0, ACT_TANH = 1, ACT_ELU = 2, ACT_SOFTPLUS = 3 };
 enum { BLK_POS = 0, BLK_ROT = 1, BLK_LIN = 2 };
 enum { PRIM_LINEAR = 0, PRIM_TANH = 1, PRIM_CYCLE = 2 };
 
+/* MKL's MKL_SET_NUM_THREADS_LOCAL (Fortran interface: the count by pointer; 0 = back to the
+   global setting) when the caller provides it: the kernel's products are small (at most 32
+   states per call), where extra BLAS threads only add contention. */
+typedef int (*threads_fn)(const int *);
+static threads_fn blas_threads = NULL;
+void lieskill_set_blas_threads_fn(threads_fn fn) { blas_threads = fn; }
+
 int lieskill_abi(void) { return LS_ABI; }
 int lieskill_real_size(void) { return (int)sizeof(real); }
 
@@ -478,12 +485,15 @@ int lieskill_velocity_batch(const int *cfg, const real *par, real *work, gemm_fn
     model md;
     const int code = parse(cfg, par, &md);
     if (code) return code;
-    for (int s = 0; s < n; s += LS_CHUNK) {
+    const int one = 1, global = 0;
+    if (gemm && blas_threads) blas_threads(&one);
+    int e = 0;
+    for (int s = 0; s < n && !e; s += LS_CHUNK) {
         const int nb = n - s < LS_CHUNK ? n - s : LS_CHUNK;
-        const int e = eval_chunk(&md, gemm, nb, y + (size_t)s * md.m, ydot + (size_t)s * md.m, work);
-        if (e) return e;
+        e = eval_chunk(&md, gemm, nb, y + (size_t)s * md.m, ydot + (size_t)s * md.m, work);
     }
-    return 0;
+    if (gemm && blas_threads) blas_threads(&global);
+    return e;
 }
 
 /* One state: lieskill_velocity_batch with n = 1. */
