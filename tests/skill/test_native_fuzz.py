@@ -8,8 +8,9 @@ the weights), the dtype and a batch of 1..70 chart points (crossing the kernel's
 Non-finite inputs must give non-finite outputs (or a clean Python exception),
 never a crash and never a finite velocity where the module (StableVectorField) has none.
 
-The cases marked ``xfail(strict=True)`` are known defects of the native path (see
-the review of ``field_kernel.c``/``native.py``): remove the marks when they are fixed.
+The single cases below are defects a review found (and that are fixed): NaN through
+relu, a box on a planar position block, the fallback for configurations beyond the
+kernel's limits, and concurrent queries from two threads.
 """
 
 from __future__ import annotations
@@ -226,11 +227,6 @@ def test_nonfinite_inputs_smooth(case: Case, data: st.DataObject, bad: float) ->
     _nonfinite_agree(case, rows, bad, cols)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="kernel relu maps NaN to 0 (`z > 0 ? z : 0`, field_kernel.c:83,106) where torch.relu "
-    "keeps NaN: an infinite state gets a finite velocity",
-)
 def test_infinite_state_with_relu_is_not_finite() -> None:
     torch.manual_seed(0)
     model = perturb(StableVectorField(make_spec("se3", "lieflows", "tanh")).double(), seed=5, scale=1.0)
@@ -238,11 +234,6 @@ def test_infinite_state_with_relu_is_not_finite() -> None:
     _nonfinite_agree(Case(model.eval(), y, torch.float64, "se3 lieflows tanh relu"), [1], np.inf, [0])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the kernel ignores a workspace box on a position block of size != 3 (field_kernel.c:200) "
-    "where the module raises: the native field is not the model's",
-)
 def test_box_on_a_planar_position_block_is_refused_or_matches() -> None:
     spec = dataclasses.replace(
         make_spec("r2", "poly", "linear"),
@@ -257,25 +248,16 @@ def test_box_on_a_planar_position_block_is_refused_or_matches() -> None:
         CompiledField(model, dtype=torch.float64, backend="native")(y)  # ... the native one must too
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="backend='auto' raises ValueError for configurations the kernel refuses (fast.py:103-104) "
-    "instead of falling back to torch",
-)
 @pytest.mark.parametrize("change", [{"prim_hidden": [1100]}, {"hidden": [4] * 16}])
 def test_auto_backend_falls_back_for_refused_configurations(change: dict[str, object]) -> None:
     spec = dataclasses.replace(make_spec("se3", "lieflows", "tanh"), **change)  # type: ignore[arg-type]
     torch.manual_seed(0)
     model = StableVectorField(spec).double().eval()
-    cf = CompiledField(model, dtype=torch.float64)
+    with pytest.warns(RuntimeWarning, match="native kernel not used"):
+        cf = CompiledField(model, dtype=torch.float64)
     assert cf.backend == "torch"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="NativeField shares one work buffer (and y/ydot) across calls; ctypes releases the GIL, "
-    "so concurrent queries from two threads corrupt each other (native.py:279-290)",
-)
 def test_concurrent_queries_from_two_threads() -> None:
     torch.manual_seed(0)
     spec = make_spec("se3", "lieflows", "tanh", hidden=(128, 128))

@@ -101,7 +101,12 @@ class CompiledField:
                     "use backend='auto' or 'torch'"
                 )
             if k is not None:
-                self._native = NativeField(self, k)
+                try:
+                    self._native = NativeField(self, k)
+                except ValueError as err:  # a configuration beyond the kernel's limits
+                    if backend == "native":
+                        raise
+                    warnings.warn(f"native kernel not used: {err}; using torch", RuntimeWarning, stacklevel=2)
 
     @property
     def backend(self) -> str:
@@ -124,8 +129,7 @@ class CompiledField:
         assert isinstance(b, Block)
         if b.kind == "rot" and not self.constraint.pinned(b):  # lieflows π factor, inline
             a = (1.0 - (yb * yb).sum(-1) * (1.0 / math.pi**2)).clamp_(min=0.0)
-            g = yb * (-2.0 / math.pi**2)
-            g.mul_((a > 0)[:, None])
+            g = torch.where((a > 0)[:, None], yb * (-2.0 / math.pi**2), 0.0)  # no inf * 0
             return a, g
         return self.constraint.factor(b, yb)
 

@@ -20,6 +20,7 @@ kernel use its own loops for the products instead of PyTorch's BLAS.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import functools
 import hashlib
@@ -28,6 +29,7 @@ import platform
 import shutil
 import subprocess
 import tempfile
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -53,7 +55,12 @@ _REAL = {torch.float32: ("float", np.float32, "sgemm_"), torch.float64: ("double
 
 def _cache_dir() -> Path:
     root = os.environ.get("LIESKILL_CACHE")
-    return (Path(root) if root else Path.home() / ".cache" / "lieskill") / "native"
+    if root:
+        return Path(root) / "native"
+    try:
+        return Path.home() / ".cache" / "lieskill" / "native"
+    except RuntimeError:  # no $HOME and no passwd entry (containers with an arbitrary uid)
+        return Path(tempfile.gettempdir()) / f"lieskill-{os.getuid()}" / "native"
 
 
 def _cpu_signature() -> str:
@@ -72,7 +79,7 @@ def _compiler() -> str | None:
     return shutil.which(cc)
 
 
-def _build(real: str) -> Path | None:
+def _build(real: str, rebuild: bool = False) -> Path | None:
     """Compile the kernel for ``real`` (float|double) into the cache; its path, or None."""
     cc = _compiler()
     if cc is None or not _SOURCE.is_file():
@@ -86,8 +93,9 @@ def _build(real: str) -> Path | None:
         b"\0".join(s.encode() for s in (_SOURCE.read_text(), version, " ".join(flags), _cpu_signature(), cc))
     ).hexdigest()[:20]
     out = _cache_dir() / f"field_kernel_{real}_{key}.so"
-    if out.is_file():
+    if out.is_file() and not rebuild:
         return out
+    tmp = None
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=".build-", suffix=".so", dir=out.parent)
@@ -96,11 +104,16 @@ def _build(real: str) -> Path | None:
             [cc, *flags, "-o", tmp, str(_SOURCE), "-lm"], capture_output=True, text=True, timeout=120
         )
         if res.returncode != 0:
-            os.unlink(tmp)
             return None
+        os.chmod(tmp, 0o755)  # mkstemp's 0600 would hide a shared cache from other users
         os.replace(tmp, out)
+        tmp = None
     except (OSError, subprocess.SubprocessError):
         return None
+    finally:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
     return out
 
 
@@ -147,14 +160,19 @@ class NativeKernel:
 @functools.cache
 def _load(dtype: torch.dtype, use_blas: bool) -> NativeKernel | None:
     real, np_dtype, symbol = _REAL[dtype]
-    path = _build(real)
-    if path is None:
-        return None
-    try:
-        lib = ctypes.CDLL(str(path))
-    except OSError:
-        return None
-    if lib.lieskill_abi() != ABI or lib.lieskill_real_size() != np.dtype(np_dtype).itemsize:
+    lib, path = None, None
+    for rebuild in (False, True):  # a corrupt or foreign file in the cache: build it once more
+        path = _build(real, rebuild)
+        if path is None:
+            return None
+        try:
+            cand = ctypes.CDLL(str(path))
+            if cand.lieskill_abi() == ABI and cand.lieskill_real_size() == np.dtype(np_dtype).itemsize:
+                lib = cand
+                break
+        except (OSError, AttributeError):
+            pass
+    if lib is None or path is None:
         return None
     vp = ctypes.c_void_p
     lib.lieskill_velocity.argtypes = [vp, vp, vp, vp, vp, vp]
@@ -167,7 +185,8 @@ def _load(dtype: torch.dtype, use_blas: bool) -> NativeKernel | None:
     threads = _torch_symbol("MKL_SET_NUM_THREADS_LOCAL") if gemm else None
     lib.lieskill_set_blas_threads_fn.argtypes = [vp]
     lib.lieskill_set_blas_threads_fn.restype = None
-    lib.lieskill_set_blas_threads_fn(threads)
+    if threads:  # the library is one per process: a loops-only load must not clear it for the BLAS one
+        lib.lieskill_set_blas_threads_fn(threads)
     return NativeKernel(lib, dtype, np.dtype(np_dtype), gemm, path)
 
 
@@ -288,6 +307,8 @@ class NativeField:
             self.ydot.ctypes.data,
         )
         self._fn = k.lib.lieskill_velocity
+        # one work buffer (and y/ydot) per field: ctypes releases the GIL during the call
+        self._lock = threading.Lock()
 
     @staticmethod
     def _check(code: int) -> None:
@@ -298,7 +319,9 @@ class NativeField:
 
     def run(self) -> None:
         """Evaluate at :attr:`y` into :attr:`ydot` (the preallocated buffers)."""
-        self._check(self._fn(*self._args))
+        with self._lock:
+            code = self._fn(*self._args)
+        self._check(code)
 
     def batch(self, y: NDArray[Any]) -> NDArray[Any]:
         """Chart velocities (N, m) at chart points (N, m), in the kernel's dtype."""
@@ -307,16 +330,18 @@ class NativeField:
             raise ValueError(f"expected (N, {self.m}) chart points, got {yc.shape}")
         out = np.empty_like(yc)
         a = self._args
-        self._check(
-            self.kernel.lib.lieskill_velocity_batch(
+        with self._lock:
+            code = self.kernel.lib.lieskill_velocity_batch(
                 a[0], a[1], a[2], a[3], yc.shape[0], yc.ctypes.data, out.ctypes.data
             )
-        )
+        self._check(code)
         return out
 
     def __call__(self, y: NDArray[np.float64] | list[float]) -> NDArray[np.float64]:
         """Chart velocity (m,) at one chart point (m,)."""
-        self.y[:] = y
-        self.run()
-        out: NDArray[np.float64] = self.ydot.astype(np.float64)
+        with self._lock:
+            self.y[:] = y
+            code = self._fn(*self._args)
+            out: NDArray[np.float64] = self.ydot.astype(np.float64)
+        self._check(code)
         return out

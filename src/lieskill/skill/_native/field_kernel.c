@@ -37,6 +37,7 @@ typedef LS_REAL real;
 #define LS_MAX_DIM 32
 #define LS_MAX_BLOCKS 16
 #define LS_MAX_NETS 2
+#define LS_MAX_WIDTH 65536
 
 typedef void (*gemm_fn)(const char *transa, const char *transb, const int *m, const int *n,
                         const int *k, const real *alpha, const real *a, const int *lda,
@@ -80,7 +81,7 @@ typedef struct {
 /* ---- activations ------------------------------------------------------------------------ */
 static inline real act_val(int act, real z) {
     switch (act) {
-    case ACT_RELU: return z > 0 ? z : (real)0;
+    case ACT_RELU: return z <= 0 ? (real)0 : z; /* NaN stays NaN (torch.relu) */
     case ACT_TANH: return tanh(z);
     case ACT_ELU: return z > 0 ? z : (real)expm1(z);
     default: return z > 20 ? z : (real)log1p(exp(z)); /* torch softplus, threshold 20 */
@@ -103,7 +104,7 @@ static void activate(int act, real *restrict v, real *restrict d, int n) {
         for (int j = 0; j < n; ++j) {
             const real z = v[j];
             d[j] = z > 0 ? (real)1 : (real)0;
-            v[j] = z > 0 ? z : (real)0;
+            v[j] = z <= 0 ? (real)0 : z; /* NaN stays NaN (torch.relu) */
         }
         break;
     default:
@@ -236,7 +237,7 @@ static int parse(const int *cfg, const real *par, model *md) {
     md->wmax = md->m;
     for (int l = 0; l <= md->L; ++l) {
         md->dims[l] = ci(&cu);
-        if (md->dims[l] < 1) return -2;
+        if (md->dims[l] < 1 || md->dims[l] > LS_MAX_WIDTH) return -2;
         if (md->dims[l] > md->wmax) md->wmax = md->dims[l];
     }
     if (md->dims[0] != md->m || md->dims[md->L] != md->m) return -2;
@@ -245,6 +246,8 @@ static int parse(const int *cfg, const real *par, model *md) {
     md->n_bound = ci(&cu);
     if (md->n_bound < 0 || md->n_bound > md->m) return -2;
     md->bound_idx = cu.c;
+    for (int b = 0; b < md->n_bound; ++b)
+        if (md->bound_idx[b] < 0 || md->bound_idx[b] >= md->m) return -2;
     cu.c += md->n_bound;
     md->has_origin = ci(&cu);
     md->n_blocks = ci(&cu);
@@ -257,11 +260,16 @@ static int parse(const int *cfg, const real *par, model *md) {
         md->bp[k] = ci(&cu);
         md->bi[k] = ci(&cu);
         if (md->bs[k] < 0 || md->bn[k] < 1 || md->bs[k] + md->bn[k] > md->m) return -3;
+        if (md->bk[k] < BLK_POS || md->bk[k] > BLK_LIN) return -3;
         if (md->bp[k]) md->pinned_blocks[md->n_pinned++] = k;
     }
     md->delta = ci(&cu);
     md->has_box = ci(&cu);
+    if (md->has_box) /* the box is 3-D: a position block of another size has no box factor */
+        for (int k = 0; k < md->n_blocks; ++k)
+            if (md->bk[k] == BLK_POS && md->bn[k] != 3) return -3;
     md->prim = ci(&cu);
+    if (md->prim < PRIM_LINEAR || md->prim > PRIM_CYCLE || (md->prim == PRIM_CYCLE && md->m < 2)) return -4;
     md->n_nets = ci(&cu);
     if (md->n_nets < 0 || md->n_nets > LS_MAX_NETS) return -4;
     if (md->n_nets != (md->prim == PRIM_LINEAR ? 0 : md->prim == PRIM_TANH ? 1 : 2)) return -4;
@@ -274,6 +282,9 @@ static int parse(const int *cfg, const real *par, model *md) {
             if (n->dims[l] < 1 || n->dims[l] > 1024) return -5;
         }
         n->act = ci(&cu);
+        /* inputs z (m); outputs: beta m (tanh), beta+gamma m-1 and omega 1 (cycle) */
+        const int want = md->prim == PRIM_TANH ? md->m : t == 0 ? md->m - 1 : 1;
+        if (n->dims[0] != md->m || n->dims[n->n_layers] != want) return -5;
     }
     if (ci(&cu) != -LS_ABI) return -6; /* end marker */
     if (!par) return 0;
@@ -316,7 +327,9 @@ static size_t work_reals(const model *md, int nb) {
 int lieskill_work_size(const int *cfg) {
     model md;
     const int code = parse(cfg, NULL, &md);
-    return code < 0 ? code : (int)work_reals(&md, LS_CHUNK);
+    if (code < 0) return code;
+    const size_t size = work_reals(&md, LS_CHUNK);
+    return size > (size_t)0x7fffffff ? -7 : (int)size;
 }
 
 /* The primitive g and the solve for one state: X (c x m) -> ydot (m). */
@@ -485,14 +498,15 @@ int lieskill_velocity_batch(const int *cfg, const real *par, real *work, gemm_fn
     model md;
     const int code = parse(cfg, par, &md);
     if (code) return code;
-    const int one = 1, global = 0;
-    if (gemm && blas_threads) blas_threads(&one);
+    const int one = 1;
+    int prev = 0;
+    if (gemm && blas_threads) prev = blas_threads(&one);
     int e = 0;
     for (int s = 0; s < n && !e; s += LS_CHUNK) {
         const int nb = n - s < LS_CHUNK ? n - s : LS_CHUNK;
         e = eval_chunk(&md, gemm, nb, y + (size_t)s * md.m, ydot + (size_t)s * md.m, work);
     }
-    if (gemm && blas_threads) blas_threads(&global);
+    if (gemm && blas_threads) blas_threads(&prev);
     return e;
 }
 
