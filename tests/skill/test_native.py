@@ -158,3 +158,12 @@ def test_blas_thread_count_is_restored() -> None:
         assert max_threads() == before
     finally:
         torch.set_num_threads(before_torch)
+
+
+def test_parameter_count_matches_the_packer(variant: tuple[str, str, str]) -> None:
+    """The C reader and the Python packer agree on the parameter layout for every variant."""
+    cf = CompiledField(_model(*variant), dtype=torch.float64, backend="torch")
+    cfg, par = pack(cf)
+    k = kernel(torch.float64)
+    assert k is not None
+    assert k.lib.lieskill_param_count(cfg.ctypes.data) == par.size

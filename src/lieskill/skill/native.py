@@ -181,6 +181,8 @@ def _load(dtype: torch.dtype, use_blas: bool) -> NativeKernel | None:
     lib.lieskill_velocity_batch.restype = ctypes.c_int
     lib.lieskill_work_size.argtypes = [vp]
     lib.lieskill_work_size.restype = ctypes.c_int
+    lib.lieskill_param_count.argtypes = [vp]
+    lib.lieskill_param_count.restype = ctypes.c_longlong
     gemm = _torch_symbol(symbol) if use_blas else None
     threads = _torch_symbol("MKL_SET_NUM_THREADS_LOCAL") if gemm else None
     lib.lieskill_set_blas_threads_fn.argtypes = [vp]
@@ -295,6 +297,9 @@ class NativeField:
         size = int(k.lib.lieskill_work_size(self._cfg.ctypes.data))
         if size <= 0:
             raise ValueError(f"native kernel refused the configuration (code {size})")
+        want = int(k.lib.lieskill_param_count(self._cfg.ctypes.data))
+        if want != self._par.size:  # the packer and the kernel disagree on the layout
+            raise ValueError(f"native kernel expects {want} parameters, the packer wrote {self._par.size}")
         self._work = np.zeros(size, dtype=k.np_dtype)
         self.y = np.zeros(cf.m, dtype=k.np_dtype)
         self.ydot = np.zeros(cf.m, dtype=k.np_dtype)

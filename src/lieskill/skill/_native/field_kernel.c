@@ -313,6 +313,28 @@ static int parse(const int *cfg, const real *par, model *md) {
     return 0;
 }
 
+/* The number of reals parse reads from par (the caller checks its array against it). */
+static size_t param_count(const model *md) {
+    size_t n = 1; /* h */
+    for (int l = 0; l < md->L; ++l) n += (size_t)md->dims[l] * md->dims[l + 1] + md->dims[l + 1];
+    n += md->n_bound + (md->has_origin ? md->m : 0) + (md->has_box ? 6 : 0) + 2 * (size_t)md->m + 2;
+    for (int t = 0; t < md->n_nets; ++t) {
+        const small_mlp *net = &md->nets[t];
+        n += 1;
+        for (int l = 0; l < net->n_layers; ++l)
+            n += (size_t)net->dims[l] * net->dims[l + 1] + net->dims[l + 1];
+    }
+    if (md->prim == PRIM_CYCLE) n += 2 * (size_t)md->m * md->m;
+    return n;
+}
+
+/* Reals the parameter array must hold for cfg, or a negative code. */
+long long lieskill_param_count(const int *cfg) {
+    model md;
+    const int code = parse(cfg, NULL, &md);
+    return code < 0 ? code : (long long)param_count(&md);
+}
+
 /* States evaluated together (one GEMM per layer for all of them). */
 #define LS_CHUNK 32
 
