@@ -51,6 +51,19 @@ def test_bad_number_names_bound() -> None:
         parse_config(data)
 
 
+def test_lr_schedule_validated() -> None:
+    data = _base()
+    data["skills"] = [{"name": "a", "train": {"lr_schedule": "cosine", "lr_final_factor": 0.05}}]
+    cfg = parse_config(data)
+    assert cfg.skills[0].train.lr_schedule == "cosine"
+    data["skills"] = [{"name": "a", "train": {"lr_schedule": "linear"}}]
+    with pytest.raises(ConfigError, match=r"skills\[0\]\.train\.lr_schedule"):
+        parse_config(data)
+    data["skills"] = [{"name": "a", "train": {"lr_final_factor": 0}}]
+    with pytest.raises(ConfigError, match=r"skills\[0\]\.train\.lr_final_factor"):
+        parse_config(data)
+
+
 def test_even_window_rejected() -> None:
     data = _base()
     data["prepare"] = {"window": 24}

@@ -106,6 +106,17 @@ class TrainConfig(_Strict):
     epochs: int = Field(200, ge=1)
     batch_size: int = Field(512, ge=1)
     lr: float = Field(1e-4, gt=0.0, description="Adamax learning rate (thesis 1e-4)")
+    lr_schedule: Literal["constant", "cosine"] = Field(
+        "constant",
+        description=(
+            "constant: lr throughout; cosine: per epoch from lr down to lr·lr_final_factor along "
+            "half a cosine over the run's horizon (epochs, or max_seconds of wall time when that "
+            "comes first)"
+        ),
+    )
+    lr_final_factor: float = Field(
+        0.01, gt=0.0, le=1.0, description="cosine schedule: final learning rate as a share of lr"
+    )
     weight_decay: float = Field(1e-5, ge=0.0)
     val_fraction: float = Field(1 / 3, ge=0.0, lt=1.0, description="share of demos for validation")
     patience: int = Field(50, ge=1, description="epochs without validation improvement before stopping")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 from pathlib import Path
 
@@ -17,7 +18,7 @@ from lieskill.errors import ConfigError, TrainingError
 from lieskill.schemas.skill import ModelConfig, PrimitiveConfig, TrainConfig
 from lieskill.stages.skilldata import SkillData
 from lieskill.stages.train import build_field_spec, load_trained, split_demos, train_skill
-from lieskill.stages.train.loop import MODEL_FILE
+from lieskill.stages.train.loop import MODEL_FILE, scheduled_lr
 
 
 def _sha(path: Path) -> str:
@@ -216,3 +217,42 @@ def test_resume_after_sigkill(
     assert res.summary["resumed_from_epoch"] == 2
     train_skill(r2_data, tiny_model, tiny_train, tmp_path / "full")
     assert _sha(out) == _sha(tmp_path / "full")
+
+
+def test_scheduled_lr_cosine_over_epochs_and_wall_time() -> None:
+    const = TrainConfig(epochs=10, lr=1e-3)
+    assert scheduled_lr(const, 7, 100.0) == 1e-3
+    cos = TrainConfig(epochs=10, lr=1e-3, lr_schedule="cosine", lr_final_factor=0.1)
+    rates = [scheduled_lr(cos, e, 0.0) for e in range(11)]
+    assert rates[0] == pytest.approx(1e-3) and rates[10] == pytest.approx(1e-4)
+    assert rates[5] == pytest.approx(0.55e-3)
+    assert all(a > b for a, b in itertools.pairwise(rates))
+    # a wall budget that ends the run before the epochs drives the schedule
+    timed = cos.model_copy(update={"epochs": 1000, "max_seconds": 20.0})
+    assert scheduled_lr(timed, 1, 10.0) == pytest.approx(0.55e-3)
+    assert scheduled_lr(timed, 2, 30.0) == pytest.approx(1e-4)  # past the budget: the floor
+
+
+def test_cosine_schedule_trains_deterministically_and_resumes(
+    tmp_path: Path, r2_data: SkillData, tiny_model: ModelConfig, tiny_train: TrainConfig
+) -> None:
+    cfg = tiny_train.model_copy(update={"lr_schedule": "cosine", "lr_final_factor": 0.1})
+    train_skill(r2_data, tiny_model, cfg, tmp_path / "full")
+    lrs = [m["lr"] for m in _metrics(tmp_path / "full")]
+    assert lrs[0] == pytest.approx(cfg.lr)
+    assert lrs == sorted(lrs, reverse=True) and lrs[-1] < 0.2 * cfg.lr
+
+    def kill_after_3(m: dict[str, float]) -> None:
+        if m["epoch"] == 3:
+            raise _KillError
+
+    out = tmp_path / "resumed"
+    with pytest.raises(_KillError):
+        train_skill(r2_data, tiny_model, cfg, out, callback=kill_after_3)
+    res = train_skill(r2_data, tiny_model, cfg, out)
+    assert res.summary["resumed_from_epoch"] == 2
+    assert _sha(out) == _sha(tmp_path / "full")
+    # the schedule's horizon shapes the weights: another epoch count does not resume
+    res2 = train_skill(r2_data, tiny_model, cfg.model_copy(update={"epochs": 12}), out)
+    assert res2.summary["resumed_from_epoch"] is None
+

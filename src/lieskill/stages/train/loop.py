@@ -45,7 +45,15 @@ from lieskill.stages.skilldata import SkillData
 from lieskill.stages.train.checkpoint import TrainState, load_checkpoint, save_checkpoint
 from lieskill.stages.train.spec import build_field_spec_with_warnings
 
-__all__ = ["EpochMetrics", "TrainResult", "load_trained", "run_key", "split_demos", "train_skill"]
+__all__ = [
+    "EpochMetrics",
+    "TrainResult",
+    "load_trained",
+    "run_key",
+    "scheduled_lr",
+    "split_demos",
+    "train_skill",
+]
 
 log = logging.getLogger(__name__)
 
@@ -58,6 +66,10 @@ _EVAL_CHUNK = 4096
 
 # TrainConfig keys that only decide when to stop or to save, not the trajectory of the weights
 _STOP_KEYS = ("epochs", "patience", "max_seconds", "checkpoint_every", "min_delta")
+# with a constant learning rate the schedule keys are left out (run keys as before they existed);
+# a schedule's horizon (epochs, max_seconds) shapes the weights' trajectory, so it stays in
+_CONSTANT_LR_SKIP = (*_STOP_KEYS, "lr_schedule", "lr_final_factor")
+_SCHEDULE_SKIP = ("patience", "checkpoint_every", "min_delta")
 
 EpochMetrics = dict[str, float]
 """One line of ``metrics.jsonl``: epoch, train_loss, val_loss, lr, seconds."""
@@ -92,8 +104,14 @@ def data_hash(data: SkillData) -> str:
 
 
 def run_key(data: SkillData, model: ModelConfig, train: TrainConfig) -> str:
-    """The key a checkpoint must carry to be resumed: version, configs (minus stop keys), data."""
-    tcfg = {k: v for k, v in train.model_dump(mode="json").items() if k not in _STOP_KEYS}
+    """The key a checkpoint must carry to be resumed: version, configs (minus stop keys), data.
+
+    With a constant learning rate the schedule keys are left out (the keys of earlier
+    versions' checkpoints stay valid); with a schedule its horizon (``epochs``,
+    ``max_seconds``) shapes the weights' trajectory, so those two stay in the key.
+    """
+    skip = _CONSTANT_LR_SKIP if train.lr_schedule == "constant" else _SCHEDULE_SKIP
+    tcfg = {k: v for k, v in train.model_dump(mode="json").items() if k not in skip}
     payload = json.dumps(
         {
             "version": __version__,
@@ -180,6 +198,25 @@ def _evaluate(
     return total / y.shape[0]
 
 
+def scheduled_lr(train: TrainConfig, epoch: int, seconds: float) -> float:
+    """The learning rate of the epoch that starts after ``epoch`` epochs and ``seconds`` of training.
+
+    ``constant``: ``lr``. ``cosine``: ``lr·(f + (1 − f)·(1 + cos πp)/2)`` with f =
+    ``lr_final_factor`` and the progress p = max(epoch / epochs, seconds / max_seconds)
+    clipped to [0, 1], so the rate reaches ``lr·f`` at whichever limit ends the run
+    first. With a binding ``max_seconds`` the rates follow the wall clock (as the
+    stopping epoch already does); with an epoch count they are deterministic.
+    """
+    if train.lr_schedule == "constant":
+        return train.lr
+    p = epoch / train.epochs
+    if train.max_seconds is not None:
+        p = max(p, seconds / train.max_seconds)
+    p = min(1.0, max(0.0, p))
+    f = train.lr_final_factor
+    return train.lr * (f + (1.0 - f) * 0.5 * (1.0 + math.cos(math.pi * p)))
+
+
 def _clone_weights(model: torch.nn.Module) -> dict[str, torch.Tensor]:
     return {k: v.detach().clone() for k, v in model.state_dict().items()}
 
@@ -225,7 +262,8 @@ def train_skill(
     """Train one skill's stable vector field and write its outputs atomically.
 
     Algorithm 1 of the thesis: minimise ``‖û̇ − svf(û)‖²`` (eq. 3.19, normalised
-    coordinates) with Adamax over shuffled mini-batches of the training demos; keep
+    coordinates) with Adamax over shuffled mini-batches of the training demos, the
+    learning rate set per epoch by ``train.lr_schedule`` (:func:`scheduled_lr`); keep
     the weights of the best validation epoch; stop after ``epochs``, when the
     validation loss has not improved by ``min_delta`` (relative) for ``patience``
     epochs, or after ``max_seconds`` (checked at epoch ends).
@@ -291,6 +329,9 @@ def train_skill(
         t_run = time.perf_counter()
         while stop is None:
             t0 = time.perf_counter()
+            lr = scheduled_lr(train, state.epoch, state.seconds)
+            for group in opt.param_groups:
+                group["lr"] = lr
             net.train()
             perm = torch.randperm(n_tr, generator=gen)[:per_epoch]
             tot = 0.0
