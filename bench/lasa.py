@@ -55,24 +55,45 @@ STABLE_STEPS = 2000
 STABLE_TOL_MM = 1.0
 
 # One configuration for every shape (no per-shape tuning), see bench/results/README.md.
-MODEL = ModelConfig(
-    group="r2",
-    flow=FlowConfig(hidden=[128, 128], activation="relu", steps=10, kappa=0.95),
-    primitive=PrimitiveConfig(kind="tanh"),
-)
+EPS = 1.0  # β floor (1/s): near the goal ż ≈ −β z, so every rollout closes in at ≥ 1/s
+LENGTH_SCALE: float | str = 10.0  # mm: the floor binds far from the goal as ε·10 mm/s, not ε·‖ŷ‖
+LR_SCHEDULE = "constant"
 
 
-def train_config(max_seconds: float) -> TrainConfig:
+def model_config(eps: float = EPS, length_scale: float | str = LENGTH_SCALE) -> ModelConfig:
+    """The model: ψ 2×128 ReLU, K = 10, tanh primitive with β floor ``eps`` (1/s).
+
+    ``length_scale``: the unit of the normalised chart (mm, the data's unit; or ``auto``).
+    """
+    return ModelConfig.model_validate(
+        {
+            "group": "r2",
+            "length_scale": length_scale,
+            "flow": FlowConfig(hidden=[128, 128], activation="relu", steps=10, kappa=0.95),
+            "primitive": PrimitiveConfig(kind="tanh", eps=eps),
+        }
+    )
+
+
+MODEL = model_config()
+
+
+def train_config(
+    max_seconds: float, lr_schedule: str = LR_SCHEDULE
+) -> TrainConfig:
     """The training configuration (all 7 demos, validation = training demos)."""
-    return TrainConfig(
-        epochs=100_000,
-        batch_size=256,
-        lr=1e-3,
-        val_fraction=0.0,
-        patience=40,
-        max_seconds=max_seconds,
-        val_samples=2048,
-        threads=1,  # 1 thread: on the shared 2-core VM two threads ran up to 10x slower
+    return TrainConfig.model_validate(
+        {
+            "epochs": 100_000,
+            "batch_size": 256,
+            "lr": 1e-3,
+            "lr_schedule": lr_schedule,
+            "val_fraction": 0.0,
+            "patience": 40,
+            "max_seconds": max_seconds,
+            "val_samples": 2048,
+            "threads": 1,  # 1 thread: on the shared 2-core VM two threads ran up to 10x slower
+        }
     )
 
 
@@ -255,10 +276,12 @@ def markdown(payload: dict[str, Any]) -> str:
         [
             f"# {title}",
             machine_markdown(payload["machine"]),
-            f"Model: R², flow ψ {f['hidden']} ({f['activation']}), K = {f['steps']}, κ = {f['kappa']}, "
+            f"Model: R², length scale {payload['model']['length_scale']} mm, "
+            f"flow ψ {f['hidden']} ({f['activation']}), K = {f['steps']}, κ = {f['kappa']}, "
             f"constraint `{payload['model']['constraint']['kind']}`, "
-            f"primitive `{payload['model']['primitive']['kind']}`. "
-            f"Training: Adamax lr {t['lr']}, batch {t['batch_size']}, all 7 demos, "
+            f"primitive `{payload['model']['primitive']['kind']}` "
+            f"(ε = {payload['model']['primitive']['eps']}). "
+            f"Training: Adamax lr {t['lr']} ({t['lr_schedule']}), batch {t['batch_size']}, all 7 demos, "
             f"≤ {t['max_seconds']:.0f} s per shape, patience {t['patience']}, {t['threads']} thread(s). "
             f"Total {payload['total_seconds']:.0f} s.",
             "Errors in mm, averaged over the 7 demos; `stable`: share of the 10×10 grid within 1 mm of the "
@@ -268,6 +291,10 @@ def markdown(payload: dict[str, Any]) -> str:
     )
 
 
+def _length(arg: str) -> float | str:
+    return arg if arg == "auto" else float(arg)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--shapes", nargs="+", default=None, help="'all' or shape names (default: all; quick: 5)")
@@ -275,6 +302,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-seconds", type=float, default=None, help="training budget per shape (s)")
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results")
     ap.add_argument("--jobs", type=int, default=1, help="shapes evaluated in parallel (one process each)")
+    ap.add_argument("--eps", type=float, default=EPS, help=f"β floor of the tanh primitive (default {EPS})")
+    ap.add_argument(
+        "--length-scale",
+        default=None,
+        help=f"unit of the normalised chart in mm, or 'auto' (default {LENGTH_SCALE})",
+    )
+    ap.add_argument("--lr-schedule", choices=("constant", "cosine"), default=LR_SCHEDULE)
     a = ap.parse_args(argv)
     names: list[str] | None
     if a.shapes is None:
@@ -283,9 +317,16 @@ def main(argv: list[str] | None = None) -> int:
         names = None if a.shapes == ["all"] else a.shapes
     budget = a.max_seconds or (QUICK_SECONDS if a.quick else FULL_SECONDS)
     shapes = load_lasa(names)
-    train = train_config(budget)
+    train = train_config(budget, a.lr_schedule)
     print(f"LASA: {len(shapes)} shapes, ≤ {budget:.0f} s training each", flush=True)
-    payload = run(shapes, MODEL, train, a.quick, a.jobs)
+    model = ModelConfig.model_validate(
+        {
+            **MODEL.model_dump(),
+            "primitive": {**MODEL.primitive.model_dump(), "eps": a.eps},
+            **({} if a.length_scale is None else {"length_scale": _length(a.length_scale)}),
+        }
+    )
+    payload = run(shapes, model, train, a.quick, a.jobs)
     print()
     print(text_table([*payload["shapes"], payload["mean"]], COLS))
     stem = "lasa_quick" if a.quick else "lasa"

@@ -65,30 +65,39 @@ SG_WINDOW, SG_ORDER = 25, 3
 FULL_SECONDS = 300.0
 QUICK_SECONDS = 60.0
 PRIMITIVE = "tanh"
+EPS = 0.5  # β floor (1/s): the demos end slowly short of the goal; the floor sets the final approach
+LENGTH_SCALE = 0.15  # m
+LR_SCHEDULE = "constant"
 GROUP = SE3(chart="decoupled")
 
 
-def model_config(primitive: str = PRIMITIVE) -> ModelConfig:
-    """The model (the LASA flow, on SE3)."""
+def model_config(primitive: str = PRIMITIVE, eps: float = EPS) -> ModelConfig:
+    """The model (the LASA flow, on SE3); ``eps``: the tanh primitive's β floor (1/s)."""
     return ModelConfig(
         group="se3",
         chart="decoupled",
+        length_scale=LENGTH_SCALE,
         flow=FlowConfig(hidden=[128, 128], activation="relu", steps=10, kappa=0.95),
-        primitive=PrimitiveConfig(kind=primitive),
+        primitive=PrimitiveConfig(kind=primitive, eps=eps),
     )
 
 
-def train_config(max_seconds: float) -> TrainConfig:
+def train_config(
+    max_seconds: float, lr_schedule: str = LR_SCHEDULE
+) -> TrainConfig:
     """Training: the 42 training demos, validation = training demos (held-out demos stay unseen)."""
-    return TrainConfig(
-        epochs=100_000,
-        batch_size=256,
-        lr=3e-3,  # calibrated: 45 s at 3e-3 reached val loss 2.5 vs 3.3 at 1e-3 (initial 6.1)
-        val_fraction=0.0,
-        patience=40,
-        max_seconds=max_seconds,
-        val_samples=2048,
-        threads=1,
+    return TrainConfig.model_validate(
+        {
+            "epochs": 100_000,
+            "batch_size": 256,
+            "lr": 3e-3,  # calibrated: 45 s at 3e-3 reached val loss 2.5 vs 3.3 at 1e-3 (initial 6.1)
+            "lr_schedule": lr_schedule,
+            "val_fraction": 0.0,
+            "patience": 40,
+            "max_seconds": max_seconds,
+            "val_samples": 2048,
+            "threads": 1,
+        }
     )
 
 
@@ -244,10 +253,13 @@ def markdown(payload: dict[str, Any]) -> str:
             f"# {title}",
             machine_markdown(payload["machine"]),
             f"Data: {r['n_train_demos']} training demos (index % 3 != 0, {r['n_train_samples']} samples), "
-            f"{r['n_held_out_demos']} held out. Model: SE3 decoupled chart, flow ψ {f['hidden']} "
+            f"{r['n_held_out_demos']} held out. Model: SE3 decoupled chart, length scale "
+            f"{payload['model']['length_scale']} m, flow ψ {f['hidden']} "
             f"({f['activation']}), K = {f['steps']}, κ = {f['kappa']}, constraint "
-            f"`{payload['model']['constraint']['kind']}`, primitive `{s['primitive']}`. Training: Adamax "
-            f"lr {t['lr']}, batch {t['batch_size']}, ≤ {t['max_seconds']:.0f} s, {t['threads']} thread(s).",
+            f"`{payload['model']['constraint']['kind']}`, primitive `{s['primitive']}`"
+            + (f" (ε = {payload['model']['primitive']['eps']})" if s["primitive"] == "tanh" else "")
+            + f". Training: Adamax lr {t['lr']} ({t['lr_schedule']}), "
+            f"batch {t['batch_size']}, ≤ {t['max_seconds']:.0f} s, {t['threads']} thread(s).",
             f"Success: ‖log(x_H⁻¹·x)‖ < {SUCCESS_TOL} within {SUCCESS_STEPS} steps of {DT} s, from the "
             f"63 demo starts and {N_RANDOM} random starts (σ_p {SIGMA_POS} m, σ_r {SIGMA_ROT} rad "
             "around demo starts). "
@@ -266,6 +278,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="shorter training")
     ap.add_argument("--primitive", choices=("tanh", "linear"), default=PRIMITIVE)
     ap.add_argument("--max-seconds", type=float, default=None)
+    ap.add_argument("--eps", type=float, default=EPS, help=f"β floor of the tanh primitive (default {EPS})")
+    ap.add_argument("--lr-schedule", choices=("constant", "cosine"), default=LR_SCHEDULE)
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results")
     a = ap.parse_args(argv)
     path = data_file(a.data)
@@ -277,7 +291,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     demos = load_pouring(path)
     budget = a.max_seconds or (QUICK_SECONDS if a.quick else FULL_SECONDS)
-    model, train = model_config(a.primitive), train_config(budget)
+    model = model_config(a.primitive, a.eps)
+    train = train_config(budget, a.lr_schedule)
     print(f"pouring: {len(demos)} demos from {path}, ≤ {budget:.0f} s training", flush=True)
     machine = machine_info()
     t0 = time.perf_counter()

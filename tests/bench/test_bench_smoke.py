@@ -67,9 +67,13 @@ def test_lasa_main_on_fake_shapes(tmp_path: Path, monkeypatch: pytest.MonkeyPatc
         ModelConfig(group="r2", flow=TINY_FLOW, primitive=PrimitiveConfig(kind="tanh", hidden=[8])),
     )
     monkeypatch.setattr(lasa, "STABLE_STEPS", 300)
-    assert lasa.main(["--quick", "--max-seconds", "1", "--out", str(tmp_path)]) == 0
+    argv = ["--quick", "--max-seconds", "1", "--out", str(tmp_path)]
+    assert lasa.main([*argv, "--eps", "0.7", "--length-scale", "25", "--lr-schedule", "cosine"]) == 0
     payload = json.loads((tmp_path / "lasa_quick.json").read_text())
     assert payload["quick"] is True
+    assert payload["model"]["primitive"]["eps"] == 0.7 and payload["model"]["length_scale"] == 25.0
+    assert payload["model"]["flow"]["hidden"] == [16, 16]  # the rest of the (patched) model is kept
+    assert payload["train"]["lr_schedule"] == "cosine"
     assert {"platform", "cpu_count", "torch", "loadavg", "uptime"} <= set(payload["machine"])
     assert [r["shape"] for r in payload["shapes"]] == ["FakeA", "FakeB"]
     for r in [*payload["shapes"], payload["mean"]]:
