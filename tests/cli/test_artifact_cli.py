@@ -76,6 +76,8 @@ def test_info(swipe_ws: Path, capsys: pytest.CaptureFixture[str]) -> None:
         "se3 / decoupled",
         "limit_cycle",
         "integrity",
+        "evaluator here",
+        "native kernel (PyTorch BLAS)",
         "sources/swipe_000",
         "best_val_loss",
     ):

@@ -199,6 +199,18 @@ def _fmt(v: Any, digits: int = 4) -> str:
     return str(v)
 
 
+def _evaluator() -> str:
+    """Which velocity evaluator a loaded skill uses on this machine."""
+    import torch
+
+    from lieskill.skill.native import kernel
+
+    k = kernel(torch.float32)
+    if k is None:
+        return "torch (native kernel unavailable: no C compiler, or LIESKILL_NATIVE=0)"
+    return f"native kernel ({'PyTorch BLAS' if k.gemm else 'own loops'}), {k.path}"
+
+
 @app.command("info")
 def info_command(artifact: Artifact_) -> None:
     """Print an artifact's manifest as a readable summary (after verifying every hash)."""
@@ -232,6 +244,7 @@ def info_command(artifact: Artifact_) -> None:
         if tg.get("gripper"):
             t.add_row("target gripper", _fmt(tg["gripper"]))
         t.add_row("normalisation", f"scale {_fmt(m['normalisation']['scale'], 3)}")
+        t.add_row("evaluator here", _evaluator())
         tr = m.get("training", {})
         t.add_row("training", f"seed {tr.get('seed')}; train config {json.dumps(tr.get('train'))}")
         ds = m["dataset"]
