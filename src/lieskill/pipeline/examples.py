@@ -22,11 +22,17 @@ EXAMPLE_NAMES = ("swipe", "door")
 
 
 def _model(primitive: str, group: str) -> dict[str, Any]:
+    prim: dict[str, Any] = {"kind": primitive, "hidden": [32, 32], "omega_hidden": [32, 32]}
+    if primitive == "tanh":
+        # a speed floor for the final approach: the demos end slowly, and with the default
+        # ε = 0.05 a well-trained β(0) makes some starts take longer than the report's horizon
+        # (the pouring benchmark's diagnosis, bench/results/README.md)
+        prim["eps"] = 0.5
     return {
         "group": group,
         "chart": "decoupled",
         "flow": {"hidden": [64, 64], "steps": 5},
-        "primitive": {"kind": primitive, "hidden": [32, 32], "omega_hidden": [32, 32]},
+        "primitive": prim,
     }
 
 

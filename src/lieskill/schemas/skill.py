@@ -76,15 +76,7 @@ class PrimitiveConfig(_Strict):
     hidden: list[int] = Field(default_factory=lambda: [100, 100], description="β (and γ) net widths")
     omega_hidden: list[int] = Field(default_factory=lambda: [200, 200], description="ω net widths")
     activation: Activation = "relu"
-    eps: float = Field(
-        0.5,
-        gt=0.0,
-        description=(
-            "floor ε of β (tanh primitive): near the target ż ≈ −β z, so ε is the slowest "
-            "convergence rate (1/s, normalised units); demos that end slowly otherwise teach a "
-            "crawling final approach (0.05 left pouring rollouts short of their goal)"
-        ),
-    )
+    eps: float = Field(0.05, gt=0.0, description="floor ε of β")
     plane: Literal["fit"] | PlaneConfig = "fit"
     plane_fit_tail: float = Field(
         0.5,
