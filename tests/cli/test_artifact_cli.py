@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_helpers import run_cli as _cli
+from cli_helpers import run_ok as _ok
 from mcap.reader import make_reader
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
@@ -20,20 +22,6 @@ from lieskill.runtime.artifact import manifest_digest
 from lieskill.schemas.config import parse_config
 
 START = "0.62,0.0,0.75,1,0,0,0"
-
-
-def _cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    with pytest.raises(SystemExit) as exc:
-        main(args)
-    out = capsys.readouterr()
-    code = exc.value.code
-    return (code if isinstance(code, int) else 0), out.out, out.err
-
-
-def _ok(args: list[str], capsys: pytest.CaptureFixture[str]) -> str:
-    code, out, err = _cli(args, capsys)
-    assert code == 0, f"exit {code}: {out}\n{err}"
-    return out
 
 
 def _tiny_workspace(root: Path, example: str) -> Path:

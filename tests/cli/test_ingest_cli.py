@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "stages" / "ingest"))
+from cli_helpers import run_cli as run
 from ingest_writers import (
     close,
     foxglove_pose_mcap,
@@ -18,18 +19,7 @@ from ingest_writers import (
     write_pose_bag,
 )
 
-from lieskill.cli import main
 from lieskill.datasets.store import read_store
-
-
-def run(args, capsys):
-    code = 0
-    try:
-        main([str(a) for a in args])
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def test_ingest_writes_a_store_and_prints_a_summary(tmp_path, capsys):

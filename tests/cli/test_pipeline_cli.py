@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 import yaml
+from cli_helpers import run_cli as _cli
 
-from lieskill.cli import main
 from lieskill.pipeline.examples import init_workspace
 
 
@@ -27,14 +27,6 @@ def door_ws(door_template: Path, tmp_path: Path) -> Path:
     root = tmp_path / "ws"
     shutil.copytree(door_template, root)
     return root
-
-
-def _cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    with pytest.raises(SystemExit) as exc:
-        main(args)
-    out = capsys.readouterr()
-    code = exc.value.code
-    return (code if isinstance(code, int) else 0), out.out, out.err
 
 
 def test_schema_prints_json(capsys: pytest.CaptureFixture[str]) -> None:

@@ -194,12 +194,17 @@ class Skill:
         batch = tuple(t.shape[:-1])
         return self.group.normalize(t.reshape(-1, self.state_dim)), batch
 
+    def _twist_fast(self, xs: Array) -> Array:
+        """Body twists (N, m) float64 at states (N, rep_dim) through the NumPy decoupled chart."""
+        assert self._fast is not None
+        y, r_rel = self._fast.chart(xs)
+        yd = self.compiled(torch.from_numpy(y).to(self.dtype)).to(torch.float64).numpy()
+        return self._fast.to_body(y, yd, r_rel)
+
     def _twist(self, x: Tensor) -> Tensor:
         """Body twists (N, m) at states (N, rep_dim) in ``self.dtype``."""
         if self._fast is not None:
-            y_np, r_rel = self._fast.chart(x.to(torch.float64).numpy())
-            yd_np = self.compiled(torch.from_numpy(y_np).to(self.dtype)).to(torch.float64).numpy()
-            return torch.from_numpy(self._fast.to_body(y_np, yd_np, r_rel)).to(self.dtype)
+            return torch.from_numpy(self._twist_fast(x.to(torch.float64).numpy())).to(self.dtype)
         with torch.no_grad():
             y = self.group.log_at(x, self._target)
             yd = self.compiled(y)
@@ -229,9 +234,7 @@ class Skill:
             return Velocity(xi1[:n], xi1[n:])
         if self._fast is not None:
             batch = xs.shape[:-1]
-            y, r_rel = self._fast.chart(xs.reshape(-1, self.state_dim))
-            yd = self.compiled(torch.from_numpy(y).to(self.dtype)).to(torch.float64).numpy()
-            xi = self._fast.to_body(y, yd, r_rel).reshape(*batch, -1)
+            xi = self._twist_fast(xs.reshape(-1, self.state_dim)).reshape(*batch, -1)
         else:
             x, batch = self._tensor(xs)
             xi = self._twist(x).to(torch.float64).numpy().reshape(*batch, -1)
@@ -354,4 +357,3 @@ class Skill:
                 f"(or a point [x, y, z]), got {pose!r}"
             )
         return Skill(self.name, self.manifest, self.model, p, self.dtype, self.compiled)
-

@@ -200,7 +200,7 @@ def kernel(dtype: torch.dtype = torch.float32) -> NativeKernel | None:
 
 
 def _mlp_parts(net: torch.nn.Module) -> tuple[list[int], list[NDArray[np.float64]]]:
-    """(cfg ints, [bound], parameter arrays) of a primitive :class:`~lieskill.skill.networks.MLP`."""
+    """Config ints and parameter arrays (bound, then W and b per layer) of a primitive MLP."""
     linears = list(net.linears)  # type: ignore[arg-type]
     dims = [int(linears[0].in_features), *[int(lin.out_features) for lin in linears]]
     cfg = [len(linears), *dims, _ACT[str(net.activation)]]
@@ -226,8 +226,7 @@ def pack(cf: CompiledField) -> tuple[NDArray[np.int32], NDArray[np.float64]]:
     bound_b: list[float] = []
     if cf.bound is not None:
         idx, B = cf.bound
-        cols = list(range(m))[idx] if isinstance(idx, slice) else [int(i) for i in idx]
-        bound_idx = [int(i) for i in cols]
+        bound_idx = list(range(m))[idx] if isinstance(idx, slice) else [int(i) for i in idx]
         bound_b = [float(v) for v in B.flatten()]
     box = cf.constraint.box
     cfg: list[int] = [ABI, m, len(wt), *dims, _ACT[cf.act], cf.steps, len(bound_idx), *bound_idx]
@@ -301,15 +300,15 @@ class NativeField:
         if want != self._par.size:  # the packer and the kernel disagree on the layout
             raise ValueError(f"native kernel expects {want} parameters, the packer wrote {self._par.size}")
         self._work = np.zeros(size, dtype=k.np_dtype)
-        self.y = np.zeros(cf.m, dtype=k.np_dtype)
-        self.ydot = np.zeros(cf.m, dtype=k.np_dtype)
+        self._y = np.zeros(cf.m, dtype=k.np_dtype)
+        self._ydot = np.zeros(cf.m, dtype=k.np_dtype)
         self._args = (
             self._cfg.ctypes.data,
             self._par.ctypes.data,
             self._work.ctypes.data,
             k.gemm,
-            self.y.ctypes.data,
-            self.ydot.ctypes.data,
+            self._y.ctypes.data,
+            self._ydot.ctypes.data,
         )
         self._fn = k.lib.lieskill_velocity
         # one work buffer (and y/ydot) per field: ctypes releases the GIL during the call
@@ -321,12 +320,6 @@ class NativeField:
             raise FloatingPointError(
                 "singular flow Jacobian" if code == -10 else f"native kernel failed (code {code})"
             )
-
-    def run(self) -> None:
-        """Evaluate at :attr:`y` into :attr:`ydot` (the preallocated buffers)."""
-        with self._lock:
-            code = self._fn(*self._args)
-        self._check(code)
 
     def batch(self, y: NDArray[Any]) -> NDArray[Any]:
         """Chart velocities (N, m) at chart points (N, m), in the kernel's dtype."""
@@ -345,8 +338,8 @@ class NativeField:
     def __call__(self, y: NDArray[np.float64] | list[float]) -> NDArray[np.float64]:
         """Chart velocity (m,) at one chart point (m,)."""
         with self._lock:
-            self.y[:] = y
+            self._y[:] = y
             code = self._fn(*self._args)
-            out: NDArray[np.float64] = self.ydot.astype(np.float64)
+            out: NDArray[np.float64] = self._ydot.astype(np.float64)
         self._check(code)
         return out
