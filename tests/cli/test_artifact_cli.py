@@ -282,3 +282,85 @@ def test_verify_refuses_a_tampered_artifact(
     (art / "model.safetensors").write_bytes(bytes(raw))
     code, out, err = _cli(["verify", str(art), "--workspace", str(swipe_ws)], capsys)
     assert code == 8 and "model.safetensors was modified" in err and "ingest" not in out
+
+
+# ---------------------------------------------------------------------- verify never deletes, never escapes
+def test_verify_keep_refuses_the_workspace_and_non_empty_folders(
+    swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 11.1: --keep used to rmtree its folder first; --keep WS erased the workspace."""
+    art = str(swipe_ws / "artifacts" / "swipe")
+    before = sorted(p.relative_to(swipe_ws) for p in swipe_ws.rglob("*"))
+    for keep in (swipe_ws, swipe_ws.parent, swipe_ws / ".."):
+        code, out, err = _cli(["verify", art, "--workspace", str(swipe_ws), "--keep", str(keep)], capsys)
+        assert code == 2 and "--keep" in err and "workspace" in err, err
+        assert len(err.strip().splitlines()) == 1 and "ingest" not in out
+    assert sorted(p.relative_to(swipe_ws) for p in swipe_ws.rglob("*")) == before
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("precious")
+    code, _, err = _cli(["verify", art, "--workspace", str(swipe_ws), "--keep", str(mine)], capsys)
+    assert code == 2 and "not empty" in err and (mine / "thesis.tex").read_text() == "precious"
+    afile = tmp_path / "a-file"
+    afile.write_text("x")
+    code, _, err = _cli(["verify", art, "--workspace", str(swipe_ws), "--keep", str(afile)], capsys)
+    assert code == 2 and "not a folder" in err and afile.read_text() == "x"
+    link = tmp_path / "link"
+    link.symlink_to(swipe_ws)
+    code, _, err = _cli(["verify", art, "--workspace", str(swipe_ws), "--keep", str(link)], capsys)
+    assert code == 2 and "workspace" in err
+    assert sorted(p.relative_to(swipe_ws) for p in swipe_ws.rglob("*")) == before
+
+
+def test_verify_keep_uses_a_new_or_empty_folder(
+    swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    out = _ok(["verify", str(swipe_ws / "artifacts" / "swipe"), "--workspace", str(swipe_ws),
+               "--keep", str(empty)], capsys)  # fmt: skip
+    assert "verify: reproduced" in out
+    assert (empty / "lieskill.yaml").is_file()
+    assert (empty / "skills" / "swipe" / "model.safetensors").is_file()
+
+
+def _with_recorded_source(src: Path, dst: Path, path: str) -> Path:
+    """Copy artifact ``src`` to ``dst`` with its first recorded input path replaced (manifest re-hashed)."""
+    shutil.copytree(src, dst)
+    m = json.loads((dst / "manifest.json").read_text())
+    m["dataset"]["sources"][0]["path"] = path
+    m["manifest_sha256"] = manifest_digest(m)
+    (dst / "manifest.json").write_text(json.dumps(m))
+    return dst
+
+
+@pytest.mark.parametrize("path", ["/", "/etc/passwd", "../../../../../../etc/passwd", "sources/../../x", ""])
+def test_verify_refuses_recorded_paths_outside_the_workspace(
+    swipe_ws: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    path: str,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Issue 11.9: a recorded "/" walked the whole file system, "../../.." hashed a system file."""
+    from lieskill.stages.ingest import hashing
+
+    hashed: list[Path] = []
+    real = hashing.sha256_of
+    monkeypatch.setattr(hashing, "sha256_of", lambda p: hashed.append(Path(p)) or real(p))
+    art = _with_recorded_source(swipe_ws / "artifacts" / "swipe", tmp_path / "swipe", path)
+    code, out, err = _cli(["verify", str(art), "--workspace", str(swipe_ws)], capsys)
+    assert code == 8, (out, err)
+    assert "workspace" in err and len(err.strip().splitlines()) == 1 and "ingest" not in out
+    assert hashed == [] and "sha256" not in out + err
+
+
+def test_verify_does_not_follow_a_symlink_out_of_the_workspace(
+    swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    ws = tmp_path / "ws"
+    shutil.copytree(swipe_ws, ws, symlinks=True)
+    (ws / "escape").symlink_to("/etc")
+    art = _with_recorded_source(ws / "artifacts" / "swipe", tmp_path / "swipe", "escape/passwd")
+    code, out, err = _cli(["verify", str(art), "--workspace", str(ws)], capsys)
+    assert code == 8 and "outside the workspace" in err and "sha256" not in out

@@ -23,12 +23,12 @@ import shutil
 import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
+from pathlib import Path, PurePosixPath, PureWindowsPath
 from typing import Any
 
-from lieskill.errors import LieskillError
+from lieskill.errors import ArtifactError, ConfigError, LieskillError
 
-__all__ = ["VerifyResult", "find_input", "verify_artifact"]
+__all__ = ["VerifyResult", "check_keep", "find_input", "recorded_path", "verify_artifact"]
 
 Echo = Callable[[str], None]
 
@@ -48,26 +48,74 @@ class VerifyResult:
     lines: list[str] = field(default_factory=list)
 
 
+def recorded_path(root: Path, rel: object) -> Path:
+    """``root / rel`` for a path recorded in a manifest, refused unless it stays inside ``root``.
+
+    A recorded path comes from the artifact, so it is untrusted: it must be a
+    non-empty relative POSIX path without ``..`` parts, backslashes or a drive,
+    and it must still lie inside ``root`` once symbolic links are resolved
+    (nothing outside the workspace is hashed, walked or copied).
+
+    Raises:
+        ArtifactError: the path is absolute, escapes ``root`` or is not a string.
+    """
+    if not isinstance(rel, str) or not rel or rel in (".", "./"):
+        raise ArtifactError(
+            f"manifest.json records the input path {rel!r}; an input path names a file or folder "
+            "inside the workspace; refusing the artifact"
+        )
+    pp = PurePosixPath(rel)
+    win = PureWindowsPath(rel)
+    if pp.is_absolute() or win.is_absolute() or win.drive or "\\" in rel or ".." in pp.parts:
+        raise ArtifactError(
+            f"manifest.json records the input path {rel!r}, which is absolute or leaves its workspace; "
+            "verify only re-runs inputs recorded inside the workspace (re-package the skill with its "
+            "sources inside the workspace)"
+        )
+    base = root.resolve()
+    full = root / rel
+    if not full.resolve().is_relative_to(base) or full.resolve() == base:
+        raise ArtifactError(
+            f"{full}: the recorded input {rel!r} resolves (through a symbolic link) to "
+            f"{full.resolve()}, outside the workspace {base}; refusing to read it"
+        )
+    return full
+
+
+def _inside(p: Path, base: Path) -> bool:
+    """Whether ``p`` (symbolic links resolved) is a file or folder strictly inside ``base``."""
+    r = p.resolve()
+    return r != base and r.is_relative_to(base)
+
+
 def find_input(root: Path, rel: str, sha256: str) -> tuple[Path | None, str]:
     """Find a recorded input by content below ``root``.
 
+    Only paths inside ``root`` are hashed (see :func:`recorded_path`); symbolic
+    links found on the way are not followed out of it.
+
     Returns:
         (the path, "") when found; else (None, a sentence saying what was found instead).
+
+    Raises:
+        ArtifactError: ``rel`` is absolute or escapes ``root``.
     """
     from lieskill.stages.ingest.hashing import sha256_of
 
-    first = root / rel
+    first = recorded_path(root, rel)
+    base = root.resolve()
     now = None
     if first.exists():
         now = sha256_of(first)
         if now == sha256:
             return first, ""
-    name = Path(rel).name
+    name = PurePosixPath(rel).name
     for dirpath, dirnames, filenames in os.walk(root):
         dirnames[:] = [d for d in dirnames if not d.startswith(".")]
         for cand in [*dirnames, *filenames]:
             p = Path(dirpath) / cand
-            if cand == name and p != first and sha256_of(p) == sha256:
+            ok = cand == name and p != first and not p.is_symlink() and _inside(p, base)
+            if ok and sha256_of(p) == sha256:
                 return p, ""
     if now is not None:
         return (
@@ -163,33 +211,17 @@ def _verify_group(
             sources[str(s["path"])] = str(s["sha256"])
     if not sources:
         return VerifyResult(False, f"skill {names}: the artifact records no input files")
+    for rel in sources:
+        recorded_path(root, rel)  # every recorded path stays inside the workspace, before any is read
+    if keep is not None:
+        keep.mkdir(parents=True, exist_ok=True)  # checked by check_keep: new, or an empty folder
     tmp = keep if keep is not None else Path(tempfile.mkdtemp(prefix="lieskill-verify-"))
     try:
-        if keep is not None and keep.exists():
-            shutil.rmtree(keep)
-        tmp.mkdir(parents=True, exist_ok=True)
         for rel, digest in sorted(sources.items()):
             found, why = find_input(root, rel, digest)
             if found is None:
                 return VerifyResult(False, f"skill {names}: input {rel} not found: {why}", res.lines)
             res.lines.append(f"input {rel}: found {found} (sha256 {digest[:12]}…)")
-            if ".." in Path(rel).parts:
-                return VerifyResult(
-                    False,
-                    f"skill {names}: input {rel} is recorded relative to, but outside, its workspace; "
-                    "verify cannot place it (keep inputs inside the workspace or give absolute paths)",
-                    res.lines,
-                )
-            if Path(rel).is_absolute():
-                # the recorded config reads it from there; it can only be used in place
-                if found.resolve() != Path(rel).resolve():
-                    return VerifyResult(
-                        False,
-                        f"skill {names}: input {rel} is recorded outside the workspace and was found at "
-                        f"{found}; put it back at {rel} (the recorded config reads it from there)",
-                        res.lines,
-                    )
-                continue
             dst = tmp / rel
             dst.parent.mkdir(parents=True, exist_ok=True)
             if found.is_dir():
@@ -212,6 +244,31 @@ def _verify_group(
             shutil.rmtree(tmp, ignore_errors=True)
 
 
+def check_keep(keep: Path, workspace: Path) -> None:
+    """Refuse a ``--keep`` folder that verify would have to empty or that holds the workspace.
+
+    verify never deletes what it did not create: the folder must not exist yet, or be
+    an empty folder, and it must neither be the workspace nor contain it.
+
+    Raises:
+        ConfigError: ``keep`` is a file, a non-empty folder, the workspace or one of its parents.
+    """
+    k, ws = keep.resolve(), workspace.resolve()
+    if ws == k or ws.is_relative_to(k):
+        raise ConfigError(
+            f"--keep {keep}: this is the workspace {ws} or a folder containing it; verify re-runs "
+            "into its own folder and never touches the workspace; give a new or empty folder elsewhere"
+        )
+    if keep.exists() or keep.is_symlink():
+        if not keep.is_dir():
+            raise ConfigError(f"--keep {keep}: exists and is not a folder; give a new or empty folder")
+        if any(keep.iterdir()):
+            raise ConfigError(
+                f"--keep {keep}: the folder exists and is not empty; verify never deletes what it did "
+                "not create; give a new or empty folder (or remove this one yourself)"
+            )
+
+
 def verify_artifact(
     artifact: Path,
     workspace: Path | None = None,
@@ -226,26 +283,39 @@ def verify_artifact(
         artifact: the artifact folder or zip.
         workspace: the folder to search for the recorded inputs (default: the current folder).
         tolerant: compare metrics within tolerance instead of weight hashes.
-        keep: re-run into this folder and keep it (default: a temporary folder, removed).
+        keep: re-run into this folder and keep it (default: a temporary folder, removed);
+            it must be new or empty and must not hold the workspace (:func:`check_keep`).
         echo: progress lines of the re-run.
 
     Returns:
         The :class:`VerifyResult`.
 
     Raises:
-        ArtifactError: the artifact itself is damaged (nothing is re-run then).
+        ArtifactError: the artifact itself is damaged, or records an input path outside
+            its workspace (nothing is re-run then).
+        ConfigError: an unusable ``keep`` folder (nothing is touched then).
     """
     from lieskill.runtime import read_artifact
 
-    art = read_artifact(artifact)
     root = (workspace or Path.cwd()).resolve()
+    if keep is not None:
+        check_keep(keep, root)
+    art = read_artifact(artifact)
     subs = [art] if art.manifest.get("kind") != "task" else [
         art.sub(f"skills/{e['name']}") for e in art.manifest.get("skills", [])
     ]  # fmt: skip
     groups: dict[str, tuple[dict[str, Any], list[tuple[dict[str, Any], str]]]] = {}
     for sub in subs:
-        doc = json.loads(sub.files["config.json"])
         name = str(sub.manifest["name"])
+        try:
+            doc = json.loads(sub.files["config.json"])
+        except (KeyError, UnicodeDecodeError, ValueError, RecursionError):
+            doc = None
+        if not isinstance(doc, dict) or not isinstance(doc.get("workspace") or {}, dict):
+            raise ArtifactError(
+                f"{sub.source}: config.json is missing or is not the recorded configuration; the "
+                "artifact is damaged; re-package it with `lieskill package`"
+            )
         if not doc.get("workspace"):
             return VerifyResult(
                 False,
@@ -255,8 +325,9 @@ def verify_artifact(
         key = json.dumps(doc["workspace"], sort_keys=True)
         groups.setdefault(key, (doc["workspace"], []))[1].append((sub.manifest, str(doc.get("skill", name))))
     out = VerifyResult(ok=True)
-    for cfg, entries in groups.values():
-        r = _verify_group(entries, cfg, root, tolerant, keep, echo)
+    for i, (cfg, entries) in enumerate(groups.values()):
+        sub_keep = keep if keep is None or len(groups) == 1 else keep / f"workspace-{i + 1}"
+        r = _verify_group(entries, cfg, root, tolerant, sub_keep, echo)
         out.lines += r.lines
         if not r.ok and out.ok:
             out.ok, out.cause = False, r.cause
