@@ -1,14 +1,17 @@
-"""Atomic creation of an output directory: build next to the target, then rename."""
+"""Atomic creation of an output directory that may replace only what it owns.
+
+A thin layer over :mod:`lieskill.atomic` (the project's one atomic writer) that
+adds the refusal to overwrite a foreign directory, for writers whose target the
+user chooses (``lieskill ingest --out DIR``).
+"""
 
 from __future__ import annotations
 
 import contextlib
-import os
-import shutil
-import uuid
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+from lieskill import atomic
 from lieskill.errors import InputError
 
 __all__ = ["atomic_directory"]
@@ -20,10 +23,11 @@ def atomic_directory(
 ) -> Iterator[Path]:
     """Yield a fresh temporary directory that becomes ``target`` when the block succeeds.
 
-    The temporary directory is a hidden sibling of ``target`` (same file system,
-    so the final rename is atomic). If the block raises, the temporary directory
-    is removed and ``target`` is left untouched. An existing ``target`` is
-    replaced only if it is empty or ``replaceable(target)`` is true.
+    The temporary directory is a hidden sibling of ``target``; it replaces an
+    existing ``target`` in one atomic exchange (:func:`lieskill.atomic.commit_directory`).
+    If the block raises, the temporary directory is removed and ``target`` is left
+    untouched. An existing ``target`` is replaced only if it is empty or
+    ``replaceable(target)`` is true.
 
     Args:
         target: The directory to create or replace.
@@ -32,6 +36,7 @@ def atomic_directory(
 
     Raises:
         InputError: ``target`` exists and may not be replaced, or is a file.
+        OSError: Writing failed (see :func:`lieskill.atomic.atomic_directory`).
     """
     target = Path(target)
     if target.exists():
@@ -43,23 +48,5 @@ def atomic_directory(
                 f"{target}: exists and is not a demo store; refusing to overwrite it, "
                 "choose another --out or remove it"
             )
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tag = uuid.uuid4().hex[:8]
-    tmp = target.parent / f".{target.name}.tmp-{tag}"
-    tmp.mkdir()
-    try:
+    with atomic.atomic_directory(target) as tmp:
         yield tmp
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    old = target.parent / f".{target.name}.old-{tag}"
-    try:
-        if target.exists():
-            os.replace(target, old)
-        os.replace(tmp, target)
-    except OSError:
-        if old.exists() and not target.exists():
-            os.replace(old, target)
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    shutil.rmtree(old, ignore_errors=True)
