@@ -37,9 +37,11 @@ __all__ = [
     "average_metrics",
     "cycle_metrics",
     "dtw_distance",
+    "dtw_many",
     "final_pos_err",
     "final_rot_err",
     "frechet_distance",
+    "frechet_many",
     "pairwise_distances",
     "quat_angle",
     "rmse_pos",
@@ -177,6 +179,108 @@ def frechet_distance(a: NDArray[np.floating], b: NDArray[np.floating]) -> float:
         best = np.minimum(np.minimum(F[i, j + 1], F[i + 1, j]), F[i, j])
         F[i + 1, j + 1] = np.maximum(c[i, j], best)
     return float(F[n, m])
+
+
+def _padded(paths: Sequence[NDArray[np.floating]]) -> tuple[F64, NDArray[np.int64]]:
+    """Paths (B of (T_b, d)) as one zero-padded (B, max T, d) array and their lengths."""
+    xs = [_as2d(p) for p in paths]
+    d = {x.shape[1] for x in xs}
+    if len(d) != 1:
+        raise ValueError(f"paths must have the same dimension, got {sorted(d)}")
+    lens = np.array([len(x) for x in xs], dtype=np.int64)
+    out = np.zeros((len(xs), int(lens.max()), d.pop()))
+    for k, x in enumerate(xs):
+        out[k, : len(x)] = x
+    return out, lens
+
+
+def _row_costs(a: F64, i: int, b: F64) -> F64:
+    """(B, M): Euclidean distance of a[:, i] to every b[:, j] (differences, exact for equal points)."""
+    diff = b - a[:, i, None, :]
+    out: F64 = np.sqrt(np.einsum("bmd,bmd->bm", diff, diff))
+    return out
+
+
+def dtw_many(
+    pairs: Sequence[tuple[NDArray[np.floating], NDArray[np.floating]]], normalise: bool = True
+) -> F64:
+    """:func:`dtw_distance` of many (a, b) pairs at once (one vectorised row sweep for all).
+
+    The pairs are zero-padded to a common size; a cell (i, j) only depends on cells
+    with smaller or equal indices, so the padding never reaches the end cell
+    ``(len(a) − 1, len(b) − 1)`` that is read for each pair.
+
+    Args:
+        pairs: (a, b) paths, (n_k, d) and (m_k, d), one dimension d for all.
+        normalise: divide each cost by ``len(b)`` (``dtw_pos_m``: DTW per sample).
+
+    Returns:
+        (len(pairs),) DTW costs (per sample of b when ``normalise``).
+    """
+    if not pairs:
+        return np.zeros(0)
+    a, na = _padded([p[0] for p in pairs])
+    b, mb = _padded([p[1] for p in pairs])
+    B, N, M = a.shape[0], a.shape[1], b.shape[1]
+    out = np.empty(B)
+    prev = np.cumsum(_row_costs(a, 0, b), axis=1)
+    rows = np.arange(B)
+    done = na == 1
+    out[done] = prev[done, mb[done] - 1]
+    for i in range(1, N):
+        row = _row_costs(a, i, b)
+        t = np.empty((B, M))
+        t[:, 0] = prev[:, 0] + row[:, 0]
+        if M > 1:
+            t[:, 1:] = row[:, 1:] + np.minimum(prev[:, 1:], prev[:, :-1])
+        cs = np.cumsum(row, axis=1)
+        prev = cs + np.minimum.accumulate(t - cs, axis=1)
+        done = na == i + 1
+        out[done] = prev[rows[done], mb[done] - 1]
+    if normalise:
+        out = out / mb
+    return out
+
+
+def frechet_many(pairs: Sequence[tuple[NDArray[np.floating], NDArray[np.floating]]]) -> F64:
+    """:func:`frechet_distance` of many (a, b) pairs at once (one anti-diagonal sweep for all).
+
+    ``F_ij = max(c_ij, min(F_{i−1,j}, F_{i−1,j−1}, F_{i,j−1}))`` keeping only the last two
+    anti-diagonals (indexed by i); zero padding never reaches a pair's end cell (see
+    :func:`dtw_many`).
+
+    Returns:
+        (len(pairs),) discrete Fréchet distances.
+    """
+    if not pairs:
+        return np.zeros(0)
+    a, na = _padded([p[0] for p in pairs])
+    b, mb = _padded([p[1] for p in pairs])
+    B, N, M = a.shape[0], a.shape[1], b.shape[1]
+    out = np.empty(B)
+    prev2 = np.full((B, N), np.inf)  # diagonal k − 2, indexed by i
+    prev1 = np.full((B, N), np.inf)  # diagonal k − 1
+    end_k = na + mb - 2
+    for k in range(N + M - 1):
+        i0, i1 = max(0, k - M + 1), min(N - 1, k)  # the cells (i, k − i) inside the padded grid
+        i = np.arange(i0, i1 + 1)
+        diff = a[:, i0 : i1 + 1, :] - b[:, k - i, :]
+        c = np.sqrt(np.einsum("bnd,bnd->bn", diff, diff))
+        cur = np.full((B, N), np.inf)
+        if k == 0:
+            cur[:, 0] = c[:, 0]
+        else:
+            lo = max(i0, 1)
+            best = prev1[:, i0 : i1 + 1].copy()  # F[i, j − 1]
+            best[:, lo - i0 :] = np.minimum(
+                best[:, lo - i0 :], np.minimum(prev1[:, lo - 1 : i1], prev2[:, lo - 1 : i1])
+            )  # F[i − 1, j] and F[i − 1, j − 1]
+            cur[:, i0 : i1 + 1] = np.maximum(c, best)
+        hit = end_k == k
+        if hit.any():
+            out[hit] = cur[hit, na[hit] - 1]
+        prev2, prev1 = prev1, cur
+    return out
 
 
 def average_metrics(per_demo: Sequence[dict[str, float | None]]) -> dict[str, float | None]:
