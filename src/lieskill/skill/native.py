@@ -12,7 +12,16 @@ tight loops.
 The kernel is compiled once per machine with the system C compiler (``$CC`` or
 ``cc``) into ``$LIESKILL_CACHE/native`` (default ``~/.cache/lieskill/native``),
 keyed by the source, the flags and the CPU; building into a temporary file and
-renaming keeps concurrent processes safe. Without a compiler, or with
+renaming keeps concurrent processes safe.
+
+Only a library this user built is ever loaded: the cache folder must be a real
+folder owned by the effective user and writable by nobody else (it is created
+0700); the library and its ``<library>.sha256`` (written atomically at build
+time, next to it) must be regular files of this user, writable by nobody else,
+and the library's sha256 is checked on the open file right before ``dlopen``
+(through ``/proc/self/fd``, so the checked file is the loaded one). Anything
+else is refused with a :class:`NativeKernelWarning` and rebuilt (a foreign
+cache folder: the torch path). Without a compiler, or with
 ``LIESKILL_NATIVE=0``, :func:`kernel` returns ``None`` and callers use the torch
 path: the results are the same, only slower. ``LIESKILL_NATIVE_BLAS=0`` makes the
 kernel use its own loops for the products instead of PyTorch's BLAS.
@@ -27,9 +36,11 @@ import hashlib
 import os
 import platform
 import shutil
+import stat
 import subprocess
 import tempfile
 import threading
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -41,7 +52,7 @@ from numpy.typing import NDArray
 if TYPE_CHECKING:
     from lieskill.skill.fast import CompiledField
 
-__all__ = ["ABI", "NativeField", "NativeKernel", "kernel"]
+__all__ = ["ABI", "NativeField", "NativeKernel", "NativeKernelWarning", "kernel"]
 
 #: Version of the flat configuration layout shared with the C source (``LS_ABI``).
 ABI = 2
@@ -51,6 +62,8 @@ _ACT = {"relu": 0, "tanh": 1, "elu": 2, "softplus": 3}
 _BLOCK = {"pos": 0, "rot": 1, "lin": 2}
 _PRIM = {"linear": 0, "tanh": 1, "limit_cycle": 2}
 _REAL = {torch.float32: ("float", np.float32, "sgemm_"), torch.float64: ("double", np.float64, "dgemm_")}
+_MAX_LIB_BYTES = 64 << 20  # the kernel is ~100 kB; anything this large is not ours
+_OPEN_FDS: list[int] = []
 
 
 def _cache_dir() -> Path:
@@ -60,7 +73,140 @@ def _cache_dir() -> Path:
     try:
         return Path.home() / ".cache" / "lieskill" / "native"
     except RuntimeError:  # no $HOME and no passwd entry (containers with an arbitrary uid)
-        return Path(tempfile.gettempdir()) / f"lieskill-{os.getuid()}" / "native"
+        return Path(tempfile.gettempdir()) / f"lieskill-{os.geteuid()}" / "native"
+
+
+class NativeKernelWarning(RuntimeWarning):
+    """A cached kernel library was refused (then rebuilt), or no private cache could be used."""
+
+
+def _warn(msg: str) -> None:
+    warnings.warn(msg, NativeKernelWarning, stacklevel=3)
+
+
+def _euid() -> int:
+    return os.geteuid()
+
+
+def _unsafe(st: os.stat_result, directory: bool) -> str | None:
+    """Why a cache entry (``lstat`` result) is not this user's private file or folder, or None."""
+    if stat.S_ISLNK(st.st_mode):
+        return "is a symbolic link"
+    if directory and not stat.S_ISDIR(st.st_mode):
+        return "is not a folder"
+    if not directory and not stat.S_ISREG(st.st_mode):
+        return "is not a regular file"
+    if st.st_uid != _euid():
+        return f"belongs to uid {st.st_uid}, not to this user (uid {_euid()})"
+    if st.st_mode & 0o022:
+        who = "others" if st.st_mode & 0o002 else "its group"
+        return f"is writable by {who} (mode {st.st_mode & 0o777:o})"
+    return None
+
+
+def _private_dir() -> Path | None:
+    """The kernel cache folder, created 0700; None (with a warning) when it is not this user's own.
+
+    The folder must be a real folder (not a symbolic link) owned by the effective
+    user and writable by nobody else; a folder of ours with a wider but
+    read-only mode (an older lieskill made it 0755) is narrowed to 0700.
+    """
+    d = _cache_dir()
+    try:
+        d.parent.mkdir(parents=True, exist_ok=True)
+        with contextlib.suppress(FileExistsError):
+            os.mkdir(d, 0o700)
+        st = os.lstat(d)
+    except OSError as exc:
+        _warn(f"{d}: cannot create the native kernel cache ({exc.strerror}); using the torch path")
+        return None
+    why = _unsafe(st, directory=True)
+    if why is not None:
+        _warn(
+            f"{d}: refusing this native kernel cache: it {why}; using the (slower) torch path; "
+            "remove it or point LIESKILL_CACHE at a folder of your own"
+        )
+        return None
+    if st.st_mode & 0o077:
+        try:
+            os.chmod(d, 0o700)
+        except OSError:
+            return None
+    return d
+
+
+def _sidecar(lib: Path) -> Path:
+    """The file holding the sha256 recorded when ``lib`` was built."""
+    return lib.with_name(lib.name + ".sha256")
+
+
+def _read_private(path: Path, limit: int) -> tuple[int, bytes]:
+    """Open ``path`` without following links, check it is this user's private file; (fd, bytes).
+
+    Raises:
+        ValueError: the file is not a private regular file of this user, or larger than ``limit``.
+        OSError: it cannot be opened.
+    """
+    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0))
+    try:
+        st = os.fstat(fd)
+        why = _unsafe(st, directory=False)
+        if why is None and st.st_size > limit:
+            why = f"is larger than {limit} bytes"
+        if why is not None:
+            raise ValueError(why)
+        chunks = []
+        while chunk := os.read(fd, 1 << 20):
+            chunks.append(chunk)
+        return fd, b"".join(chunks)
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def _verified_fd(lib: Path) -> int:
+    """An open descriptor of ``lib`` once it is this user's private file with its recorded sha256.
+
+    Raises:
+        ValueError: the library or its sha256 file is missing, foreign, unsafe or does not match.
+    """
+    try:
+        sfd, recorded = _read_private(_sidecar(lib), 256)
+        os.close(sfd)
+    except FileNotFoundError:
+        raise ValueError(
+            f"no sha256 was recorded for it ({_sidecar(lib).name} is missing: an older lieskill built it, "
+            "or something else put it there)"
+        ) from None
+    except OSError as exc:
+        raise ValueError(f"its recorded sha256 file is unreadable ({exc.strerror})") from None
+    except ValueError as exc:
+        raise ValueError(f"its recorded sha256 file {exc}") from None
+    try:
+        fd, data = _read_private(lib, _MAX_LIB_BYTES)
+    except OSError as exc:
+        raise ValueError(f"it is unreadable ({exc.strerror})") from None
+    digest = hashlib.sha256(data).hexdigest()
+    if recorded.decode(errors="replace").strip() != digest:
+        os.close(fd)
+        raise ValueError(f"its sha256 {digest[:12]}… is not the one recorded when it was built")
+    return fd
+
+
+def _write_private(path: Path, data: bytes, mode: int) -> None:
+    """Write ``data`` to ``path`` atomically (a private temporary sibling, fsync, rename)."""
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, mode)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
 
 
 def _cpu_signature() -> str:
@@ -80,7 +226,12 @@ def _compiler() -> str | None:
 
 
 def _build(real: str, rebuild: bool = False) -> Path | None:
-    """Compile the kernel for ``real`` (float|double) into the cache; its path, or None."""
+    """Compile the kernel for ``real`` (float|double) into the private cache; its path, or None.
+
+    The library is compiled to a private temporary file, its sha256 is written
+    atomically to ``<library>.sha256`` and the library renamed into place; an
+    existing library is returned as it is (:func:`_load` checks it before loading).
+    """
     cc = _compiler()
     if cc is None or not _SOURCE.is_file():
         return None
@@ -92,20 +243,24 @@ def _build(real: str, rebuild: bool = False) -> Path | None:
     key = hashlib.sha256(
         b"\0".join(s.encode() for s in (_SOURCE.read_text(), version, " ".join(flags), _cpu_signature(), cc))
     ).hexdigest()[:20]
-    out = _cache_dir() / f"field_kernel_{real}_{key}.so"
-    if out.is_file() and not rebuild:
+    cache = _private_dir()
+    if cache is None:
+        return None
+    out = cache / f"field_kernel_{real}_{key}.so"
+    if os.path.lexists(out) and not rebuild:
         return out
     tmp = None
     try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".build-", suffix=".so", dir=out.parent)
+        fd, tmp = tempfile.mkstemp(prefix=".build-", suffix=".so", dir=cache)
         os.close(fd)
         res = subprocess.run(
             [cc, *flags, "-o", tmp, str(_SOURCE), "-lm"], capture_output=True, text=True, timeout=120
         )
         if res.returncode != 0:
             return None
-        os.chmod(tmp, 0o755)  # mkstemp's 0600 would hide a shared cache from other users
+        os.chmod(tmp, 0o700)
+        digest = hashlib.sha256(Path(tmp).read_bytes()).hexdigest()
+        _write_private(_sidecar(out), f"{digest}\n".encode(), 0o600)
         os.replace(tmp, out)
         tmp = None
     except (OSError, subprocess.SubprocessError):
@@ -157,21 +312,35 @@ class NativeKernel:
         return "torch-blas" if self.gemm else "loops"
 
 
+def _open_library(fd: int, path: Path) -> ctypes.CDLL:
+    """``dlopen`` the very file behind ``fd`` (``/proc/self/fd``: no swap after the check), else ``path``."""
+    proc = Path(f"/proc/self/fd/{fd}")
+    return ctypes.CDLL(str(proc) if proc.exists() else str(path))
+
+
 @functools.cache
 def _load(dtype: torch.dtype, use_blas: bool) -> NativeKernel | None:
     real, np_dtype, symbol = _REAL[dtype]
     lib, path = None, None
-    for rebuild in (False, True):  # a corrupt or foreign file in the cache: build it once more
+    for rebuild in (False, True):  # a refused, corrupt or foreign file in the cache: build it once more
         path = _build(real, rebuild)
         if path is None:
             return None
         try:
-            cand = ctypes.CDLL(str(path))
+            fd = _verified_fd(path)
+        except ValueError as why:
+            _warn(f"{path}: refusing to load this native kernel library: {why}; "
+                  + ("rebuilding it" if not rebuild else "using the (slower) torch path"))  # fmt: skip
+            continue
+        try:
+            cand = _open_library(fd, path)
             if cand.lieskill_abi() == ABI and cand.lieskill_real_size() == np.dtype(np_dtype).itemsize:
                 lib = cand
+                _OPEN_FDS.append(fd)  # kept open: the /proc/self/fd name must never be reused
                 break
         except (OSError, AttributeError):
             pass
+        os.close(fd)
     if lib is None or path is None:
         return None
     vp = ctypes.c_void_p
