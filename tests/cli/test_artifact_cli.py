@@ -6,6 +6,7 @@ import csv
 import json
 import shutil
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -364,3 +365,71 @@ def test_verify_does_not_follow_a_symlink_out_of_the_workspace(
     art = _with_recorded_source(ws / "artifacts" / "swipe", tmp_path / "swipe", "escape/passwd")
     code, out, err = _cli(["verify", str(art), "--workspace", str(ws)], capsys)
     assert code == 8 and "outside the workspace" in err and "sha256" not in out
+
+
+# ---------------------------------------------------------------------- info on crafted manifests (11.9)
+def _crafted(src: Path, dst: Path, edit: Any) -> Path:
+    shutil.copytree(src, dst)
+    m = json.loads((dst / "manifest.json").read_text())
+    edit(m)
+    m["manifest_sha256"] = manifest_digest(m)
+    (dst / "manifest.json").write_text(json.dumps(m))
+    return dst
+
+
+@pytest.mark.parametrize("name", ["[/]", "[bold red]evil[/bold red]", "a\x1b[2Jb", "[link=file:///etc]x[/link]"])
+def test_info_prints_artifact_text_as_text(
+    swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str
+) -> None:
+    """Rich markup (or a terminal escape) in a manifest is shown literally, never interpreted."""
+
+    def edit(m: dict[str, Any]) -> None:
+        m["name"] = name
+        m["target"]["frame_id"] = name
+        m["dataset"]["sources"][0]["role"] = name
+
+    art = _crafted(swipe_ws / "artifacts" / "swipe", tmp_path / "swipe", edit)
+    out = _ok(["info", str(art)], capsys)
+    shown = name.replace("\x1b", "\\x1b")
+    assert shown in out and "\x1b" not in out
+    assert out.count(shown) >= 2  # title and frame (the narrow role column may wrap)
+
+
+@pytest.mark.parametrize(
+    ("edit", "match"),
+    [
+        (lambda m: m.pop("network"), "has no 'network'"),
+        (lambda m: m.pop("target"), "has no 'target'"),
+        (lambda m: m["network"].__setitem__("field_spec", 3), "network.field_spec"),
+        (lambda m: m.__setitem__("metrics", {"x": [1]}), "metrics.x"),
+        (lambda m: m["dataset"]["sources"].append({"path": 1}), r"dataset.sources\[2\]"),
+        (lambda m: m.__setitem__("kind", "model"), "'kind'"),
+        (lambda m: m.__setitem__("files", []), "'files'"),
+    ],
+)
+def test_info_and_load_refuse_malformed_manifests_in_one_line(
+    swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], edit: Any, match: str
+) -> None:
+    import re
+
+    art = _crafted(swipe_ws / "artifacts" / "swipe", tmp_path / "swipe", edit)
+    rollout = ["rollout", str(art), "--start", START, "--out", str(tmp_path / "r.csv")]
+    for cmd in (["info", str(art)], rollout):
+        code, out, err = _cli(cmd, capsys)
+        assert code == 8, (cmd, out, err)
+        assert len(err.strip().splitlines()) == 1 and re.search(match, err), err
+    assert not (tmp_path / "r.csv").exists()
+
+
+def test_info_refuses_a_zip_bomb_without_inflating_it(
+    swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import zipfile
+
+    bomb = tmp_path / "bomb.lieskill"
+    shutil.copyfile(swipe_ws / "artifacts" / "swipe.lieskill", bomb)
+    with zipfile.ZipFile(bomb, "a", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("report/zeros.bin", bytes(16 << 20))
+    assert bomb.stat().st_size < (swipe_ws / "artifacts" / "swipe.lieskill").stat().st_size + 100_000
+    code, _, err = _cli(["info", str(bomb)], capsys)
+    assert code == 8 and "zip bomb" in err and len(err.strip().splitlines()) == 1

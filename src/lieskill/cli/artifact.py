@@ -211,59 +211,84 @@ def _evaluator() -> str:
     return f"native kernel ({'PyTorch BLAS' if k.gemm else 'own loops'}), {k.path}"
 
 
+def plain(value: object) -> str:
+    """Artifact text made inert for the terminal: non-printable characters (ANSI escapes) shown escaped.
+
+    Printed as a :class:`rich.text.Text`, it is never read as rich markup either.
+    """
+    text = value if isinstance(value, str) else _fmt(value)
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 @app.command("info")
 def info_command(artifact: Artifact_) -> None:
     """Print an artifact's manifest as a readable summary (after verifying every hash)."""
     from rich.console import Console
     from rich.table import Table
+    from rich.text import Text
 
     from lieskill.runtime import read_artifact
 
-    art = read_artifact(artifact)
+    art = read_artifact(artifact)  # checks every hash and the types of the fields read below
     m = art.manifest
     con = Console()
-    t = Table(title=f"lieskill {m['kind']} {m['name']!r}", show_header=False, title_justify="left")
+    t = Table(
+        title=Text(f"lieskill {plain(m['kind'])} {plain(repr(m['name']))}"),
+        show_header=False,
+        title_justify="left",
+    )
     t.add_column(style="bold cyan")
     t.add_column()
-    t.add_row("artifact", f"{artifact}  (schema v{m['schema_version']}, lieskill {m['lieskill_version']})")
-    t.add_row("integrity", f"ok: manifest and {len(m['files'])} files match their sha256")
-    t.add_row("group / chart", f"{m['group']} / {m['chart']}")
+
+    def row(label: object, value: object) -> None:
+        t.add_row(Text(plain(label)), Text(plain(value)))
+
+    row("artifact", f"{artifact}  (schema v{m['schema_version']}, lieskill {m.get('lieskill_version')})")
+    row("integrity", f"ok: manifest and {len(m['files'])} files match their sha256")
+    row("group / chart", f"{m['group']} / {m.get('chart')}")
     if m["kind"] == "skill":
         net = m["network"]
         fs = net["field_spec"]
         c = m.get("constraint") or {}
-        t.add_row("primitive", str(m.get("primitive")))
-        t.add_row("constraint", f"{c.get('kind')} (δ {c.get('delta')}, box {c.get('box')})")
-        t.add_row(
+        row("primitive", str(m.get("primitive")))
+        row("constraint", f"{c.get('kind')} (δ {c.get('delta')}, box {c.get('box')})")
+        hidden = fs.get("hidden")
+        hid = "×".join(map(str, hidden)) if isinstance(hidden, list) else hidden
+        row(
             "network",
-            f"ψ {'×'.join(map(str, fs['hidden']))} {fs['activation']}, K = {fs['steps']} Euler steps, "
-            f"κ {fs['kappa']}; primitive net {fs['prim_hidden']}; {net['param_count']} parameters",
+            f"ψ {hid} {fs.get('activation')}, K = {fs.get('steps')} Euler steps, "
+            f"κ {fs.get('kappa')}; primitive net {fs.get('prim_hidden')}; "
+            f"{net.get('param_count')} parameters",
         )
         tg = m["target"]
-        t.add_row("target x_H", f"{_fmt(tg['pose'])}  in {tg['frame_id']} → {tg['child_frame_id']}")
+        frames = f"in {tg.get('frame_id', 'world')} → {tg.get('child_frame_id', 'end_effector')}"
+        row("target x_H", f"{_fmt(tg['pose'])}  {frames}")
         if tg.get("gripper"):
-            t.add_row("target gripper", _fmt(tg["gripper"]))
-        t.add_row("normalisation", f"scale {_fmt(m['normalisation']['scale'], 3)}")
-        t.add_row("evaluator here", _evaluator())
-        tr = m.get("training", {})
-        t.add_row("training", f"seed {tr.get('seed')}; train config {json.dumps(tr.get('train'))}")
-        ds = m["dataset"]
-        t.add_row(
-            "dataset",
-            f"fingerprint {ds['fingerprint'][:16]}…, {ds['n_samples']} samples, "
-            f"{ds['n_demos']} demos, dt {_fmt(ds['dt'])} s",
-        )
-        for s in ds.get("sources", []):
-            t.add_row(f"  {s['role']}", f"{s['path']}  sha256 {s['sha256'][:16]}…")
+            row("target gripper", _fmt(tg["gripper"]))
+        if isinstance(m.get("normalisation"), dict):
+            row("normalisation", f"scale {_fmt(m['normalisation'].get('scale'), 3)}")
+        row("evaluator here", _evaluator())
+        tr = m.get("training") or {}
+        row("training", f"seed {tr.get('seed')}; train config {json.dumps(tr.get('train'))}")
+        ds = m.get("dataset")
+        if isinstance(ds, dict):
+            fp = ds.get("fingerprint")
+            row(
+                "dataset",
+                f"fingerprint {str(fp)[:16]}…, {ds.get('n_samples')} samples, "
+                f"{ds.get('n_demos')} demos, dt {_fmt(ds.get('dt'))} s",
+            )
+            for s in ds.get("sources", []):
+                row(f"  {s.get('role', 'source')}", f"{s['path']}  sha256 {s['sha256'][:16]}…")
     else:
-        for i, s in enumerate(m.get("skills", []), start=1):
-            t.add_row(f"skill {i}", f"{s['name']}  (switch at ‖Log‖ ≤ {s['switch_tolerance']})")
-    for k, v in m.get("metrics", {}).items():
-        t.add_row(f"metric {k}", _fmt(v))
+        for i, s in enumerate(m["skills"], start=1):
+            row(f"skill {i}", f"{s['name']}  (switch at ‖Log‖ ≤ {s['switch_tolerance']})")
+    for k, v in (m.get("metrics") or {}).items():
+        row(f"metric {k}", _fmt(v))
     files = [k for k in m["files"] if not k.startswith("report/")]
     n_rep = len(m["files"]) - len(files)
     size = sum(len(b) for b in art.files.values())
-    t.add_row("files", ", ".join(files) + (f", report/ ({n_rep} files)" if n_rep else "") + f"; {size} bytes")
+    row("files", ", ".join(files) + (f", report/ ({n_rep} files)" if n_rep else "") + f"; {size} bytes")
     con.print(t)
 
 

@@ -2,12 +2,16 @@
 
 Everything is checked before anything is built (:func:`read_artifact`): the
 schema and its version, the manifest's self-hash and every file's sha256. The
-manifest fields the runtime needs are then checked by type, and the weights
-must have exactly the names and shapes the manifest records.
+network's sizes are then bounded from the manifest (:mod:`lieskill.runtime.limits`),
+the safetensors header must describe exactly the tensors the manifest records,
+the module built from the spec must have exactly those shapes, and the weights
+must be finite — all before a weight is loaded.
 """
 
 from __future__ import annotations
 
+import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +20,9 @@ from safetensors import SafetensorError
 from safetensors.torch import load as load_safetensors
 
 from lieskill.errors import ArtifactError, ModelError
+from lieskill.runtime import limits as _limits
 from lieskill.runtime.artifact import ArtifactFiles, read_artifact
+from lieskill.runtime.limits import check_depth, check_field_spec, check_tensors
 from lieskill.runtime.skill import Skill
 from lieskill.runtime.task import Task
 from lieskill.skill import FieldSpec, StableVectorField
@@ -37,7 +43,53 @@ def _get(d: dict[str, Any], path: str, typ: type | tuple[type, ...], where: Path
     return cur
 
 
+def _safetensors_shapes(raw: bytes, where: Path) -> dict[str, list[int]]:
+    """Tensor name → shape from a safetensors header, checked against the file before anything is read.
+
+    The header is 8 bytes of little-endian length and that much JSON; every tensor
+    must be float32 with its byte range inside the file and matching its shape.
+    """
+    bad = f"{where}: {MODEL_FILE} is not a readable safetensors file"
+    if len(raw) < 8:
+        raise ArtifactError(f"{bad} (only {len(raw)} bytes)")
+    n = int.from_bytes(raw[:8], "little")
+    if n > min(len(raw) - 8, _limits.LIMITS.manifest_bytes):
+        raise ArtifactError(f"{bad} (its header claims {n} bytes of a {len(raw)}-byte file)")
+    try:
+        header = json.loads(raw[8 : 8 + n].decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise ArtifactError(f"{bad} (header: {exc})") from None
+    if not isinstance(header, dict):
+        raise ArtifactError(f"{bad} (its header is not a table)")
+    check_depth(header, where, MODEL_FILE)
+    out: dict[str, list[int]] = {}
+    body = len(raw) - 8 - n
+    for name, entry in header.items():
+        if name == "__metadata__":
+            continue
+        if not isinstance(entry, dict):
+            raise ArtifactError(f"{bad} (tensor {name!r} has no description)")
+        shape: Any = entry.get("shape")
+        offs: Any = entry.get("data_offsets")
+        ok_shape = isinstance(shape, list) and all(isinstance(d, int) and d >= 0 for d in shape)
+        ok_offs = isinstance(offs, list) and len(offs) == 2 and all(isinstance(o, int) for o in offs)
+        if entry.get("dtype") != "F32" or not ok_shape or not ok_offs:
+            raise ArtifactError(f"{bad} (tensor {name!r}: dtype {entry.get('dtype')!r}, expected float32)")
+        if not 0 <= offs[0] <= offs[1] <= body or offs[1] - offs[0] != 4 * math.prod(shape):
+            raise ArtifactError(f"{bad} (tensor {name!r}: byte range {offs} does not fit the file)")
+        out[str(name)] = [int(d) for d in shape]
+    return out
+
+
+def _numbers(values: list[Any], where: Path, key: str) -> list[float]:
+    out = [float(v) for v in values]
+    if not all(math.isfinite(v) for v in out):
+        raise ArtifactError(f"{where}: manifest.json {key!r} holds non-finite numbers")
+    return out
+
+
 def _build_skill(art: ArtifactFiles, dtype: torch.dtype) -> Skill:
+    """Build the skill of a verified artifact; every size is bounded before it is allocated."""
     m, where = art.manifest, art.source
     if m.get("kind") != "skill":
         raise ArtifactError(
@@ -46,9 +98,19 @@ def _build_skill(art: ArtifactFiles, dtype: torch.dtype) -> Skill:
     name = _get(m, "name", str, where)
     _get(m, "group", str, where)
     spec_d = _get(m, "network.field_spec", dict, where)
-    shapes = _get(m, "network.tensors", dict, where)
-    pose = [float(v) for v in _get(m, "target.pose", list, where)]
-    grip = [float(v) for v in m.get("target", {}).get("gripper", [])]
+    check_field_spec(spec_d, where)
+    want = check_tensors(_get(m, "network.tensors", dict, where), where)
+    pose = _numbers(_get(m, "target.pose", list, where), where, "target.pose")
+    grip = _numbers(m["target"].get("gripper", []), where, "target.gripper")
+    if MODEL_FILE not in art.files:
+        raise ArtifactError(f"{where}: no {MODEL_FILE}; the artifact is incomplete")
+    raw = art.files[MODEL_FILE]
+    got = _safetensors_shapes(raw, where)
+    if got != want:
+        diff = sorted(set(got) ^ set(want)) or sorted(k for k in got if got[k] != want.get(k))
+        raise ArtifactError(
+            f"{where}: {MODEL_FILE} does not match the manifest's tensors (first: {diff[:3]})"
+        )
     try:
         spec = FieldSpec.from_dict(dict(spec_d))
         prev = torch.get_default_dtype()
@@ -57,18 +119,28 @@ def _build_skill(art: ArtifactFiles, dtype: torch.dtype) -> Skill:
             model = StableVectorField(spec)
         finally:
             torch.set_default_dtype(prev)
-    except (ModelError, TypeError, ValueError, KeyError) as exc:
+    except (ModelError, TypeError, ValueError, KeyError, AttributeError, RuntimeError) as exc:
         raise ArtifactError(f"{where}: the network spec in manifest.json is invalid ({exc})") from None
-    try:
-        weights = load_safetensors(art.files[MODEL_FILE])
-    except (KeyError, SafetensorError, ValueError, RuntimeError) as exc:
-        raise ArtifactError(f"{where}: {MODEL_FILE} is not a readable safetensors file ({exc})") from None
-    got = {k: list(v.shape) for k, v in weights.items()}
-    want = {k: [int(n) for n in v] for k, v in shapes.items()}
-    if got != want:
-        diff = sorted(set(got) ^ set(want)) or sorted(k for k in got if got[k] != want.get(k))
+    built = {k: list(v.shape) for k, v in model.state_dict().items()}
+    if built != want:
+        diff = sorted(set(built) ^ set(want)) or sorted(k for k in built if built[k] != want.get(k))
         raise ArtifactError(
-            f"{where}: {MODEL_FILE} does not match the manifest's tensors (first: {diff[:3]})"
+            f"{where}: {MODEL_FILE}: weights do not fit the network spec (first: {diff[:3]})"
+        )
+    try:
+        weights = load_safetensors(raw)
+    except (SafetensorError, ValueError, RuntimeError) as exc:
+        raise ArtifactError(f"{where}: {MODEL_FILE} is not a readable safetensors file ({exc})") from None
+    params = {k for k, _ in model.named_parameters()}  # buffers may hold inf (an unbounded output)
+    bad = sorted(
+        k
+        for k, v in weights.items()
+        if bool(torch.isnan(v).any()) or (k in params and not bool(torch.isfinite(v).all()))
+    )
+    if bad:
+        raise ArtifactError(
+            f"{where}: {MODEL_FILE} holds non-finite weights (NaN or inf in {bad[:3]}); the model is "
+            "unusable; re-train and re-package the skill"
         )
     try:
         model.load_state_dict(weights, strict=True)
@@ -77,7 +149,11 @@ def _build_skill(art: ArtifactFiles, dtype: torch.dtype) -> Skill:
     model.eval()
     for p in model.parameters():
         p.requires_grad_(False)
-    return Skill(name, m, model, pose + grip, dtype=dtype)
+    try:
+        return Skill(name, m, model, pose + grip, dtype=dtype)
+    except (ModelError, ValueError, RuntimeError, ArithmeticError, KeyError, TypeError, IndexError) as exc:
+        why = f"{type(exc).__name__}: {exc}"
+        raise ArtifactError(f"{where}: the network cannot be evaluated ({why})") from None
 
 
 def load_skill(path: str | Path, dtype: torch.dtype = torch.float32) -> Skill:
