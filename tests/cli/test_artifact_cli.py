@@ -433,3 +433,89 @@ def test_info_refuses_a_zip_bomb_without_inflating_it(
     assert bomb.stat().st_size < (swipe_ws / "artifacts" / "swipe.lieskill").stat().st_size + 100_000
     code, _, err = _cli(["info", str(bomb)], capsys)
     assert code == 8 and "zip bomb" in err and len(err.strip().splitlines()) == 1
+
+
+# ---------------------------------------------------------------------- rollout inputs (11.10, 11.15)
+def test_rollout_refuses_a_zero_quaternion_before_writing(
+    swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    art = str(swipe_ws / "artifacts" / "swipe")
+    out = tmp_path / "nan.csv"
+    code, _, err = _cli(["rollout", art, "--start", "0.6,0,0.75,0,0,0,0", "--out", str(out)], capsys)
+    assert code == 2 and "zero quaternion" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists() and not list(tmp_path.iterdir())
+    code, _, err = _cli(["rollout", art, "--start", START, "--dt", "inf", "--out", str(out)], capsys)
+    assert code != 0 and code != 70 and not out.exists()
+    code, _, err = _cli(["rollout", art, "--start", START, "--target", "0.6,0,0.75,0,0,0,0",
+                         "--out", str(out)], capsys)  # fmt: skip
+    assert code == 5 and "zero quaternion" in err and not out.exists()
+
+
+def test_rollout_never_replaces_a_folder_it_did_not_write(
+    swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep")
+    code, _, err = _cli(["rollout", str(swipe_ws / "artifacts" / "swipe"), "--start", START, "--steps", "3",
+                         "--out", str(mine)], capsys)  # fmt: skip
+    assert code == 2 and "not a rosbag2" in err and (mine / "notes.txt").read_text() == "keep"
+
+
+def test_rollout_start_takes_the_skills_own_state_size(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An Rⁿ skill takes n numbers for --start (it wanted 7), and the error says which."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parents[1] / "runtime"))
+    from artifact_factory import packaged, r2_skill_data
+
+    art = packaged(tmp_path, r2_skill_data())
+    out = tmp_path / "plane.csv"
+    _ok(["rollout", str(art), "--start", "2.3,-0.8", "--steps", "5", "--out", str(out)], capsys)
+    rows = out.read_text().splitlines()
+    assert rows[0] == "t,s0,s1" and len(rows) == 7
+    code, _, err = _cli(["rollout", str(art), "--start", START, "--out", str(out)], capsys)
+    assert code == 2 and "needs 2 finite numbers (the 2 coordinates of this r2 skill)" in err
+
+
+# ---------------------------------------------------------------------- signatures (11.4)
+def test_keygen_package_sign_info_and_verify_key(
+    swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import os
+    import stat
+
+    out = _ok(["keygen", "--out", str(tmp_path / "keys")], capsys)
+    priv, pub = tmp_path / "keys" / "lieskill_ed25519", tmp_path / "keys" / "lieskill_ed25519.pub"
+    assert stat.S_IMODE(os.stat(priv).st_mode) == 0o600 and "fingerprint" in out
+    fp = out.split("fingerprint ")[1].strip()
+    code, _, err = _cli(["keygen", "--out", str(tmp_path / "keys")], capsys)
+    assert code == 2 and "already exists" in err
+    _ok(["keygen", "--out", str(tmp_path / "other")], capsys)
+    ws = tmp_path / "ws"
+    shutil.copytree(swipe_ws, ws)
+    out = _ok(["package", str(ws), "--sign", str(priv)], capsys)
+    assert "package:swipe" in out and "signed with" in out
+    for art in (ws / "artifacts" / "swipe", ws / "artifacts" / "swipe.lieskill"):
+        m = json.loads((ws / "artifacts" / "swipe" / "manifest.json").read_text())
+        assert m["signer"]["fingerprint"] == fp
+        info = _ok(["info", str(art), "--key", str(pub)], capsys)
+        assert f"valid, ed25519 key {fp[:16]}" in info
+    info = _ok(["info", str(swipe_ws / "artifacts" / "swipe")], capsys)
+    assert "unsigned" in info
+    code, _, err = _cli(["info", str(swipe_ws / "artifacts" / "swipe"), "--key", str(pub)], capsys)
+    assert code == 8 and "not signed" in err
+    code, out, err = _cli(["verify", str(ws / "artifacts" / "swipe"), "--workspace", str(ws),
+                           "--key", str(tmp_path / "other" / "lieskill_ed25519.pub")], capsys)  # fmt: skip
+    assert code == 8 and "not one of the 1 trusted" in err and "ingest" not in out
+    out = _ok(["verify", str(ws / "artifacts" / "swipe"), "--workspace", str(ws), "--key", str(pub)], capsys)
+    assert "signature: valid" in out and "verify: reproduced" in out
+    # the train-folder form signs too
+    out = _ok(["package", str(ws / "skills" / "swipe"), "--out", str(tmp_path / "arts"), "--sign", str(priv)],
+              capsys)  # fmt: skip
+    assert "signer" in json.loads((tmp_path / "arts" / "swipe" / "manifest.json").read_text())
+    os.chmod(priv, 0o640)
+    code, _, err = _cli(["package", str(ws), "--sign", str(priv)], capsys)
+    assert code == 2 and "chmod 600" in err

@@ -12,7 +12,7 @@ import numpy as np
 import typer
 
 from lieskill.cli.app import app
-from lieskill.errors import ConfigError, InputError
+from lieskill.errors import ConfigError, InputError, ModelError
 
 __all__ = ["app", "parse_pose", "write_csv", "write_mcap"]
 
@@ -25,8 +25,16 @@ def _echo(msg: str) -> None:
     typer.echo(msg)
 
 
-def parse_pose(text: str, option: str, sizes: tuple[int, ...] = (7,)) -> list[float]:
+def parse_pose(
+    text: str, option: str, sizes: tuple[int, ...] = (7,), what: str = "x,y,z,qx,qy,qz,qw"
+) -> list[float]:
     """Parse ``"x,y,z,qx,qy,qz,qw"`` (comma or space separated) into floats.
+
+    Args:
+        text: the option's value.
+        option: the option's name (for the message).
+        sizes: the accepted counts.
+        what: what the numbers are (for the message).
 
     Raises:
         ConfigError: wrong count or not numbers.
@@ -35,13 +43,24 @@ def parse_pose(text: str, option: str, sizes: tuple[int, ...] = (7,)) -> list[fl
     try:
         vals = [float(p) for p in parts]
     except ValueError:
-        raise ConfigError(f"{option}: {text!r} is not a list of numbers; e.g. 0.4,0,0.3,0,0,0,1") from None
+        raise ConfigError(f"{option}: {text!r} is not a list of numbers ({what})") from None
     if len(vals) not in sizes or not all(np.isfinite(vals)):
         want = " or ".join(str(s) for s in sizes)
-        raise ConfigError(
-            f"{option}: needs {want} finite numbers (x,y,z,qx,qy,qz,qw), got {len(vals)}: {text!r}"
-        )
+        raise ConfigError(f"{option}: needs {want} finite numbers ({what}), got {len(vals)}: {text!r}")
     return vals
+
+
+def _state_sizes(skill: Any) -> tuple[tuple[int, ...], str]:
+    """The ``--start`` counts a skill accepts and what they are, from its own state size."""
+    name = skill.group.name
+    if name.startswith("se3"):
+        k = skill.gripper_dims
+        if k:
+            return (7, 7 + k), f"x,y,z,qx,qy,qz,qw (+ {k} gripper values) for this {name} skill"
+        return (7,), f"x,y,z,qx,qy,qz,qw for this {name} skill"
+    if name == "so3":
+        return (4,), "qx,qy,qz,qw for this so3 (orientation-only) skill"
+    return (skill.state_dim,), f"the {skill.state_dim} coordinates of this {name} skill"
 
 
 # ---------------------------------------------------------------------- package
@@ -101,21 +120,34 @@ def package_command(
         bool, typer.Option("--tasks/--no-tasks", help="Also package the workspace's tasks that are complete.")
     ] = True,
     force: Annotated[bool, typer.Option("--force", help="Workspace: rerun even if up to date.")] = False,
+    sign: Annotated[
+        Path | None,
+        typer.Option("--sign", help="Sign the artifacts with this Ed25519 private key (lieskill keygen)."),
+    ] = None,
 ) -> None:
     """Package skills as artifacts/<name>/ and <name>.lieskill (manifest, weights, config, report).
 
     Given a workspace, runs its package stages (skills and tasks, cached like `lieskill run`);
     given a train folder, packages that skill (recording its workspace's config and inputs
-    when it lies in one, so that `lieskill verify` can re-run it).
+    when it lies in one, so that `lieskill verify` can re-run it). With --sign KEY the
+    manifests are signed (for a workspace: as if package.sign_key were KEY for this run).
     """
     from lieskill.pipeline.workspace import CONFIG_FILE
     from lieskill.stages.package import package_skill
     from lieskill.stages.skilldata import SkillData
 
+    if sign is not None:
+        from lieskill.runtime.signing import load_private_key
+
+        load_private_key(sign)  # a bad key fails before anything runs
+        sign = sign.resolve()
     if (train_dir / CONFIG_FILE).is_file():
         from lieskill.cli.pipeline import _run
 
-        _run(train_dir, None, force, "package")
+        if sign is None:
+            _run(train_dir, None, force, "package")
+        else:
+            _run_signed(train_dir, force, sign)
         return
     if not (train_dir / "field_spec.json").is_file():
         raise InputError(
@@ -133,11 +165,15 @@ def package_command(
         if root is None:
             raise InputError(f"{train_dir}: not inside a workspace; pass --out DIR")
         out = root / "artifacts"
-    kw: dict[str, Any] = {}
+    kw: dict[str, Any] = {"sign_key": sign}
     if root is not None:
         cfg, sources, seg_key, frames = _workspace_inputs(root)
-        kw = {"config": cfg, "sources": sources, "segments_key": seg_key}
+        kw |= {"config": cfg, "sources": sources, "segments_key": seg_key}
         kw |= {"frame_id": frames[0], "child_frame_id": frames[1]}
+        kw["limits"] = cfg.get("package", {}).get("velocity_limits")
+        key = cfg.get("package", {}).get("sign_key")
+        if sign is None and key:
+            kw["sign_key"] = Path(key) if Path(key).is_absolute() else root / key
     if report is None and root is not None and (root / "reports" / name / "index.html").is_file():
         report = root / "reports" / name
     folder = package_skill(train_dir, SkillData.load(data), out, report_dir=report, **kw)
@@ -145,10 +181,23 @@ def package_command(
     if root is None:
         _echo("note: no workspace recorded; `lieskill verify` cannot re-run this artifact")
     elif tasks:
-        _package_workspace_tasks(root, out, name)
+        _package_workspace_tasks(root, out, name, kw["sign_key"])
 
 
-def _package_workspace_tasks(root: Path, out: Path, skill: str) -> None:
+def _run_signed(root: Path, force: bool, key: Path) -> None:
+    """The workspace's package stages with ``package.sign_key`` set to ``key`` for this run."""
+    from lieskill.pipeline import Workspace, build_stages, run_stages
+
+    ws = Workspace.open(root)
+    cfg = ws.config()
+    cfg = cfg.model_copy(update={"package": cfg.package.model_copy(update={"sign_key": str(key)})})
+    stages = build_stages(ws, cfg, _echo)
+    only = {s.name for s in stages if s.name == "package" or s.name.startswith("package:")}
+    outcomes = run_stages(stages, ws.lock_path, _echo, force=force, only=only)
+    _echo(f"{sum(o.ran for o in outcomes)} of {len(outcomes)} stages ran; signed with {key}")
+
+
+def _package_workspace_tasks(root: Path, out: Path, skill: str, sign_key: Path | None = None) -> None:
     """Package the workspace's tasks that use ``skill`` once all their skills are packaged.
 
     Switching tolerances come from ``package.switch_tolerance`` in ``lieskill.yaml``: one
@@ -169,8 +218,23 @@ def _package_workspace_tasks(root: Path, out: Path, skill: str) -> None:
         if task.name in {s.name for s in cfg.skills}:
             _echo(f"task {task.name}: same name as a skill; not packaged (rename the task)")
             continue
-        folder = package_task(task.name, [out / s for s in task.skills], out, tolerances=tols)
+        folder = package_task(
+            task.name, [out / s for s in task.skills], out, tolerances=tols, sign_key=sign_key
+        )
         _echo(f"packaged task {folder} and {folder.with_name(folder.name + '.lieskill')}")
+
+
+@app.command("keygen")
+def keygen_command(
+    out: Annotated[Path, typer.Option("--out", help="Folder for the key pair.")],
+    name: Annotated[str, typer.Option("--name", help="File name of the private key.")] = "lieskill_ed25519",
+) -> None:
+    """Create an Ed25519 key pair for signing artifacts: NAME (private, mode 0600) and NAME.pub."""
+    from lieskill.runtime.signing import fingerprint, generate_keypair, public_key_bytes
+
+    priv, pub = generate_keypair(out, name)
+    _echo(f"wrote {priv} (private, mode 600: keep it secret) and {pub} (give it to who loads your skills)")
+    _echo(f"fingerprint {fingerprint(public_key_bytes(pub))}")
 
 
 @app.command("package-task")
@@ -181,12 +245,15 @@ def package_task_command(
     tolerance: Annotated[
         list[float] | None, typer.Option("--tolerance", help="Switching tolerance (one, or one per skill).")
     ] = None,
+    sign: Annotated[
+        Path | None, typer.Option("--sign", help="Sign the task with this Ed25519 private key.")
+    ] = None,
 ) -> None:
     """Package skill artifacts as one task (skills in order, each with its switching tolerance)."""
     from lieskill.stages.package import package_task
 
     tols: float | list[float] = 0.01 if not tolerance else tolerance[0] if len(tolerance) == 1 else tolerance
-    folder = package_task(name, skills, out, tolerances=tols)
+    folder = package_task(name, skills, out, tolerances=tols, sign_key=sign)
     _echo(f"packaged task {folder} and {folder.with_name(folder.name + '.lieskill')}")
 
 
@@ -220,16 +287,22 @@ def plain(value: object) -> str:
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
+Keys_ = Annotated[
+    list[Path] | None,
+    typer.Option("--key", help="Trusted Ed25519 public key (.pub); repeat for several. Unsigned is refused."),
+]
+
+
 @app.command("info")
-def info_command(artifact: Artifact_) -> None:
-    """Print an artifact's manifest as a readable summary (after verifying every hash)."""
+def info_command(artifact: Artifact_, key: Keys_ = None) -> None:
+    """Print an artifact's manifest as a readable summary (after verifying every hash and its signature)."""
     from rich.console import Console
     from rich.table import Table
     from rich.text import Text
 
     from lieskill.runtime import read_artifact
 
-    art = read_artifact(artifact)  # checks every hash and the types of the fields read below
+    art = read_artifact(artifact, key)  # every hash, the signature, the types of the fields read below
     m = art.manifest
     con = Console()
     t = Table(
@@ -245,6 +318,11 @@ def info_command(artifact: Artifact_) -> None:
 
     row("artifact", f"{artifact}  (schema v{m['schema_version']}, lieskill {m.get('lieskill_version')})")
     row("integrity", f"ok: manifest and {len(m['files'])} files match their sha256")
+    if art.signer is None:
+        row("signature", "unsigned (anyone could have written it; sign with `lieskill package --sign KEY`)")
+    else:
+        trust = "a key given with --key" if key else "not checked against a trusted key (give --key PUB)"
+        row("signature", f"valid, ed25519 key {art.signer[:16]}…; signer: {trust}")
     row("group / chart", f"{m['group']} / {m.get('chart')}")
     if m["kind"] == "skill":
         net = m["network"]
@@ -267,6 +345,15 @@ def info_command(artifact: Artifact_) -> None:
             row("target gripper", _fmt(tg["gripper"]))
         if isinstance(m.get("normalisation"), dict):
             row("normalisation", f"scale {_fmt(m['normalisation'].get('scale'), 3)}")
+        lim = m.get("limits")
+        if isinstance(lim, dict):
+            parts = [f"{k} {_fmt(lim.get(k))}" for k in ("linear", "angular", "gripper") if lim.get(k)]
+            how = f"{_fmt(lim.get('margin'))} × the demos' peaks"
+            if lim.get("configured"):
+                how += f"; configured: {', '.join(map(str, lim['configured']))}"
+            row("velocity limits", f"{', '.join(parts) or 'none'} (m/s, rad/s, units/s; {how})")
+        else:
+            row("velocity limits", "not recorded (an older artifact): the runtime's defaults")
         row("evaluator here", _evaluator())
         tr = m.get("training") or {}
         row("training", f"seed {tr.get('seed')}; train config {json.dumps(tr.get('train'))}")
@@ -297,14 +384,14 @@ def write_csv(
     path: Path, t: np.ndarray, states: np.ndarray, columns: list[str], extra: dict[str, Any]
 ) -> None:
     """Write a trajectory as CSV: ``t`` then one column per state entry (then ``extra`` columns)."""
+    from lieskill.atomic import write_text
+
     cols = ["t", *columns, *extra]
     rows = [",".join(cols)]
     for i in range(len(t)):
         vals = [f"{t[i]:.6f}", *(f"{v:.9g}" for v in states[i]), *(str(e[i]) for e in extra.values())]
         rows.append(",".join(vals))
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text("\n".join(rows) + "\n")
-    tmp.replace(path)
+    write_text(path, "\n".join(rows) + "\n")
 
 
 def write_mcap(path: Path, t: np.ndarray, states: np.ndarray, frame_id: str, topic: str, n_grip: int) -> None:
@@ -350,9 +437,9 @@ def write_mcap(path: Path, t: np.ndarray, states: np.ndarray, frame_id: str, top
             (mc,) = bag.glob("*.mcap")
             mc.replace(path)
         else:
-            if path.exists():
-                shutil.rmtree(path)
-            bag.replace(path)
+            from lieskill.atomic import commit_directory
+
+            commit_directory(bag, path)  # replaces an older rosbag2 folder in one step
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -360,7 +447,12 @@ def write_mcap(path: Path, t: np.ndarray, states: np.ndarray, frame_id: str, top
 @app.command("rollout")
 def rollout_command(
     artifact: Artifact_,
-    start: Annotated[str, typer.Option("--start", help="Start pose x,y,z,qx,qy,qz,qw.")],
+    start: Annotated[
+        str,
+        typer.Option(
+            "--start", help="Start state: x,y,z,qx,qy,qz,qw (SE3), qx,qy,qz,qw (SO3), or n numbers (Rⁿ)."
+        ),
+    ],
     out: Annotated[Path, typer.Option("--out", help="Output: .csv, .mcap, or a folder (rosbag2, MCAP).")],
     gripper: Annotated[
         str | None, typer.Option("--gripper", help="Start gripper value(s), comma separated.")
@@ -379,10 +471,17 @@ def rollout_command(
         raise ConfigError(f"--mode: got {mode!r}; allowed: open_loop, reactive")
     if out.suffix not in (".csv", ".mcap", "") and not out.is_dir():
         raise ConfigError(f"--out: {out} must end in .csv or .mcap, or be a folder (rosbag2)")
+    bag_out = out.suffix not in (".csv", ".mcap")
+    if bag_out and out.is_dir() and any(out.iterdir()) and not (out / "metadata.yaml").is_file():
+        raise ConfigError(
+            f"--out: {out} is a folder that is not a rosbag2 recording; rollout replaces only its own "
+            "outputs; give a new folder, a .csv or a .mcap"
+        )
     obj = load(artifact)
     first = obj if isinstance(obj, Skill) else obj.skills[0]
-    x0 = parse_pose(start, "--start")
-    grip = parse_pose(gripper, "--gripper", tuple(range(1, 17))) if gripper else None
+    sizes, what = _state_sizes(first)
+    x0 = parse_pose(start, "--start", sizes, what)
+    grip = parse_pose(gripper, "--gripper", tuple(range(1, 17)), "gripper values") if gripper else None
     if grip is not None and first.gripper_dims != len(grip):
         raise ConfigError(
             f"--gripper: this artifact has {first.gripper_dims} gripper dims, got {len(grip)} values"
@@ -390,13 +489,20 @@ def rollout_command(
     if target is not None:
         if not isinstance(obj, Skill):
             raise ConfigError("--target: retargeting applies to a skill, not a task")
-        obj = obj.retarget(parse_pose(target, "--target", (3, 7)))
+        tsizes = (3, 7) if first.state_dim >= 7 else sizes
+        obj = obj.retarget(parse_pose(target, "--target", tsizes, "x,y,z or " + what))
+    try:
+        first.state(x0, grip)  # every input is checked before anything is written
+    except ModelError as exc:
+        raise ConfigError(f"--start: {exc}") from None
     active: np.ndarray | None = None
     if isinstance(obj, Skill):
         states = obj.rollout(x0, dt, steps, mode=mode, gripper=grip).desired  # type: ignore[arg-type]
     else:
         r = obj.rollout(x0, dt, steps, mode=mode, gripper=grip)  # type: ignore[arg-type]
         states, active = r.desired, r.active
+    if not np.isfinite(states).all():
+        raise ModelError(f"the rollout from {start!r} left the finite numbers; nothing was written to {out}")
     t = np.arange(steps + 1) * dt
     n_grip = first.gripper_dims
     cols = ["x", "y", "z", "qx", "qy", "qz", "qw"] + [f"gripper_{j}" for j in range(n_grip)]
@@ -432,12 +538,17 @@ def verify_command(
         bool,
         typer.Option("--tolerant", help="Compare metrics within the recorded tolerances, not weight hashes."),
     ] = False,
-    keep: Annotated[Path | None, typer.Option("--keep", help="Re-run in this folder and keep it.")] = None,
+    keep: Annotated[
+        Path | None, typer.Option("--keep", help="Re-run in this folder (new or empty) and keep it.")
+    ] = None,
+    key: Keys_ = None,
 ) -> None:
     """Re-run the recorded pipeline from the recorded inputs and compare; exit 1 when anything differs."""
     from lieskill.cli.verify import verify_artifact
 
-    result = verify_artifact(artifact, workspace, tolerant=tolerant, keep=keep, echo=_echo)
+    result = verify_artifact(
+        artifact, workspace, tolerant=tolerant, keep=keep, echo=_echo, trusted_keys=key
+    )
     for line in result.lines:
         _echo(line)
     if not result.ok:

@@ -276,6 +276,7 @@ def verify_artifact(
     tolerant: bool = False,
     keep: Path | None = None,
     echo: Echo = print,
+    trusted_keys: list[Path] | None = None,
 ) -> VerifyResult:
     """Re-run an artifact's recorded pipeline and compare (see the module docstring).
 
@@ -286,6 +287,8 @@ def verify_artifact(
         keep: re-run into this folder and keep it (default: a temporary folder, removed);
             it must be new or empty and must not hold the workspace (:func:`check_keep`).
         echo: progress lines of the re-run.
+        trusted_keys: Ed25519 public key files; when given, the artifact must be signed
+            by one of them (checked before anything is re-run).
 
     Returns:
         The :class:`VerifyResult`.
@@ -300,7 +303,7 @@ def verify_artifact(
     root = (workspace or Path.cwd()).resolve()
     if keep is not None:
         check_keep(keep, root)
-    art = read_artifact(artifact)
+    art = read_artifact(artifact, trusted_keys)
     subs = [art] if art.manifest.get("kind") != "task" else [
         art.sub(f"skills/{e['name']}") for e in art.manifest.get("skills", [])
     ]  # fmt: skip
@@ -325,6 +328,9 @@ def verify_artifact(
         key = json.dumps(doc["workspace"], sort_keys=True)
         groups.setdefault(key, (doc["workspace"], []))[1].append((sub.manifest, str(doc.get("skill", name))))
     out = VerifyResult(ok=True)
+    if art.signer is not None:
+        how = "a trusted key" if trusted_keys else "its own key; give --key PUB to require a trusted one"
+        out.lines.append(f"signature: valid (ed25519 {art.signer[:16]}…, checked against {how})")
     for i, (cfg, entries) in enumerate(groups.values()):
         sub_keep = keep if keep is None or len(groups) == 1 else keep / f"workspace-{i + 1}"
         r = _verify_group(entries, cfg, root, tolerant, sub_keep, echo)

@@ -15,11 +15,19 @@ from __future__ import annotations
 
 from lieskill.runtime.artifact import ARTIFACT_SUFFIX, SUPPORTED_SCHEMA_VERSIONS, ArtifactFiles, read_artifact
 from lieskill.runtime.loader import load, load_skill, load_task
-from lieskill.runtime.skill import Rollout, Skill, Velocity, operator_frame
+from lieskill.runtime.skill import (
+    DEFAULT_VELOCITY_LIMITS,
+    Rollout,
+    Skill,
+    Velocity,
+    VelocityLimits,
+    operator_frame,
+)
 from lieskill.runtime.task import Task, TaskRollout
 
 __all__ = [
     "ARTIFACT_SUFFIX",
+    "DEFAULT_VELOCITY_LIMITS",
     "SUPPORTED_SCHEMA_VERSIONS",
     "ArtifactFiles",
     "Rollout",
@@ -27,6 +35,7 @@ __all__ = [
     "Task",
     "TaskRollout",
     "Velocity",
+    "VelocityLimits",
     "load",
     "load_skill",
     "load_task",

@@ -15,7 +15,9 @@ The checks, in order, each before the next reads anything:
    fields have the types the runtime reads (:func:`check_structure`);
 4. no file is present that the manifest does not list (unlisted zip entries are
    never decompressed), and every listed file is present;
-5. each listed file is read (never more bytes than its entry declares; a zip
+5. a signed manifest's Ed25519 signature verifies, and with ``trusted_keys`` the
+   artifact must be signed by one of them (:mod:`lieskill.runtime.signing`);
+6. each listed file is read (never more bytes than its entry declares; a zip
    entry's CRC is checked) and has its recorded sha256.
 
 Any failure raises :class:`~lieskill.errors.ArtifactError` naming the file and
@@ -29,6 +31,7 @@ import json
 import os
 import stat
 import zipfile
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Any
@@ -74,11 +77,13 @@ class ArtifactFiles:
         source: the folder or zip it was read from.
         manifest: the parsed, verified manifest.
         files: relative path → bytes of every file (the manifest included).
+        signer: the fingerprint of the key whose signature verified, or None (unsigned).
     """
 
     source: Path
     manifest: dict[str, Any]
     files: dict[str, bytes]
+    signer: str | None = None
 
     def sub(self, prefix: str) -> ArtifactFiles:
         """The nested artifact below ``prefix`` (a task's ``skills/<name>/``), verified on its own."""
@@ -299,7 +304,7 @@ def _parse_manifest(source: Path, raw: bytes) -> dict[str, Any]:
     return manifest
 
 
-def _verify(src: _Source) -> ArtifactFiles:
+def _verify(src: _Source, trusted_keys: Iterable[Any] | None = None) -> ArtifactFiles:
     source = src.where
     if MANIFEST_FILE not in src.sizes:
         raise ArtifactError(
@@ -313,6 +318,11 @@ def _verify(src: _Source) -> ArtifactFiles:
         )
     raw = src.read(MANIFEST_FILE)
     manifest = _parse_manifest(source, raw)
+    signer = None
+    if trusted_keys is not None or "signer" in manifest or "signature" in manifest:
+        from lieskill.runtime.signing import check_signature  # cryptography: only when signed
+
+        signer = check_signature(manifest, source, trusted_keys)
     listed: dict[str, str] = manifest["files"]
     extra = sorted(set(src.sizes) - set(listed) - {MANIFEST_FILE})
     if extra:  # before anything else is read or decompressed
@@ -336,21 +346,26 @@ def _verify(src: _Source) -> ArtifactFiles:
                 f"{digest[:12]}…); refusing it; re-create the artifact with `lieskill package`"
             )
         files[name] = data
-    return ArtifactFiles(source, manifest, files)
+    return ArtifactFiles(source, manifest, files, signer)
 
 
-def read_artifact(path: str | Path) -> ArtifactFiles:
+def read_artifact(path: str | Path, trusted_keys: Iterable[Any] | None = None) -> ArtifactFiles:
     """Read and verify an artifact folder or ``.lieskill`` zip.
 
     Args:
         path: the artifact folder (``artifacts/<name>/``) or its zip.
+        trusted_keys: when given, the artifact must carry a valid signature by one of
+            these Ed25519 public keys (files, PEM or raw bytes; see
+            :mod:`lieskill.runtime.signing`); a signed artifact's signature is always checked.
 
     Returns:
         The verified files and manifest.
 
     Raises:
-        ArtifactError: missing, foreign, truncated, tampered or unsafe artifact.
+        ArtifactError: missing, foreign, truncated, tampered, unsafe or (with
+            ``trusted_keys``) unsigned or untrusted artifact.
     """
+    keys = None if trusted_keys is None else list(trusted_keys)
     p = Path(path)
     src: _Source
     if p.is_dir():
@@ -367,6 +382,6 @@ def read_artifact(path: str | Path) -> ArtifactFiles:
             f"{p}: no such artifact (give an artifacts/<name>/ folder or a {ARTIFACT_SUFFIX} file)"
         )
     try:
-        return _verify(src)
+        return _verify(src, keys)
     finally:
         src.close()

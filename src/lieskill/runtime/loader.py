@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -156,12 +157,16 @@ def _build_skill(art: ArtifactFiles, dtype: torch.dtype) -> Skill:
         raise ArtifactError(f"{where}: the network cannot be evaluated ({why})") from None
 
 
-def load_skill(path: str | Path, dtype: torch.dtype = torch.float32) -> Skill:
+def load_skill(
+    path: str | Path, dtype: torch.dtype = torch.float32, trusted_keys: Iterable[Any] | None = None
+) -> Skill:
     """Load a skill artifact (its ``artifacts/<name>/`` folder or ``<name>.lieskill`` zip).
 
     Args:
         path: the folder or the zip.
         dtype: evaluation dtype (float32 for control; float64 for analysis).
+        trusted_keys: Ed25519 public keys (``.pub`` files of ``lieskill keygen``, PEM or
+            raw bytes): when given, only an artifact signed by one of them loads.
 
     Returns:
         The :class:`Skill`.
@@ -171,7 +176,7 @@ def load_skill(path: str | Path, dtype: torch.dtype = torch.float32) -> Skill:
             unsupported schema version, or a zip entry escaping its folder;
             nothing is loaded then.
     """
-    return _build_skill(read_artifact(path), dtype)
+    return _build_skill(read_artifact(path, trusted_keys), dtype)
 
 
 def _build_task(art: ArtifactFiles, dtype: torch.dtype) -> Task:
@@ -195,18 +200,24 @@ def _build_task(art: ArtifactFiles, dtype: torch.dtype) -> Task:
     return Task(str(m.get("name")), skills, tols)
 
 
-def load_task(path: str | Path, dtype: torch.dtype = torch.float32) -> Task:
+def load_task(
+    path: str | Path, dtype: torch.dtype = torch.float32, trusted_keys: Iterable[Any] | None = None
+) -> Task:
     """Load a task artifact: its skills in order, each verified on its own too.
+
+    ``trusted_keys`` as for :func:`load_skill` (the task's signature covers its skills).
 
     Raises:
         ArtifactError: as :func:`load_skill`.
     """
-    return _build_task(read_artifact(path), dtype)
+    return _build_task(read_artifact(path, trusted_keys), dtype)
 
 
-def load(path: str | Path, dtype: torch.dtype = torch.float32) -> Skill | Task:
-    """Load a skill or a task artifact, whichever it is."""
-    art = read_artifact(path)
+def load(
+    path: str | Path, dtype: torch.dtype = torch.float32, trusted_keys: Iterable[Any] | None = None
+) -> Skill | Task:
+    """Load a skill or a task artifact, whichever it is (``trusted_keys`` as for :func:`load_skill`)."""
+    art = read_artifact(path, trusted_keys)
     if art.manifest.get("kind") == "task":
         return _build_task(art, dtype)
     return _build_skill(art, dtype)

@@ -10,6 +10,7 @@ chart and twist conversions are those of :mod:`lieskill.lie`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any, Literal, NamedTuple
 
@@ -24,7 +25,16 @@ from lieskill.runtime.fastchart import DecoupledChart
 from lieskill.skill import FieldSpec, StableVectorField
 from lieskill.skill.fast import CompiledField
 
-__all__ = ["Disturbance", "Rollout", "Skill", "Velocity", "operator_frame"]
+__all__ = [
+    "DEFAULT_VELOCITY_LIMITS",
+    "Disturbance",
+    "Rollout",
+    "Skill",
+    "Velocity",
+    "VelocityLimits",
+    "check_dt",
+    "operator_frame",
+]
 
 Array = NDArray[np.float64]
 Disturbance = Callable[[int, Array], ArrayLike]
@@ -54,6 +64,47 @@ class Rollout(NamedTuple):
 
     desired: Array
     measured: Array
+
+
+class VelocityLimits(NamedTuple):
+    """The largest command a skill sends (``None``: no limit on that part).
+
+    Attributes:
+        linear: ‖v‖ in m/s (an Rⁿ skill: ‖ẋ‖ in its units per second).
+        angular: ‖ω‖ in rad/s.
+        gripper: the largest |ṙ_j| of the gripper rates, in gripper units per second.
+    """
+
+    linear: float | None = None
+    angular: float | None = None
+    gripper: float | None = None
+
+
+#: Limits for manifests written before limits were recorded: a Franka Panda's
+#: Cartesian limits (1.7 m/s, 2.5 rad/s) for SE(3)/SO(3) skills; no limit where the
+#: units are unknown (gripper values, Rⁿ coordinates).
+DEFAULT_VELOCITY_LIMITS = VelocityLimits(linear=1.7, angular=2.5, gripper=None)
+
+
+def check_dt(dt: object) -> float:
+    """``dt`` as a float, refused unless it is a finite positive number of seconds.
+
+    Raises:
+        ModelError: ``dt`` is not a number, not finite, zero or negative.
+    """
+    try:
+        v = float(dt)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ModelError(f"dt must be a number of seconds, got {dt!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise ModelError(f"dt must be a finite positive number of seconds, got {dt!r}")
+    return v
+
+
+def _check_steps(steps: object) -> int:
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
+        raise ModelError(f"steps must be a non-negative integer, got {steps!r}")
+    return int(steps)
 
 
 def operator_frame(position: ArrayLike, robot: ArrayLike = (0.0, 0.0, 0.0)) -> Array:
@@ -100,6 +151,8 @@ class Skill:
         target: x_H in the group's storage (rep_dim,).
         dtype: evaluation dtype (float32 for control loops, float64 for analysis).
         compiled: a compiled field to share (retargeted copies reuse it).
+        velocity_limits: the command limits (default: the manifest's ``limits``, or
+            :data:`DEFAULT_VELOCITY_LIMITS` for a manifest without them).
     """
 
     def __init__(
@@ -110,6 +163,7 @@ class Skill:
         target: ArrayLike,
         dtype: torch.dtype = torch.float32,
         compiled: CompiledField | None = None,
+        velocity_limits: VelocityLimits | None = None,
     ) -> None:
         self.name = name
         self.manifest = manifest
@@ -120,11 +174,20 @@ class Skill:
             raise ArtifactError(
                 f"skill {name!r}: group {self.group.name} has {self.group.dim} dims, the network {model.dim}"
             )
+        gname = self.group.name
+        self._quat = slice(3, 7) if gname.startswith("se3") else slice(0, 4) if gname == "so3" else None
+        self._lin = slice(0, 3) if gname.startswith("se3") else slice(0, 0) if gname == "so3" else slice(None)
+        self._ang = slice(3, 6) if gname.startswith("se3") else slice(0, 3) if gname == "so3" else slice(0, 0)
+        self._grip = slice(6, None) if gname.startswith("se3") else slice(0, 0)
         tgt = np.asarray(target, dtype=np.float64).reshape(-1)
         if tgt.shape[0] != self.group.rep_dim:
             raise ModelError(
                 f"skill {name!r}: a target needs {self.group.rep_dim} numbers, got {tgt.shape[0]}"
             )
+        self._check_quaternions(tgt, "target")
+        self.velocity_limits = (
+            velocity_limits if velocity_limits is not None else _manifest_limits(manifest, name)
+        )
         self._target64 = self.group.normalize(torch.from_numpy(tgt))
         self._target = self._target64.to(dtype)
         self.compiled = compiled if compiled is not None else CompiledField(model, dtype=dtype)
@@ -153,6 +216,70 @@ class Skill:
     def __repr__(self) -> str:
         return f"Skill({self.name!r}, group={self.group.name!r}, target={np.round(self.target, 4).tolist()})"
 
+    @property
+    def state_description(self) -> str:
+        """What one state holds, in words (for messages): e.g. ``7 numbers x,y,z,qx,qy,qz,qw``."""
+        if self.group.name.startswith("se3"):
+            extra = f" + {self.gripper_dims} gripper" if self.gripper_dims else ""
+            return f"7 numbers x,y,z,qx,qy,qz,qw{extra}"
+        if self.group.name == "so3":
+            return "4 numbers qx,qy,qz,qw (a unit quaternion)"
+        return f"{self.state_dim} numbers (an {self.group.name} point)"
+
+    def with_velocity_limits(self, limits: VelocityLimits) -> Skill:
+        """The same skill commanding at most ``limits`` (``VelocityLimits()``: no limit)."""
+        return Skill(self.name, self.manifest, self.model, self.target, self.dtype, self.compiled, limits)
+
+    def _check_quaternions(self, x: Array, what: str) -> None:
+        """Refuse zero (or vanishing, ‖q‖ < 1e-6) quaternions, naming the first bad state."""
+        if self._quat is None:
+            return
+        n = np.linalg.norm(x[..., self._quat], axis=-1)
+        bad = ~(n >= 1e-6)
+        if bad.any():
+            idx = np.argwhere(bad)[0].tolist() if x.ndim > 1 else []
+            at = f" (state {tuple(idx) if len(idx) > 1 else idx[0]})" if idx else ""
+            raise ModelError(
+                f"skill {self.name!r}: {what}{at} has a zero quaternion (‖q‖ = {float(n[bad].flat[0]):.3g}); "
+                "an orientation needs a unit quaternion qx,qy,qz,qw, e.g. 0,0,0,1"
+            )
+
+    def _saturate(self, xi: Array) -> Array:
+        """Scale each command vector down (never up) until it is within :attr:`velocity_limits`.
+
+        The whole vector (v, ω, gripper) is multiplied by one factor s ∈ (0, 1], the
+        smallest that meets every limit, so the direction of the command is kept:
+        the limited field s(x)·ξ(x) has the same integral curves as ξ (a positive
+        rescaling only changes the speed along them), hence the same attractor,
+        the same basin and the same Lyapunov function V (V̇ is multiplied by s > 0).
+        Only the timing changes, and only where the field is faster than the limits.
+
+        Raises:
+            ModelError: the field is not finite at a state (far outside its domain).
+        """
+        if not np.isfinite(xi).all():
+            row = int(np.argwhere(~np.isfinite(xi).all(axis=-1))[0][0]) if xi.ndim > 1 else 0
+            raise ModelError(
+                f"skill {self.name!r}: the field is not finite at state {row} (a state far outside "
+                "the skill's range, or numbers too large for its dtype); give states near the task"
+            )
+        lim = self.velocity_limits
+        scale = np.ones(xi.shape[:-1])
+        for part, bound, norm in (
+            (self._lin, lim.linear, True),
+            (self._ang, lim.angular, True),
+            (self._grip, lim.gripper, False),
+        ):
+            block = xi[..., part]
+            if bound is None or block.shape[-1] == 0:
+                continue
+            size = np.linalg.norm(block, axis=-1) if norm else np.abs(block).max(axis=-1)
+            with np.errstate(divide="ignore"):
+                scale = np.minimum(scale, np.where(size > bound, bound / np.maximum(size, 1e-300), 1.0))
+        if (scale < 1.0).any():
+            xi = xi * scale[..., None]
+        return xi
+
     # ------------------------------------------------------------------ states
     def state(self, pose: ArrayLike, gripper: ArrayLike | None = None) -> Array:
         """Return the full states ``(..., state_dim)`` of poses and gripper values.
@@ -165,16 +292,23 @@ class Skill:
         Raises:
             ModelError: wrong sizes or non-finite numbers.
         """
-        x = np.asarray(pose, dtype=np.float64)
+        try:
+            x = np.asarray(pose, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ModelError(f"skill {self.name!r}: poses must be arrays of numbers, got {pose!r}") from None
         k = self.gripper_dims
         if x.ndim == 0 or not np.isfinite(x).all():
             raise ModelError(f"skill {self.name!r}: poses must be finite arrays, got {x!r}")
         if gripper is not None and k == 0:
             raise ModelError(f"skill {self.name!r} ({self.group.name}) has no gripper; drop gripper=")
         if x.shape[-1] == self.state_dim and gripper is None:
+            self._check_quaternions(x, "pose")
             return x
         if k and x.shape[-1] == 7:
+            self._check_quaternions(x, "pose")
             g = self.target[7:] if gripper is None else np.asarray(gripper, dtype=np.float64)
+            if not np.isfinite(g).all():
+                raise ModelError(f"skill {self.name!r}: gripper values must be finite, got {g!r}")
             try:
                 g = np.broadcast_to(g, (*x.shape[:-1], k))
             except ValueError:
@@ -184,9 +318,8 @@ class Skill:
                 ) from None
             return np.concatenate([x, g], axis=-1)
         raise ModelError(
-            f"skill {self.name!r} ({self.group.name}): a state has {self.state_dim} numbers "
-            f"({'[x, y, z, qx, qy, qz, qw]' if self.state_dim >= 7 else 'group storage'}"
-            f"{f' + {k} gripper' if k else ''}), got shape {x.shape}"
+            f"skill {self.name!r} ({self.group.name}): a state has {self.state_description}, "
+            f"got shape {x.shape}"
         )
 
     def _tensor(self, x: Array) -> tuple[Tensor, tuple[int, ...]]:
@@ -199,7 +332,7 @@ class Skill:
         assert self._fast is not None
         y, r_rel = self._fast.chart(xs)
         yd = self.compiled(torch.from_numpy(y).to(self.dtype)).to(torch.float64).numpy()
-        return self._fast.to_body(y, yd, r_rel)
+        return self._saturate(self._fast.to_body(y, yd, r_rel))
 
     def _twist(self, x: Tensor) -> Tensor:
         """Body twists (N, m) at states (N, rep_dim) in ``self.dtype``."""
@@ -208,7 +341,8 @@ class Skill:
         with torch.no_grad():
             y = self.group.log_at(x, self._target)
             yd = self.compiled(y)
-            return self.group.chart_to_body(y, yd)
+            xi = self.group.chart_to_body(y, yd).to(torch.float64).numpy()
+            return torch.from_numpy(self._saturate(xi)).to(self.dtype)
 
     def _step(self, x: Tensor, dt: float) -> Tensor:
         with torch.no_grad():
@@ -217,6 +351,9 @@ class Skill:
     # ------------------------------------------------------------------ API
     def velocity(self, pose: ArrayLike, gripper: ArrayLike | None = None) -> Velocity:
         """The commanded body twist and gripper rate at one pose or a batch (thesis eq. 3.9).
+
+        The field's twist, scaled down where it exceeds :attr:`velocity_limits`
+        (direction kept, see :meth:`_saturate`).
 
         Args:
             pose: ``(..., 7)`` poses (or full states ``(..., state_dim)``).
@@ -229,7 +366,7 @@ class Skill:
         if self._fast is not None and xs.ndim == 1:
             y1, rot = self._fast.chart1(xs.tolist())
             yd1 = self.compiled.velocity1(y1).tolist()
-            xi1 = np.array(self._fast.to_body1(y1, yd1, rot))
+            xi1 = self._saturate(np.array(self._fast.to_body1(y1, yd1, rot)))
             n = xi1.shape[0] - self.gripper_dims
             return Velocity(xi1[:n], xi1[n:])
         if self._fast is not None:
@@ -269,9 +406,13 @@ class Skill:
 
         Returns:
             The next state(s) ``(..., state_dim)``.
+
+        Raises:
+            ModelError: ``dt`` is not a finite positive number, or a bad state.
         """
+        h = check_dt(dt)
         x, batch = self._tensor(self.state(pose, gripper))
-        out: Array = self._step(x, float(dt)).to(torch.float64).numpy().reshape(*batch, -1)
+        out: Array = self._step(x, h).to(torch.float64).numpy().reshape(*batch, -1)
         return out
 
     def rollout(
@@ -292,7 +433,7 @@ class Skill:
 
         Args:
             start: start pose(s) ``(..., 7)`` or state(s).
-            dt: step (s), > 0.
+            dt: step (s), finite and > 0.
             steps: number of steps, ≥ 0.
             mode: ``open_loop`` or ``reactive``.
             disturbance: ``fn(t, x) -> x'`` on NumPy states (``None``: x' = x).
@@ -303,8 +444,7 @@ class Skill:
         """
         if mode not in ("open_loop", "reactive"):
             raise ModelError(f"rollout mode must be 'open_loop' or 'reactive', got {mode!r}")
-        if not dt > 0 or steps < 0:
-            raise ModelError(f"rollout needs dt > 0 and steps >= 0, got dt={dt}, steps={steps}")
+        h, steps = check_dt(dt), _check_steps(steps)
         x0 = self.state(start, gripper)
         batch = x0.shape[:-1]
 
@@ -312,14 +452,14 @@ class Skill:
             if disturbance is None:
                 return x
             m = np.asarray(disturbance(t, x.reshape(*batch, -1)), dtype=np.float64)
-            return m.reshape(-1, self.state_dim)
+            return self.state(m).reshape(-1, self.state_dim)
 
         des = [x0.reshape(-1, self.state_dim)]
         meas = [measure(0, des[0])]
         for t in range(steps):
             src = des[-1] if mode == "open_loop" else meas[-1]
             xt, _ = self._tensor(src)
-            nxt = self._step(xt, float(dt)).to(torch.float64).numpy()
+            nxt = self._step(xt, h).to(torch.float64).numpy()
             des.append(nxt)
             meas.append(measure(t + 1, nxt))
         shape = (steps + 1, *batch, self.state_dim)
@@ -356,4 +496,27 @@ class Skill:
                 f"skill {self.name!r}: a new target needs {self.state_dim} finite numbers "
                 f"(or a point [x, y, z]), got {pose!r}"
             )
-        return Skill(self.name, self.manifest, self.model, p, self.dtype, self.compiled)
+        self._check_quaternions(p, "the new target")
+        return Skill(
+            self.name, self.manifest, self.model, p, self.dtype, self.compiled, self.velocity_limits
+        )
+
+
+def _manifest_limits(manifest: dict[str, Any], name: str) -> VelocityLimits:
+    """The manifest's ``limits`` (positive numbers, or null for none), else the defaults."""
+    rec = manifest.get("limits")
+    if rec is None:
+        return DEFAULT_VELOCITY_LIMITS
+    if not isinstance(rec, dict):
+        raise ArtifactError(f"skill {name!r}: manifest.json 'limits' is not an object")
+    out: dict[str, float | None] = {}
+    for key in VelocityLimits._fields:
+        v = rec.get(key)
+        number = isinstance(v, (int, float)) and not isinstance(v, bool)
+        ok = v is None or (number and math.isfinite(v) and v > 0)
+        if not ok:
+            raise ArtifactError(
+                f"skill {name!r}: manifest.json limits.{key} = {v!r} is not a positive number (or null)"
+            )
+        out[key] = None if v is None else float(v)
+    return VelocityLimits(**out)

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from lieskill.errors import ArtifactError, ModelError
-from lieskill.runtime.skill import Array, Disturbance, Skill
+from lieskill.runtime.skill import Array, Disturbance, Skill, _check_steps, check_dt
 
 __all__ = ["Task", "TaskRollout"]
 
@@ -76,6 +76,7 @@ class Task:
 
     def step(self, x: ArrayLike, dt: float, active: ArrayLike) -> Array:
         """One step of each state ``(..., state_dim)`` under its active skill index."""
+        dt = check_dt(dt)
         xs = self.skills[0].state(x)
         act = np.broadcast_to(np.asarray(active, dtype=np.int64), xs.shape[:-1])
         out = np.empty_like(xs)
@@ -101,15 +102,14 @@ class Task:
         """
         if mode not in ("open_loop", "reactive"):
             raise ModelError(f"rollout mode must be 'open_loop' or 'reactive', got {mode!r}")
-        if not dt > 0 or steps < 0:
-            raise ModelError(f"rollout needs dt > 0 and steps >= 0, got dt={dt}, steps={steps}")
+        dt, steps = check_dt(dt), _check_steps(steps)
         x0 = self.skills[0].state(start, gripper)
         batch = x0.shape[:-1]
 
         def measure(t: int, x: Array) -> Array:
             if disturbance is None:
                 return x
-            return np.asarray(disturbance(t, x), dtype=np.float64).reshape(x.shape)
+            return self.skills[0].state(np.asarray(disturbance(t, x), dtype=np.float64)).reshape(x.shape)
 
         des, meas = [x0], [measure(0, x0)]
         act = np.zeros(batch, dtype=np.int64)

@@ -31,10 +31,12 @@ __all__ = [
     "ArtifactManifest",
     "DatasetInfo",
     "NetworkInfo",
+    "SignerInfo",
     "SourceFile",
     "TargetInfo",
     "TaskSkill",
     "TrainingInfo",
+    "VelocityLimitsInfo",
     "canonical_json",
     "manifest_digest",
 ]
@@ -142,6 +144,44 @@ class TrainingInfo(_Strict):
     summary: dict[str, Any] = Field(default_factory=dict)
 
 
+class VelocityLimitsInfo(_Strict):
+    """The largest command the runtime sends (``lieskill.runtime.VelocityLimits``).
+
+    Derived at package time from the demos' own peak speeds (the training
+    velocities as body twists) times ``margin``, unless the package configuration
+    sets a value; a missing limit (``None``) means none.
+
+    Attributes:
+        linear: ‖v‖ in m/s (Rⁿ skills: ‖ẋ‖ per second).
+        angular: ‖ω‖ in rad/s.
+        gripper: largest |ṙ_j| in gripper units per second.
+        margin: the factor applied to the demos' peaks.
+        demo_peak: the demos' peak ``linear`` / ``angular`` / ``gripper`` speeds.
+        configured: the limits set by the configuration instead of derived.
+    """
+
+    linear: float | None = Field(default=None, gt=0.0)
+    angular: float | None = Field(default=None, gt=0.0)
+    gripper: float | None = Field(default=None, gt=0.0)
+    margin: float = Field(gt=0.0)
+    demo_peak: dict[str, float] = Field(default_factory=dict)
+    configured: list[str] = Field(default_factory=list)
+
+
+class SignerInfo(_Strict):
+    """The key that signed the manifest (:mod:`lieskill.runtime.signing`).
+
+    Attributes:
+        algorithm: always ``ed25519``.
+        public_key: base64 of the 32-byte public key.
+        fingerprint: sha256 hex of those 32 bytes.
+    """
+
+    algorithm: Literal["ed25519"] = "ed25519"
+    public_key: str
+    fingerprint: str = Field(pattern=r"^[0-9a-f]{64}$")
+
+
 class TaskSkill(_Strict):
     """One skill of a task artifact.
 
@@ -174,8 +214,12 @@ class ArtifactManifest(_Strict):
         dataset: data fingerprint and the recorded inputs (skills).
         metrics: headline metrics (losses, epochs).
         tolerances: relative tolerance per metric for ``lieskill verify --tolerant``.
+        limits: the command limits of the skill (skills; old manifests lack them).
         skills: the task's skills in order (tasks).
         files: sha256 of every other file, by relative path.
+        signer: the signing key (signed artifacts; part of what is signed).
+        signature: base64 Ed25519 signature of the manifest without ``signature`` and
+            ``manifest_sha256`` (:func:`lieskill.runtime.signing.signed_payload`).
         manifest_sha256: :func:`manifest_digest` of this manifest.
     """
 
@@ -197,8 +241,11 @@ class ArtifactManifest(_Strict):
     dataset: DatasetInfo | None = None
     metrics: dict[str, float | int | str | None] = Field(default_factory=dict)
     tolerances: dict[str, float] = Field(default_factory=dict)
+    limits: VelocityLimitsInfo | None = None
     skills: list[TaskSkill] = Field(default_factory=list)
     files: dict[str, str]
+    signer: SignerInfo | None = None
+    signature: str | None = None
     manifest_sha256: str = ""
 
     def to_json_dict(self) -> dict[str, Any]:

@@ -32,6 +32,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from lieskill import __version__
 from lieskill.errors import ArtifactError, InputError
 from lieskill.schemas.manifest import (
@@ -43,6 +45,7 @@ from lieskill.schemas.manifest import (
     TargetInfo,
     TaskSkill,
     TrainingInfo,
+    VelocityLimitsInfo,
     manifest_digest,
 )
 from lieskill.stages.ingest.hashing import sha256_of
@@ -53,10 +56,14 @@ from lieskill.stages.train.loop import data_hash
 __all__ = [
     "ARTIFACT_SUFFIX",
     "CONFIG_FILE",
+    "DEFAULT_LIMIT_MARGIN",
     "DEFAULT_TOLERANCES",
+    "LIMIT_FLOORS",
     "MODEL_FILE",
+    "demo_peak_speeds",
     "package_skill",
     "package_task",
+    "velocity_limits",
 ]
 
 ARTIFACT_SUFFIX = ".lieskill"
@@ -75,6 +82,80 @@ _METRIC_KEYS = (
     "train_seconds",
 )
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+#: Command limits = this × the demos' peak speeds (unless configured).
+DEFAULT_LIMIT_MARGIN = 2.0
+#: Smallest derived limits of SE(3)/SO(3) skills (m/s, rad/s, gripper units/s): demos
+#: that barely rotate still leave the skill room to correct an orientation.
+LIMIT_FLOORS = {"linear": 0.05, "angular": 0.25, "gripper": 0.02}
+
+
+def demo_peak_speeds(data: SkillData) -> dict[str, float]:
+    """The demos' peak ``linear`` ‖v‖, ``angular`` ‖ω‖ and ``gripper`` max |ṙ| (present parts only).
+
+    The training velocities ẏ̂ at the training states ŷ, converted to body twists
+    by the group's chart (what the runtime commands), thesis eq. 3.9's left side.
+    """
+    import torch
+
+    from lieskill.lie import group_from_spec
+
+    if data.states.shape[0] == 0:
+        return {}
+    g = group_from_spec(data.group, chart=data.chart) if data.group.startswith("se3") else None
+    g = g or group_from_spec(data.group)
+    with torch.no_grad():
+        xi = g.chart_to_body(torch.from_numpy(data.states), torch.from_numpy(data.velocities)).numpy()
+    if data.group.startswith("se3"):
+        parts = {"linear": xi[:, :3], "angular": xi[:, 3:6], "gripper": xi[:, 6:]}
+    elif data.group == "so3":
+        parts = {"angular": xi[:, :3]}
+    else:
+        parts = {"linear": xi}
+    out: dict[str, float] = {}
+    for key, block in parts.items():
+        if block.shape[1] == 0:
+            continue
+        size = np.abs(block).max(axis=1) if key == "gripper" else np.linalg.norm(block, axis=1)
+        out[key] = float(np.nanmax(size))
+    return out
+
+
+def velocity_limits(data: SkillData, config: Mapping[str, Any] | None = None) -> VelocityLimitsInfo:
+    """The command limits recorded in a skill's manifest.
+
+    Each part is ``margin × the demos' peak speed`` (:func:`demo_peak_speeds`; SE(3)
+    and SO(3) parts at least :data:`LIMIT_FLOORS`), unless ``config`` sets it: a
+    ``{margin, linear, angular, gripper}`` mapping (``package.velocity_limits``),
+    where a number replaces the derived limit. A part the demos never move and that
+    has no floor (an Rⁿ skill at rest) gets no limit.
+
+    Raises:
+        ArtifactError: a configured limit or margin that is not a positive number.
+    """
+    cfg = dict(config or {})
+    margin = cfg.get("margin", DEFAULT_LIMIT_MARGIN)
+    for key in ("margin", "linear", "angular", "gripper"):
+        v = cfg.get(key)
+        if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ArtifactError(f"package.velocity_limits.{key}: {v!r} is not a positive number")
+    peaks = demo_peak_speeds(data)
+    physical = data.group.startswith("se3") or data.group == "so3"
+    limits: dict[str, float | None] = {}
+    configured = []
+    for key, peak in peaks.items():
+        if cfg.get(key) is not None:
+            limits[key] = float(cfg[key])
+            configured.append(key)
+            continue
+        floor = LIMIT_FLOORS[key] if physical else 0.0
+        derived = max(float(margin) * peak, floor) if math.isfinite(peak) else floor
+        limits[key] = derived if derived > 0 else None
+    return VelocityLimitsInfo(
+        **limits,
+        margin=float(margin),
+        demo_peak={k: v for k, v in peaks.items() if math.isfinite(v)},
+        configured=configured,
+    )
 
 
 def _sha(data: bytes) -> str:
@@ -152,8 +233,14 @@ def _write_outputs(out_dir: Path, name: str, files: Mapping[str, bytes]) -> Path
     return folder
 
 
-def _finish(manifest: ArtifactManifest, files: dict[str, bytes]) -> dict[str, bytes]:
+def _finish(
+    manifest: ArtifactManifest, files: dict[str, bytes], sign_key: Path | None = None
+) -> dict[str, bytes]:
     doc = manifest.to_json_dict()
+    if sign_key is not None:
+        from lieskill.runtime.signing import load_private_key, sign_manifest
+
+        doc = sign_manifest(doc, load_private_key(sign_key))
     out = dict(files)
     out[MANIFEST_FILE] = _json_bytes(doc)
     return out
@@ -183,6 +270,8 @@ def package_skill(
     frame_id: str = "world",
     child_frame_id: str = "end_effector",
     tolerances: Mapping[str, float] | None = None,
+    limits: Mapping[str, Any] | None = None,
+    sign_key: Path | None = None,
 ) -> Path:
     """Package a trained skill as ``out_dir/<name>/`` and ``out_dir/<name>.lieskill``.
 
@@ -202,6 +291,9 @@ def package_skill(
         child_frame_id: the frame whose pose the skill moves (the end effector).
         tolerances: relative metric tolerances for ``verify --tolerant``
             (default :data:`DEFAULT_TOLERANCES`).
+        limits: ``package.velocity_limits`` (margin and fixed limits,
+            :func:`velocity_limits`); default: twice the demos' peak speeds.
+        sign_key: an Ed25519 private key file (``lieskill keygen``) to sign the manifest with.
 
     Returns:
         The artifact folder (the zip is its sibling ``<name>.lieskill``).
@@ -284,9 +376,10 @@ def package_skill(
         ),
         metrics=headline,
         tolerances=dict(DEFAULT_TOLERANCES if tolerances is None else tolerances),
+        limits=velocity_limits(data, limits),
         files={k: _sha(v) for k, v in sorted(files.items())},
     )
-    return _write_outputs(Path(out_dir), art_name, _finish(manifest, files))
+    return _write_outputs(Path(out_dir), art_name, _finish(manifest, files, sign_key))
 
 
 def _read_skill_artifact(folder: Path) -> tuple[dict[str, Any], dict[str, bytes]]:
@@ -314,6 +407,7 @@ def package_task(
     out_dir: Path,
     *,
     tolerances: float | Sequence[float] = 0.01,
+    sign_key: Path | None = None,
 ) -> Path:
     """Package skills (their artifact folders, in execution order) as one task artifact.
 
@@ -322,6 +416,7 @@ def package_task(
         skills: skill artifact folders (``artifacts/<skill>/``) in order.
         out_dir: the artifacts folder.
         tolerances: each skill's switching tolerance on ‖Log_{x_H}(x)‖ (one for all, or one each).
+        sign_key: an Ed25519 private key file to sign the task manifest with (it covers the skills).
 
     Returns:
         The task artifact folder (the zip is its sibling).
@@ -360,4 +455,4 @@ def package_task(
         metrics=metrics,
         files={k: _sha(v) for k, v in sorted(files.items())},
     )
-    return _write_outputs(Path(out_dir), name, _finish(manifest, files))
+    return _write_outputs(Path(out_dir), name, _finish(manifest, files, sign_key))
