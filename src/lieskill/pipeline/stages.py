@@ -181,6 +181,8 @@ def run_package(ws: Workspace, cfg: WorkspaceConfig, skill: str, echo: Echo = pr
         segments_key=cfg.segment.segments_file,
         frame_id=cfg.package.frame_id,
         child_frame_id=cfg.package.child_frame_id,
+        limits=cfg.package.velocity_limits.model_dump(),
+        sign_key=ws.resolve(cfg.package.sign_key) if cfg.package.sign_key else None,
     )
     echo(f"  package: {skill}: {folder} and {folder.with_suffix('.lieskill')}")
 
@@ -209,6 +211,7 @@ def run_task_outputs(ws: Workspace, cfg: WorkspaceConfig, task: str, kind: str, 
             [ws.artifacts / s for s in t.skills],
             ws.artifacts,
             tolerances=[cfg.package.tolerance(s) for s in t.skills],
+            sign_key=ws.resolve(cfg.package.sign_key) if cfg.package.sign_key else None,
         )
         echo(f"  package: task {task}: {folder}")
 

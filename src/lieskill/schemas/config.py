@@ -215,6 +215,22 @@ class ReportConfig(_Strict):
     seed: int = 0
 
 
+class VelocityLimitsConfig(_Strict):
+    """Command limits recorded in each skill artifact (the runtime scales commands down to them).
+
+    Attributes:
+        margin: Derived limits are this × the demos' peak speeds.
+        linear: A fixed ‖v‖ limit (m/s; Rⁿ skills: ‖ẋ‖) instead of the derived one.
+        angular: A fixed ‖ω‖ limit (rad/s).
+        gripper: A fixed gripper-rate limit (gripper units/s).
+    """
+
+    margin: float = Field(2.0, gt=0.0, allow_inf_nan=False)
+    linear: float | None = Field(None, gt=0.0, allow_inf_nan=False)
+    angular: float | None = Field(None, gt=0.0, allow_inf_nan=False)
+    gripper: float | None = Field(None, gt=0.0, allow_inf_nan=False)
+
+
 class PackageConfig(_Strict):
     """Options of the package stage (issue 5).
 
@@ -224,12 +240,17 @@ class PackageConfig(_Strict):
         child_frame_id: Frame whose pose the skills move (the end effector).
         switch_tolerance: A task switches to its next skill when ‖Log_{x_H}(x)‖ is below
             this: one number for every skill, or ``{skill: number}`` (0.01 for skills not named).
+        velocity_limits: The command limits recorded in the artifacts.
+        sign_key: An Ed25519 private key file (``lieskill keygen``; relative to the
+            workspace or absolute) to sign every artifact with.
     """
 
     enabled: bool = True
     frame_id: str = "world"
     child_frame_id: str = "end_effector"
     switch_tolerance: float | dict[str, float] = 0.01
+    velocity_limits: VelocityLimitsConfig = VelocityLimitsConfig()
+    sign_key: str | None = None
 
     def tolerance(self, skill: str) -> float:
         """The switching tolerance of one skill."""
