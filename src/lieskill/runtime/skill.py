@@ -264,6 +264,8 @@ class Skill:
                 "the skill's range, or numbers too large for its dtype); give states near the task"
             )
         lim = self.velocity_limits
+        if xi.ndim == 1:
+            return np.array(self._saturate1([float(v) for v in xi]))
         scale = np.ones(xi.shape[:-1])
         for part, bound, norm in (
             (self._lin, lim.linear, True),
@@ -274,11 +276,32 @@ class Skill:
             if bound is None or block.shape[-1] == 0:
                 continue
             size = np.linalg.norm(block, axis=-1) if norm else np.abs(block).max(axis=-1)
-            with np.errstate(divide="ignore"):
-                scale = np.minimum(scale, np.where(size > bound, bound / np.maximum(size, 1e-300), 1.0))
+            scale = np.minimum(scale, np.where(size > bound, bound / np.maximum(size, 1e-300), 1.0))
         if (scale < 1.0).any():
             xi = xi * scale[..., None]
         return xi
+
+    def _saturate1(self, xi: list[float]) -> list[float]:
+        """:meth:`_saturate` of one command in plain floats (the single-query hot path)."""
+        if not all(math.isfinite(v) for v in xi):
+            raise ModelError(
+                f"skill {self.name!r}: the field is not finite at this state (a state far outside the "
+                "skill's range, or numbers too large for its dtype); give states near the task"
+            )
+        lim = self.velocity_limits
+        scale = 1.0
+        for part, bound, norm in (
+            (self._lin, lim.linear, True),
+            (self._ang, lim.angular, True),
+            (self._grip, lim.gripper, False),
+        ):
+            block = xi[part]
+            if bound is None or not block:
+                continue
+            size = math.sqrt(sum(v * v for v in block)) if norm else max(abs(v) for v in block)
+            if size > bound:
+                scale = min(scale, bound / size)
+        return xi if scale == 1.0 else [v * scale for v in xi]
 
     # ------------------------------------------------------------------ states
     def state(self, pose: ArrayLike, gripper: ArrayLike | None = None) -> Array:
@@ -366,7 +389,7 @@ class Skill:
         if self._fast is not None and xs.ndim == 1:
             y1, rot = self._fast.chart1(xs.tolist())
             yd1 = self.compiled.velocity1(y1).tolist()
-            xi1 = self._saturate(np.array(self._fast.to_body1(y1, yd1, rot)))
+            xi1 = np.array(self._saturate1(self._fast.to_body1(y1, yd1, rot)))
             n = xi1.shape[0] - self.gripper_dims
             return Velocity(xi1[:n], xi1[n:])
         if self._fast is not None:
