@@ -155,3 +155,78 @@ def test_package_task(tmp_path: Path) -> None:
         package_task("open2", [fa, fb], tmp_path / "artifacts")
     with pytest.raises(ArtifactError, match="one tolerance per skill"):
         package_task("open3", [fa], tmp_path / "artifacts", tolerances=[0.1, 0.2])
+
+
+# ---------------------------------------------------------------------- kills (issue 11.5)
+def _manifest_sha(folder: Path) -> tuple[str, str]:
+    """(the folder's, the zip's) manifest self-hash."""
+    zpath = folder.with_name(folder.name + ".lieskill")
+    with zipfile.ZipFile(zpath) as zf:
+        z = json.loads(zf.read("manifest.json"))["manifest_sha256"]
+    return json.loads((folder / "manifest.json").read_text())["manifest_sha256"], z
+
+
+def test_a_kill_while_writing_leaves_the_previous_outputs(
+    built: tuple[Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from lieskill.runtime import load_skill
+
+    tmp, _ = built
+    data = se3_skill_data("reach")
+    old = package_skill(tmp / "skills" / "reach", data, tmp_path)
+    before = _manifest_sha(old)
+    real = Path.write_bytes
+    calls = {"n": 0}
+
+    def killed(self: Path, data: bytes) -> int:
+        calls["n"] += 1
+        if calls["n"] == 3:  # in the middle of the new folder
+            raise KeyboardInterrupt
+        return real(self, data)
+
+    monkeypatch.setattr(Path, "write_bytes", killed)
+    with pytest.raises(KeyboardInterrupt):
+        package_skill(tmp / "skills" / "reach", data, tmp_path, frame_id="elsewhere")
+    monkeypatch.undo()
+    assert _manifest_sha(old) == before  # both old, both intact
+    assert load_skill(old).manifest["target"]["frame_id"] == "world"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["reach", "reach.lieskill"], "temporaries left"
+
+
+def test_a_kill_between_the_two_renames_heals_on_the_next_run(
+    built: tuple[Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The one window: the folder exchanged, the zip not yet renamed. Both stay verifiable,
+    and the next package run (what the stage does when its outputs differ from the lock) agrees."""
+    from lieskill import atomic
+    from lieskill.runtime import load_skill
+
+    tmp, _ = built
+    data = se3_skill_data("reach")
+    folder = package_skill(tmp / "skills" / "reach", data, tmp_path)
+
+    def killed(*_: object, **__: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(atomic, "commit_file", killed)
+    with pytest.raises(KeyboardInterrupt):
+        package_skill(tmp / "skills" / "reach", data, tmp_path, frame_id="elsewhere")
+    monkeypatch.undo()
+    new, old = _manifest_sha(folder)
+    assert new != old
+    assert load_skill(folder).manifest["target"]["frame_id"] == "elsewhere"
+    assert load_skill(folder.with_name("reach.lieskill")).manifest["target"]["frame_id"] == "world"
+    package_skill(tmp / "skills" / "reach", data, tmp_path, frame_id="elsewhere")
+    a, b = _manifest_sha(folder)
+    assert a == b == new
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["reach", "reach.lieskill"]
+
+
+def test_stale_temporaries_of_a_killed_run_are_removed(built: tuple[Path, Path], tmp_path: Path) -> None:
+    tmp, _ = built
+    stale = tmp_path / ".reach.tmp-999999999-abcd"  # a dead PID: SIGKILL left it
+    (stale / "report").mkdir(parents=True)
+    (stale / "model.safetensors").write_bytes(b"x" * 1000)
+    (tmp_path / ".reach.lieskill.tmp-999999999-abcd").write_bytes(b"partial zip")
+    package_skill(tmp / "skills" / "reach", se3_skill_data("reach"), tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["reach", "reach.lieskill"]

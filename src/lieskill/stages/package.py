@@ -13,8 +13,8 @@ Layout (:mod:`lieskill.schemas.manifest`), written twice with the same content::
       report/...              the skill's report (optional)
 
 A task artifact holds complete skill artifacts in ``skills/<name>/`` and lists
-them in order with their switching tolerances. Both outputs are written
-atomically (a temporary sibling, then a rename); the zip has fixed timestamps
+them in order with their switching tolerances. Both outputs are written with
+:mod:`lieskill.atomic` (see :func:`_write_outputs`); the zip has fixed timestamps
 and sorted entries, so the same inputs give the same bytes.
 """
 
@@ -24,9 +24,6 @@ import hashlib
 import io
 import json
 import math
-import os
-import shutil
-import uuid
 import zipfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -35,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from lieskill import __version__
+from lieskill.atomic import atomic_directory, atomic_file, clean_stale_temps
 from lieskill.errors import ArtifactError, InputError
 from lieskill.schemas.manifest import (
     MANIFEST_FILE,
@@ -197,39 +195,33 @@ def _report_metrics(report_dir: Path) -> dict[str, float | int | str | None]:
 
 
 def _write_outputs(out_dir: Path, name: str, files: Mapping[str, bytes]) -> Path:
-    """Write ``out_dir/<name>/`` and ``out_dir/<name>.lieskill`` atomically; return the folder."""
+    """Write ``out_dir/<name>/`` and ``out_dir/<name>.lieskill`` atomically; return the folder.
+
+    Both are built completely (and fsynced) in temporaries first (:mod:`lieskill.atomic`);
+    then the folder is exchanged with the old one in one step and the zip renamed over
+    the old one right after. A kill at any moment leaves each of them old or new, never
+    partial, and both verifiable; between the two steps (one rename) they may hold
+    different versions, which the package stage sees (its outputs differ from the lock
+    file) and rewrites on the next run. Stale temporaries of killed runs are removed first.
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
-    tag = uuid.uuid4().hex[:8]
+    clean_stale_temps(out_dir)
     folder = out_dir / name
     zpath = out_dir / f"{name}{ARTIFACT_SUFFIX}"
-    tmp_dir = out_dir / f".{name}.tmp-{tag}"
-    tmp_zip = out_dir / f".{name}{ARTIFACT_SUFFIX}.tmp-{tag}"
-    try:
-        for rel, data in files.items():
-            p = tmp_dir / rel
-            p.parent.mkdir(parents=True, exist_ok=True)
-            p.write_bytes(data)
-        buf = io.BytesIO()
-        with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-            for rel in sorted(files):
-                info = zipfile.ZipInfo(rel, date_time=_ZIP_TIME)
-                info.compress_type = zipfile.ZIP_DEFLATED
-                info.external_attr = 0o644 << 16
-                zf.writestr(info, files[rel])
-        with tmp_zip.open("wb") as fh:
-            fh.write(buf.getvalue())
-            fh.flush()
-            os.fsync(fh.fileno())
-        old = out_dir / f".{name}.old-{tag}"
-        if folder.exists():
-            os.replace(folder, old)
-        os.replace(tmp_dir, folder)
-        os.replace(tmp_zip, zpath)
-        shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp_dir, ignore_errors=True)
-        tmp_zip.unlink(missing_ok=True)
-        raise
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for rel in sorted(files):
+            info = zipfile.ZipInfo(rel, date_time=_ZIP_TIME)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, files[rel])
+    with atomic_file(zpath) as ztmp:
+        ztmp.write_bytes(buf.getvalue())
+        with atomic_directory(folder) as tmp:
+            for rel, data in files.items():
+                p = tmp / rel
+                p.parent.mkdir(parents=True, exist_ok=True)
+                p.write_bytes(data)
     return folder
 
 
