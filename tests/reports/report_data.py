@@ -90,3 +90,50 @@ def train_tiny_cycle(data: SkillData, out: Path, epochs: int = 3) -> Path:
     train = TrainConfig(epochs=epochs, batch_size=64, lr=1e-2, patience=50, checkpoint_every=5, threads=1)
     train_skill(data, model, train, out)
     return out
+
+
+def group_skill(group: str, cycle: bool, n_demos: int = 3, n: int = 60, seed: int = 0) -> SkillData:
+    """Demos on any group, in chart coordinates at the target: decaying to it, or spiralling onto a cycle.
+
+    The position block (if any) spirals onto a 0.1 m circle about the target (period 2 s) for
+    a limit cycle and decays to the target otherwise; rotation and gripper dims decay.
+    """
+    rng = np.random.default_rng(seed)
+    dt = 0.05
+    t = np.arange(n) * dt
+    pos = {"se3": 3, "se3xr1": 3, "so3": 0, "r2": 2, "r3": 3}[group]
+    rot = 3 if group in ("se3", "se3xr1", "so3") else 0
+    grip = 1 if group == "se3xr1" else 0
+    target = {"se3": [0, 0, 0, 0, 0, 0, 1.0], "se3xr1": [0, 0, 0, 0, 0, 0, 1.0, 0.04], "so3": [0, 0, 0, 1.0]}
+    states, vels = [], []
+    for _ in range(n_demos):
+        cols = []
+        if pos and cycle:
+            r = 0.1 + (rng.uniform(0.03, 0.2) - 0.1) * np.exp(-2.0 * t)
+            ph = rng.uniform(0, 2 * np.pi) + np.pi * t
+            cols += [r * np.cos(ph), r * np.sin(ph)]
+            cols += [rng.uniform(-0.05, 0.05) * np.exp(-2.0 * t) for _ in range(pos - 2)]
+        elif pos:
+            cols += [rng.uniform(-0.2, 0.2) * np.exp(-1.2 * t) for _ in range(pos)]
+        cols += [rng.uniform(-0.4, 0.4) * np.exp(-1.2 * t) for _ in range(rot)]
+        cols += [rng.uniform(-0.03, 0.03) * np.exp(-1.2 * t) for _ in range(grip)]
+        ys = np.stack(cols, 1)
+        states.append(ys)
+        vels.append(np.gradient(ys, dt, axis=0))
+    tgt = np.asarray(target.get(group, np.zeros(pos)), dtype=np.float64)
+    return SkillData.from_demos(f"{group}_{'cycle' if cycle else 'point'}", group, tgt, states, vels, dt)
+
+
+def train_group(data: SkillData, kind: str, out: Path, epochs: int = 2) -> Path:
+    """Train a tiny field of any group and primitive on the data."""
+    from lieskill.stages.train import train_skill
+
+    group = "se3xr" if data.group.startswith("se3xr") else data.group
+    model = ModelConfig(
+        group=group,  # type: ignore[arg-type]
+        flow=FlowConfig(hidden=[8, 8], steps=2),
+        primitive=PrimitiveConfig(kind=kind, hidden=[8], omega_hidden=[8]),  # type: ignore[arg-type]
+    )
+    train = TrainConfig(epochs=epochs, batch_size=64, lr=1e-2, patience=50, checkpoint_every=5, threads=1)
+    train_skill(data, model, train, out)
+    return out

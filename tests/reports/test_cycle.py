@@ -27,7 +27,13 @@ def test_limit_cycle_report_has_cycle_metrics(tmp_path: Path) -> None:
     assert rep["rmse_rot_rad"] is None and rep["final_rot_err_rad"] is None  # R² has no rotation
     assert rep["rmse_pos_m"] is not None
     assert rep["primitive"] == "limit_cycle"
-    assert "limit cycle" in rep["verdict"]["text"]
+    names = [f["name"] for f in rep["fidelity"]["figures"]]
+    assert names == ["dtw", "frechet", "period", "amplitude", "shape", "centre"]  # planar: no tilt
+    per = rep["fidelity"]["figures"][2]
+    assert per["reference"] == rep["demo_cycle_period_s"] and per["value"] == rep["cycle_period_s"]
+    # the period comes from rollouts at least 5 demo periods past their demo
+    past = float(per["note"].split("measured over ")[1].split(" demo periods")[0])
+    assert past >= 5.0
     doc = json.loads((tmp_path / "rep" / "metrics.json").read_text())
     assert doc["checks"]["lyapunov_decrease_rate"] is None
     assert (tmp_path / "rep" / "rollouts.rrd").stat().st_size > 0

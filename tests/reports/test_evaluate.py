@@ -1,29 +1,80 @@
-"""The evaluation's batched rollouts are the skill's own control law (GroupField.rollout)."""
+"""The report's rollouts are the runtime's (Skill.rollout): the skill's own control law, NaN and all."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+import pytest
 import torch
 
-from lieskill.reports.evaluate import _Engine
+from lieskill.reports.evaluate import EvalSettings
+from lieskill.reports.report import report_skill
+from lieskill.reports.runner import Runner
+from lieskill.skill import GroupField
+from lieskill.skill.fast import CompiledField
 from lieskill.stages.skilldata import SkillData
 from lieskill.stages.train import load_trained
 
 
-def test_fast_rollouts_match_groupfield_open_loop_and_reactive(
+def _runner(train_dir: Path, data: SkillData) -> Runner:
+    _, model = load_trained(train_dir)
+    return Runner(data.name, data.group, data.chart, np.asarray(data.target), model, chunk=64)
+
+
+def test_runner_rollouts_are_the_skills_control_law_open_loop_and_reactive(
     train_dir: Path, skill_data: SkillData
 ) -> None:
-    _, model = load_trained(train_dir)
-    eng = _Engine(skill_data, model, chunk=64)
-    y0 = torch.as_tensor(skill_data.states[[0, 30, 60]], dtype=torch.float32)
-    x0 = eng.from_chart(y0)
-    push = torch.tensor([0.05, -0.02, 0.0, 0.1, 0.0, -0.1])
+    run = _runner(train_dir, skill_data)
+    gf = GroupField(run.group, torch.as_tensor(skill_data.target, dtype=torch.float32), run.model)
+    y0 = skill_data.states[[0, 30, 60]]
+    x0 = run.from_chart(y0)
+    push = np.array([0.05, -0.02, 0.0, 0.1, 0.0, -0.1])
 
-    def disturbance(t: int, x: torch.Tensor) -> torch.Tensor:
-        return eng.from_chart(eng.chart(x) + push) if t == 7 else x
+    def dist_np(t: int, x: np.ndarray) -> np.ndarray:
+        return run.from_chart(run.chart(x) + push) if t == 7 else x
 
-    ref = eng.gf.rollout(x0, 0.1, 15).measured
-    assert torch.allclose(eng.rollout(x0, 0.1, 15), ref, atol=2e-5)
-    ref = eng.gf.rollout(x0, 0.1, 15, mode="reactive", disturbance=disturbance).measured
-    assert torch.allclose(eng.rollout(x0, 0.1, 15, disturbance), ref, atol=2e-5)
+    def dist_t(t: int, x: torch.Tensor) -> torch.Tensor:
+        return torch.as_tensor(dist_np(t, x.double().numpy()), dtype=x.dtype)
+
+    x0t = torch.as_tensor(x0, dtype=torch.float32)
+    ref = gf.rollout(x0t, 0.1, 15).measured.double().numpy()
+    assert np.allclose(run.rollout(x0, 0.1, 15), ref, atol=2e-5)
+    ref = gf.rollout(x0t, 0.1, 15, mode="reactive", disturbance=dist_t).measured.double().numpy()
+    assert np.allclose(run.rollout(x0, 0.1, 15, dist_np), ref, atol=2e-5)
+    # the report's rollout is the runtime's Skill.rollout, bit for bit
+    assert np.array_equal(run.rollout(x0, 0.1, 15), run.skill.rollout(x0, 0.1, 15).desired)
+
+
+def test_converge_freezes_converged_and_non_finite_states(train_dir: Path, skill_data: SkillData) -> None:
+    run = _runner(train_dir, skill_data)
+    x0 = run.from_chart(skill_data.states[[0, 30]])
+    every = run.converge(x0, 0.1, 40)
+    assert np.allclose(every, run.rollout(x0, 0.1, 40)[-1], atol=1e-9)
+    frozen = run.converge(x0, 0.1, 40, done=lambda x: np.ones(len(x), bool), every=5)
+    assert np.allclose(frozen, run.rollout(x0, 0.1, 5)[-1], atol=1e-9)  # frozen at the first check
+
+
+def test_a_nan_velocity_near_the_target_fails_the_report(
+    tmp_path: Path,
+    train_dir: Path,
+    skill_data: SkillData,
+    small: EvalSettings,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # NaN only inside the convergence tolerance: the report's former loop replaced NaN velocities
+    # by 0, froze the states there and called them converged; the runtime propagates the NaN
+    monkeypatch.setenv("LIESKILL_NATIVE", "0")
+    orig = CompiledField.__call__
+
+    def nan_near_target(self: CompiledField, y: torch.Tensor) -> torch.Tensor:
+        v = orig(self, y)
+        near = (torch.linalg.norm(y[:, :3], dim=1) < 0.008) & (torch.linalg.norm(y[:, 3:6], dim=1) < 0.04)
+        return torch.where(near[:, None], torch.full_like(v, float("nan")), v)
+
+    monkeypatch.setattr(CompiledField, "__call__", nan_near_target)
+    rep = report_skill(train_dir, skill_data, tmp_path / "nan", settings=small)
+    v = rep["verdict"]
+    assert not v["ok"] and not v["stable"]
+    assert any("non-finite" in f for f in v["failures"]), v["failures"]
+    assert rep["convergence_rate"] < 1.0  # the old loop: 1.0 and PASS

@@ -75,25 +75,80 @@ def test_report_writes_every_file_with_the_fixed_metric_names(
     assert 0 <= doc["convergence_rate"] <= 1 and doc["epochs"] == 3
 
 
-def test_healthy_skill_passes_with_a_plain_language_verdict(
+def test_the_verdict_judges_stable_and_faithful_separately_with_evidence(
     good_report: tuple[Path, dict[str, object]],
 ) -> None:
     out, rep = good_report
     v = rep["verdict"]
     assert isinstance(v, dict)
-    assert v["ok"], v
-    assert v["failures"] == [] and v["warnings"] == []
-    assert "stable from every tested start" in v["text"] and "mm" in v["text"]
+    assert v["stable"] is True and v["faithful"] in ("good", "warn", "fail")
+    assert v["status"] == ("FAIL" if v["failures"] else ("WARN" if v["faithful"] == "warn" else "PASS"))
+    assert v["ok"] == (not v["failures"])
+    assert "Stable: yes" in v["text"] and "Faithful:" in v["text"]
+    fid = rep["fidelity"]
+    assert isinstance(fid, dict)
+    names = [f["name"] for f in fid["figures"]]
+    assert names == ["dtw", "frechet", "end", "duration", "end_rot"]
+    for f in fid["figures"]:  # every figure next to the demos' own, with its status
+        assert f["reference"] is not None and f["reference"] > 0 and f["status"] in ("good", "warn", "fail")
+        assert len(f["per_demo"]) == 4 and len(f["demo_spread"]) == 4
+    assert rep["thresholds"] == {
+        "faithful": 1.0,
+        "fail": 2.0,
+        "period_good": 0.05,
+        "period_fail": 0.1,
+        "fallback_fraction": 0.05,
+        "tilt_floor_rad": 0.035,
+        "spread_floor_fraction": 0.0,
+    }
+    for f in fid["figures"]:  # failed figures are named in the failures, with what to try
+        if f["status"] == "fail":
+            assert any(x.startswith("Not faithful: " + f["label"]) and "Try:" in x for x in v["failures"])
     html = (out / "index.html").read_text()
-    assert "id='verdict'" in html and "Verdict: PASS" in html
-    assert html.index("id='verdict'") < html.index("id='warnings'") < html.index("<h2>Figures")
+    assert "id='verdict'" in html and f"Verdict: {v['status']}" in html
+    assert html.index("id='verdict'") < html.index("id='warnings'") < html.index("id='faithful'")
+    assert html.index("id='faithful'") < html.index("id='stable'") < html.index("<h2>Figures")
+    assert "demos&#x27; own" in html and "fidelity.png" in html
     imgs = _images(html)
-    assert len(imgs) >= 7
+    assert len(imgs) >= 8
     for src in imgs:  # self-contained: every image is an embedded PNG
         assert src.startswith("data:image/png;base64,")
         assert base64.b64decode(src.split(",", 1)[1])[:8] == PNG
     assert "http://" not in html and "https://" not in html
     assert "id='tolerances'" in html and "N = 48" in html
+
+
+def test_a_skill_trained_on_one_shape_fails_on_another(
+    tmp_path: Path, train_dir: Path, skill_data: SkillData, small: EvalSettings
+) -> None:
+    # the reach skill (straight exponential approaches) judged against curved demos to the same target
+    import dataclasses
+
+    import numpy as np
+
+    from lieskill.reports.fidelity import Thresholds
+
+    n, k = 30, len(skill_data.demo_names)
+    t = np.arange(n) * skill_data.dt
+    states = skill_data.states.copy()
+    y0 = states[0]
+    side = np.cross(y0[:3], [0.0, 0.0, 1.0])
+    side = side / max(float(np.linalg.norm(side)), 1e-9)
+    arc = 0.3 * np.sin(np.pi * t / t[-1])[:, None] * side[None, :]  # an arc 30 cm wide, not a line
+    for d in range(k):  # four alike demos (3 % apart) of the arc from demo 0's start
+        states[d * n : (d + 1) * n] = states[:n]
+        states[d * n : (d + 1) * n, :3] += (1 + 0.03 * d) * arc
+    other = dataclasses.replace(skill_data, states=states)
+    rep = report_skill(train_dir, other, tmp_path / "other", settings=small)
+    v = rep["verdict"]
+    assert v["stable"] and not v["ok"] and v["status"] == "FAIL" and v["faithful"] == "fail"
+    dtw = next(f for f in rep["fidelity"]["figures"] if f["name"] == "dtw")
+    assert dtw["status"] == "fail" and dtw["ratio"] > 2.0
+    assert any(f.startswith("Not faithful: DTW per sample") and "more demos" in f for f in v["failures"])
+    # the same skill on its own demos is closer to them than on the other shape
+    own = report_skill(train_dir, skill_data, tmp_path / "own", settings=small, thresholds=Thresholds())
+    own_dtw = next(f for f in own["fidelity"]["figures"] if f["name"] == "dtw")
+    assert own_dtw["status"] == "good" and own_dtw["value"] < dtw["value"]
 
 
 def test_rerun_recording_verifies_with_the_pinned_cli(good_report: tuple[Path, dict[str, object]]) -> None:
@@ -162,16 +217,39 @@ def test_warnings_for_conflicts_few_demos_and_overfitting() -> None:
     checks = {"n_random": 10, "n_converged": 10, "lyapunov_decrease_rate": 1.0, "rollouts_finite": True}
     metrics = {"convergence_rate": 1.0, "min_det_jacobian": 0.5, "train_loss": 0.1, "val_loss": 0.5}
     v = assess(metrics, checks, settings, {"n_demos": 2, "conflicts": 3, "is_cycle": False})
-    assert v.ok
+    assert v.ok and v.stable and v.status == "PASS"
     text = " ".join(v.warnings)
     assert "Velocity conflicts" in text and "Too few demonstrations: 2" in text
     assert "Validation loss far above training loss" in text and "5.0×" in text
     v = assess({**metrics, "val_loss": 0.2}, checks, settings, {"n_demos": 5, "conflicts": 0})
     assert v.ok and v.warnings == []
-    coarse = {**checks, "pos_extent_m": 0.2}
-    v = assess({**metrics, "val_loss": 0.2, "rmse_pos_m": 0.05}, coarse, settings, {"n_demos": 5})
-    assert v.ok and len(v.warnings) == 1 and v.warnings[0].startswith("Coarse reproduction")
-    assert "50.0 mm" in v.text
+
+
+def test_fidelity_decides_faithful_and_the_failure_says_what_to_try() -> None:
+    import numpy as np
+
+    from lieskill.reports import fidelity as FI
+
+    settings = EvalSettings().__dict__
+    checks = {"n_random": 10, "n_converged": 10, "lyapunov_decrease_rate": 1.0, "rollouts_finite": True}
+    metrics = {"convergence_rate": 1.0, "min_det_jacobian": 0.5}
+    t = np.linspace(0, 2 * np.pi, 100)
+    demos = [np.stack([np.cos(t), np.sin(t), np.full_like(t, 0.01 * k)], 1) for k in range(3)]
+    for off, status, ok, faithful in (
+        (0.005, "PASS", True, "good"),
+        (0.015, "WARN", True, "warn"),
+        (0.05, "FAIL", False, "fail"),
+    ):
+        rolls = [d + np.array([0.0, 0.0, off]) for d in demos]
+        figs = (FI.path_figure(demos, rolls, "dtw"), FI.path_figure(demos, rolls, "frechet"))
+        fid = FI.Fidelity(figs, FI.motion_extent(demos), 3)
+        v = assess(metrics, checks, settings, {"n_demos": 3}, fid)
+        assert (v.status, v.ok, v.stable, v.faithful) == (status, ok, True, faithful), v.text
+        assert "Stable: yes" in v.text
+    assert any(f.startswith("Not faithful: DTW per sample") and "Try:" in f for f in v.failures)
+    assert "Faithful: NO" in v.text
+    unstable = assess({**metrics, "convergence_rate": 0.5}, {**checks, "n_converged": 5}, settings, {}, fid)
+    assert not unstable.stable and unstable.status == "FAIL" and "Stable: NO" in unstable.text
 
 
 def test_task_index_links_its_skills_with_a_timeline(
@@ -242,6 +320,6 @@ def test_html_renders_in_headless_chromium(
     total = re.search(r'data-images-total="(\d+)"', dom)
     loaded = re.search(r'data-images-loaded="(\d+)"', dom)
     assert total and loaded, dom[:2000]
-    assert int(total.group(1)) >= 7
+    assert int(total.group(1)) >= 8
     assert loaded.group(1) == total.group(1)
-    assert 'id="verdict"' in dom and "Verdict: PASS" in dom
+    assert 'id="verdict"' in dom and "Verdict: " in dom and 'id="fidelity"' in dom

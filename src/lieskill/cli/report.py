@@ -61,7 +61,7 @@ def report_command(
     skill = SkillData.load(data)
     rep = report_skill(path, skill, out, n_random=n_random, seed=seed, progress=typer.echo)
     v = rep["verdict"]
-    typer.echo(f"{'PASS' if v['ok'] else 'FAIL'}: {v['text']}")
+    typer.echo(f"{v.get('status') or ('PASS' if v['ok'] else 'FAIL')}: {v['text']}")
     for w in v["failures"] + v["warnings"]:
         typer.echo(f"  - {w}")
     typer.echo(f"wrote {out / 'index.html'}")

@@ -1,25 +1,33 @@
-"""Evaluate a trained skill: rollouts, perturbations, pushes, convergence, det J (issue 4).
+"""Evaluate a trained skill: is it stable, and is it faithful to its demos (issues 4, 12)?
 
 :func:`evaluate_skill` runs everything the report shows and returns an
-:class:`Evaluation` (arrays for the figures and the rerun recording, and the
-metrics of :mod:`lieskill.reports.metrics`):
+:class:`Evaluation` (arrays for the figures and the rerun recording, the metrics of
+:mod:`lieskill.reports.metrics` and the fidelity figures of
+:mod:`lieskill.reports.fidelity` / :mod:`lieskill.reports.cycles`). Every rollout goes
+through the runtime's :class:`~lieskill.runtime.Skill` (:class:`~lieskill.reports.runner.Runner`),
+the code a packaged artifact runs.
 
-- a rollout from the first state of every demo, as long as the demo (training and
-  validation demos told apart), compared sample by sample with the demo;
-- rollouts from perturbed demo starts (random position and orientation offsets)
-  and reactive rollouts with a push in the middle (a ``disturbance(t, x) -> x``
-  as in ``GroupField.rollout(mode="reactive")``);
-- ``convergence_rate`` over N random starts in the workspace box (the demos'
-  chart bounding box, enlarged): a point primitive converges when its chart
-  distance to the target is within the position / rotation tolerance at the end of
-  the horizon, a limit cycle when its latent orbital distance is within
-  ``tol_cycle``; the latent Lyapunov decrease ``V̇ = 2 z·g(z) < 0`` is checked at the
-  same starts (point primitives);
-- det J_f on a dense grid of the box, on 2-D slices through the target and at
-  every demo sample (``min_det_jacobian``).
+*Faithful* (DESIGN "Fidelity"):
 
-Rollouts integrate the control law on the group, ``x ← x·exp(Δt·ξ(x))`` (thesis
-eq. 3.20), batched, with :class:`~lieskill.skill.fast.CompiledField`.
+- a rollout from the first state of every demo at the demo's own time stamps (point
+  primitives: ``rollout_factor`` × as long, so that a slow skill's arrival is seen;
+  limit cycles: ``cycle_periods`` demo periods past the demo), compared with the demo
+  against the demos' own leave-one-out spread: DTW per sample, Fréchet, end distance,
+  arrival time; for limit cycles period, radius, plane, one cycle's shape and the
+  centre. The features are positions (SE(3), SE(3) × Rᵏ), rotation vectors at the
+  target (SO(3); also the end orientation of SE(3) skills) or coordinates (Rⁿ).
+
+*Stable*:
+
+- rollouts from perturbed demo starts (random position and orientation offsets) and
+  reactive rollouts with a push in the middle (eq. 3.21);
+- ``convergence_rate`` over N random starts in the workspace box (the demos' chart
+  bounding box, enlarged): a point primitive converges when its chart distance to the
+  target is within the position / rotation tolerance at the end of the horizon, a limit
+  cycle when its latent orbital distance is within ``tol_cycle``; the latent Lyapunov
+  decrease ``V̇ = 2 z·g(z) < 0`` is checked at the same starts (point primitives);
+- det J_f on a dense grid of the box, on 2-D slices through the target and at every
+  demo sample (``min_det_jacobian``).
 """
 
 from __future__ import annotations
@@ -33,12 +41,12 @@ from typing import Any
 import numpy as np
 import torch
 from numpy.typing import NDArray
-from torch import Tensor
 
-from lieskill.lie import group_from_spec
+from lieskill.reports import cycles as CY
+from lieskill.reports import fidelity as FI
 from lieskill.reports import metrics as M
-from lieskill.skill import GroupField, StableVectorField
-from lieskill.skill.fast import CompiledField
+from lieskill.reports.runner import Runner
+from lieskill.skill import StableVectorField
 from lieskill.skill.primitives import LimitCyclePrimitive
 from lieskill.stages.skilldata import SkillData
 
@@ -69,6 +77,12 @@ class EvalSettings:
         grid_points: points of the dense det J grid (spread over the chart dims).
         slice_res: resolution of each 2-D slice (per side).
         chunk: batch size of field evaluations.
+        rollout_factor: point primitives: rollouts from the demo starts run this × the
+            demo's length (the fidelity figures use the demo's own time stamps; the rest
+            lets a slow skill's arrival time be measured).
+        cycle_periods: limit cycles: rollouts from the demo starts run this many demo
+            periods past the demo (plus 1.5 for the recurrence window), where the cycle
+            figures are measured.
     """
 
     n_random: int = 1000
@@ -88,6 +102,8 @@ class EvalSettings:
     grid_points: int = 50_000
     slice_res: int = 61
     chunk: int = 4096
+    rollout_factor: float = 2.0
+    cycle_periods: float = 5.0
 
 
 @dataclass
@@ -112,7 +128,12 @@ class SliceResult:
 
 @dataclass
 class Evaluation:
-    """Everything the report shows about one skill (arrays in chart coordinates unless noted)."""
+    """Everything the report shows about one skill (arrays in chart coordinates unless noted).
+
+    ``rollout_chart[k]`` is the rollout from demo k's start at its time stamps (as many
+    samples as the demo); ``rollout_long_chart[k]`` the whole rollout (longer: arrival,
+    cycles). ``fidelity`` holds the faithful figures, ``feature`` what they were measured on.
+    """
 
     skill: str
     group: str
@@ -126,6 +147,7 @@ class Evaluation:
     val_demos: list[int]
     demo_chart: list[F64]
     rollout_chart: list[F64]
+    rollout_long_chart: list[F64]
     demo_pos: list[F64 | None]
     rollout_pos: list[F64 | None]
     per_demo: list[dict[str, Any]]
@@ -144,7 +166,53 @@ class Evaluation:
     min_det_at: F64
     metrics: dict[str, Any]
     checks: dict[str, Any]
+    fidelity: FI.Fidelity
+    feature: str
     settings: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def view_dims(self) -> list[int]:
+        """The chart dims the figures draw: the positions, else the first (up to 3) dims."""
+        return self.pos_dims[:3] if self.pos_dims else list(range(min(3, len(self.dim_names))))
+
+
+@dataclass
+class _Demos:
+    """The skill's demos in chart coordinates and as states, with the split."""
+
+    ids: list[int]
+    chart: list[F64]
+    states: list[F64]
+    split: tuple[list[int], list[int]]
+
+    @property
+    def lens(self) -> list[int]:
+        return [len(d) for d in self.chart]
+
+
+@dataclass
+class _Stability:
+    """The stability evidence: perturbed and pushed rollouts, random starts, det J."""
+
+    perturbed: list[F64]
+    perturbed_demo: list[int]
+    push: list[F64]
+    push_demo: list[int]
+    push_step: int
+    ys: F64
+    yf: F64
+    conv: NDArray[np.bool_]
+    lyap: float | None
+    pert_ok: NDArray[np.bool_]
+    push_ok: NDArray[np.bool_]
+    horizon: int
+
+
+@dataclass
+class _DetJ:
+    slices: list[SliceResult]
+    points: F64
+    dets: F64
 
 
 def split_from_summary(data: SkillData, summary: dict[str, Any]) -> tuple[list[int], list[int]]:
@@ -167,93 +235,6 @@ def split_from_summary(data: SkillData, summary: dict[str, Any]) -> tuple[list[i
     cfg = TrainConfig(seed=int(summary.get("seed", 0)), val_fraction=n_val / n)
     tr, val, _ = split_demos(data, cfg)
     return tr, val
-
-
-# ---------------------------------------------------------------------------------------------
-class _Engine:
-    """Batched, chunked evaluation of the field and Euler rollouts on the group."""
-
-    def __init__(self, data: SkillData, model: StableVectorField, chunk: int) -> None:
-        self.model = model
-        self.dtype = next(model.parameters()).dtype
-        self.cf = CompiledField(model, self.dtype)
-        chart = data.chart if data.group.startswith("se3") else None
-        self.group: Any = group_from_spec(data.group, **({"chart": chart} if chart else {}))
-        self.target = torch.as_tensor(np.asarray(data.target), dtype=self.dtype)
-        self.gf = GroupField(self.group, self.target, model)
-        self.scale = model.scale.detach().to(self.dtype)
-        self.chunk = chunk
-        self.gname = data.group.lower()
-
-    def t(self, a: NDArray[np.floating]) -> Tensor:
-        return torch.as_tensor(np.asarray(a), dtype=self.dtype)
-
-    def _chunked(self, fn: Callable[[Tensor], Tensor], y: Tensor) -> Tensor:
-        if y.shape[0] <= self.chunk:
-            return fn(y)
-        return torch.cat([fn(y[i : i + self.chunk]) for i in range(0, y.shape[0], self.chunk)])
-
-    def velocity(self, y: Tensor) -> Tensor:
-        return self._chunked(self.cf, y)
-
-    def det(self, y: Tensor) -> Tensor:
-        def one(c: Tensor) -> Tensor:
-            with torch.no_grad():
-                _, J = self.cf.latent_and_jacobian(c * (1.0 / self.scale))
-                det: Tensor = torch.linalg.det(J.double())
-                return det.to(self.dtype)
-
-        return self._chunked(one, y)
-
-    def latent(self, y: Tensor) -> Tensor:
-        def one(c: Tensor) -> Tensor:
-            with torch.no_grad():
-                return self.cf.latent_and_jacobian(c * (1.0 / self.scale))[0].clone()
-
-        return self._chunked(one, y)
-
-    def chart(self, x: Tensor) -> Tensor:
-        with torch.no_grad():
-            return self.gf.chart(x)
-
-    def from_chart(self, y: Tensor) -> Tensor:
-        with torch.no_grad():
-            return self.gf.from_chart(y)
-
-    def rollout(
-        self,
-        x0: Tensor,
-        dt: float,
-        steps: int,
-        disturbance: Callable[[int, Tensor], Tensor] | None = None,
-    ) -> Tensor:
-        """(steps+1, B, rep) states of the Euler control law from x0 (B, rep).
-
-        Without a disturbance this is eq. 3.20; with one it is the reactive law
-        (eq. 3.21, the semantics of ``GroupField.rollout(mode="reactive")``): the
-        measured state ``x(t) = disturbance(t, x_des(t))`` is recorded and stepped from.
-        """
-        x = x0 if disturbance is None else disturbance(0, x0)
-        xs = [x]
-        with torch.no_grad():
-            for t in range(steps):
-                y = self.group.log_at(x, self.target)
-                yd = self.velocity(y)
-                yd = torch.nan_to_num(yd, nan=0.0, posinf=0.0, neginf=0.0)
-                x = self.group.compose(x, self.group.exp(dt * self.group.chart_to_body(y, yd)))
-                if disturbance is not None:
-                    x = disturbance(t + 1, x)
-                xs.append(x)
-        return torch.stack(xs)
-
-    def pos_quat(self, x: Tensor) -> tuple[F64 | None, F64 | None]:
-        """Positions (…, 3 or n) and quaternions (…, 4) of states (None where the group has none)."""
-        a = x.detach().double().numpy()
-        if self.gname.startswith("se3"):
-            return a[..., :3], a[..., 3:7]
-        if self.gname == "so3":
-            return None, a
-        return a, None
 
 
 def _dim_names(model: StableVectorField) -> tuple[list[str], list[int], list[int]]:
@@ -315,12 +296,274 @@ def _slice_pairs(pos: list[int], rot: list[int]) -> list[tuple[int, int]]:
     return pairs
 
 
+def _is_cycle(model: StableVectorField) -> bool:
+    return isinstance(model.primitive, LimitCyclePrimitive) or bool(
+        getattr(model.primitive, "is_cycle", False)
+    )
+
+
+def _demos(run: Runner, data: SkillData, split: tuple[list[int], list[int]]) -> _Demos:
+    sl = data.demo_slices()
+    ids = [i for i, s in enumerate(sl) if len(s) >= 2]
+    chart = [np.asarray(data.states[sl[i]], dtype=np.float64) for i in ids]
+    return _Demos(ids, chart, [run.from_chart(c) for c in chart], split)
+
+
+def _features(run: Runner, states: F64, chart: F64, pos: list[int], rot: list[int]) -> tuple[F64, F64]:
+    """(…, d) path features of fidelity and the target in them (DESIGN "Fidelity")."""
+    if run.gname.startswith("se3"):
+        return states[..., :3], run.skill.target[:3]
+    if rot and not pos:  # SO(3): rotation vectors at the target (angles)
+        return chart[..., rot], np.zeros(len(rot))
+    return states, run.skill.target
+
+
+def _rollout_steps(run: Runner, d: _Demos, s: EvalSettings, dt: float, cycle: bool, pos: list[int]) -> int:
+    """Steps of the rollouts from the demo starts (see :class:`EvalSettings`)."""
+    if not cycle:
+        return max(math.ceil(s.rollout_factor * n) - 1 for n in d.lens)
+    feats = [_features(run, st, c, pos, [])[0] for st, c in zip(d.states, d.chart, strict=True)]
+    periods = [p for p in (CY.demo_period(f, dt) for f in feats) if p is not None]
+    extra = (s.cycle_periods + 1.5) * float(np.median(periods)) / dt if periods else max(d.lens)
+    return max(d.lens) - 1 + math.ceil(extra)
+
+
+def _per_demo_rows(run: Runner, data: SkillData, d: _Demos, traj: F64) -> list[dict[str, Any]]:
+    """The per-demo metrics of :mod:`lieskill.reports.metrics` (index-aligned, the demo's length)."""
+    train_set, val_set = set(d.split[0]), set(d.split[1])
+    rows: list[dict[str, Any]] = []
+    for k, i in enumerate(d.ids):
+        T = d.lens[k]
+        pr, qr = run.pos_quat(traj[:T, k])
+        pd, qd = run.pos_quat(d.states[k])
+        row: dict[str, Any] = {
+            "demo": data.demo_names[i],
+            "index": i,
+            "split": "train" if i in train_set else ("val" if i in val_set else "unused"),
+            "samples": T,
+        }
+        finite = bool(np.isfinite(traj[:T, k]).all())
+        for key, fn in (
+            ("rmse_pos_m", M.rmse_pos),
+            ("dtw_pos_m", M.dtw_distance),
+            ("frechet_pos_m", M.frechet_distance),
+            ("final_pos_err_m", M.final_pos_err),
+        ):
+            row[key] = None if pr is None or pd is None else (fn(pr, pd) if finite else math.inf)
+        for key, rfn in (("rmse_rot_rad", M.rmse_rot), ("final_rot_err_rad", M.final_rot_err)):
+            row[key] = None if qr is None or qd is None else (rfn(qr, qd) if finite else math.inf)
+        rows.append(row)
+    return rows
+
+
+def _fidelity(
+    run: Runner,
+    d: _Demos,
+    traj: F64,
+    roll_chart: F64,
+    dims: tuple[list[int], list[int]],
+    dt: float,
+    cycle: bool,
+    th: FI.Thresholds,
+) -> tuple[FI.Fidelity, str]:
+    """The faithful figures of the rollouts from the demo starts (DESIGN "Fidelity")."""
+    pos, rot = dims
+    demo_f, roll_f = [], []
+    for k in range(len(d.ids)):
+        f, tgt = _features(run, d.states[k], d.chart[k], pos, rot)
+        demo_f.append(f)
+        roll_f.append(_features(run, traj[:, k], roll_chart[:, k], pos, rot)[0])
+    unit = "rad" if (rot and not pos) else "m"
+    feature = "rotation vectors at the target (rad)" if unit == "rad" else "positions (m)"
+    if cycle:
+        fid = CY.judge_cycle(demo_f, roll_f, dt, centre=tgt, thresholds=th, unit=unit)
+        return fid, feature
+    fid = FI.judge_paths(demo_f, roll_f, target=tgt, dt=dt, thresholds=th, unit=unit)
+    if rot and pos:  # SE(3): the end orientation too
+        rd = [c[:, rot] for c in d.chart]
+        rr = [roll_chart[:, k][:, rot] for k in range(len(d.ids))]
+        end_rot = FI.end_figure(rd, rr, None, th, "rad", "end_rot", "end angle to the target")
+        fid = FI.Fidelity((*fid.comparisons, end_rot), fid.extent, fid.n_demos, th)
+    return fid, feature
+
+
+def _box(
+    d: _Demos, model: StableVectorField, s: EvalSettings, pos: list[int], rot: list[int]
+) -> tuple[F64, F64, float]:
+    """The workspace box (demos' chart bounding box, enlarged) and the position extent."""
+    allc = np.concatenate(d.chart)
+    lo, hi = allc.min(0), allc.max(0)
+    rng_w = hi - lo
+    scale = model.scale.detach().double().numpy()
+    margin = np.maximum(s.box_margin * rng_w, 0.1 * scale)
+    box_lo, box_hi = lo - margin, hi + margin
+    if rot:
+        rb = np.minimum(np.maximum(np.abs(box_lo[rot]), np.abs(box_hi[rot])), 0.9 * math.pi)
+        box_lo[rot], box_hi[rot] = np.maximum(box_lo[rot], -rb), np.minimum(box_hi[rot], rb)
+    extent = max(float(np.max(rng_w[pos])) if pos else 1.0, 1e-3)
+    return box_lo, box_hi, extent
+
+
+def _stability(
+    run: Runner,
+    d: _Demos,
+    box: tuple[F64, F64, float],
+    dims: tuple[list[int], list[int]],
+    s: EvalSettings,
+    dt: float,
+    cycle: bool,
+    say: Callable[[str], None],
+) -> _Stability:
+    """Perturbed starts, pushes and random starts, all through the runtime's rollout."""
+    pos, rot = dims
+    box_lo, box_hi, extent = box
+    rng = np.random.default_rng(s.seed)
+    m = run.model.dim
+    say("perturbed and pushed rollouts")
+    pick = _pick_demos(d.ids, d.split, s.n_demos_perturbed)
+    pk = [d.ids.index(i) for i in pick]
+    y0 = np.repeat(np.stack([d.chart[k][0] for k in pk]), s.n_perturbed, 0)
+    y0 = _clip_rot(
+        y0 + _offsets(rng, len(y0), m, pos, rot, s.perturb_pos_frac * extent, s.perturb_rot_rad), rot
+    )
+    horizon = math.ceil(s.horizon_factor * max(d.lens))
+    ptraj = run.chart(run.rollout(run.from_chart(y0), dt, horizon))
+    push_step = max(1, int(0.5 * min(d.lens[k] for k in pk)))
+    push = _offsets(rng, len(pk), m, pos, rot, s.push_pos_frac * extent, s.push_rot_rad)
+
+    def disturbance(t: int, x: F64) -> F64:
+        return run.from_chart(run.chart(x) + push) if t == push_step else x
+
+    x0 = run.from_chart(np.stack([d.chart[k][0] for k in pk]))
+    pushc = run.chart(run.rollout(x0, dt, horizon, disturbance))
+    say(f"convergence from {s.n_random} random starts")
+    ys = _clip_rot(rng.uniform(box_lo, box_hi, size=(s.n_random, m)), rot)
+
+    def conv_fn(y: F64) -> NDArray[np.bool_]:
+        return _converged(run, y, pos, rot, s, cycle)
+
+    yf = run.chart(run.converge(run.from_chart(ys), dt, horizon, lambda x: conv_fn(run.chart(x))))
+    return _Stability(
+        perturbed=[ptraj[:, b] for b in range(ptraj.shape[1])],
+        perturbed_demo=[d.ids.index(pick[b // s.n_perturbed]) for b in range(len(y0))],
+        push=[pushc[:, b] for b in range(pushc.shape[1])],
+        push_demo=pk,
+        push_step=push_step,
+        ys=ys,
+        yf=yf,
+        conv=conv_fn(yf),
+        lyap=_lyapunov_decrease(run, ys, cycle),
+        pert_ok=conv_fn(ptraj[-1]),
+        push_ok=conv_fn(pushc[-1]),
+        horizon=horizon,
+    )
+
+
+def _detj(
+    run: Runner,
+    d: _Demos,
+    box: tuple[F64, F64, float],
+    names: list[str],
+    dims: tuple[list[int], list[int]],
+    s: EvalSettings,
+) -> _DetJ:
+    """The determinant of J on a dense grid of the box, on slices through the target, at every demo sample."""
+    box_lo, box_hi, _ = box
+    m = run.model.dim
+    pts = [_grid(box_lo, box_hi, s.grid_points), np.concatenate(d.chart)]
+    dets = [run.det(pts[0]), run.det(pts[1])]
+    slices: list[SliceResult] = []
+    for i, j in _slice_pairs(*dims):
+        xs = np.linspace(box_lo[i], box_hi[i], s.slice_res)
+        yy = np.linspace(box_lo[j], box_hi[j], s.slice_res)
+        X, Y = np.meshgrid(xs, yy)
+        P = np.zeros((X.size, m))
+        P[:, i], P[:, j] = X.ravel(), Y.ravel()
+        det = run.det(P).reshape(X.shape)
+        v = run.velocity(P)[:, [i, j]].reshape(*X.shape, 2)
+        slices.append(SliceResult((i, j), (names[i], names[j]), xs, yy, det, v))
+        pts.append(P)
+        dets.append(det.ravel())
+    return _DetJ(slices, np.concatenate(pts), np.concatenate(dets))
+
+
+def _cycle_metrics(
+    ev_fid: FI.Fidelity, demo_f: list[F64], roll_f: list[F64], lens: list[int]
+) -> dict[str, float | None]:
+    """The limit-cycle headline metrics (issue 4 names) from the cycle figures."""
+    per, amp = ev_fid.get("period"), ev_fid.get("amplitude")
+    tails = np.concatenate([f[len(f) // 2 :] for f in demo_f])
+    if tails.shape[1] < 3:
+        tails = np.concatenate([tails, np.zeros((len(tails), 3 - tails.shape[1]))], 1)
+    frame = M.CycleFrame.fit(tails)
+    heights = []
+    for r, n in zip(roll_f, lens, strict=True):
+        seg = r[n:]
+        if seg.shape[1] < 3:
+            seg = np.concatenate([seg, np.zeros((len(seg), 3 - seg.shape[1]))], 1)
+        heights.append(float(np.mean(np.abs(frame.plane_coords(seg)[:, 2]))) if len(seg) else math.inf)
+    return {
+        "cycle_period_s": None if per is None or not math.isfinite(per.value) else per.value,
+        "demo_cycle_period_s": None if per is None or not math.isfinite(per.reference) else per.reference,
+        "cycle_radius_err_m": None if amp is None else amp.value,
+        "cycle_height_dev_m": float(np.mean(heights)) if heights else None,
+    }
+
+
+def _checks(
+    st: _Stability,
+    det: _DetJ,
+    roll: list[F64],
+    box: tuple[F64, F64, float],
+    pos: list[int],
+    s: EvalSettings,
+    dt: float,
+    m: int,
+    rows: tuple[list[dict[str, Any]], list[dict[str, Any]]],
+) -> dict[str, Any]:
+    finite = np.isfinite(det.dets)
+    dets_f = np.where(finite, det.dets, -np.inf)
+    k_min = int(np.argmin(dets_f))
+    checks: dict[str, Any] = {
+        "n_random": int(s.n_random),
+        "n_converged": int(st.conv.sum()),
+        "lyapunov_decrease_rate": st.lyap,
+        "perturbed_converged": int(st.pert_ok.sum()),
+        "perturbed_total": len(st.pert_ok),
+        "push_converged": int(st.push_ok.sum()),
+        "push_total": len(st.push_ok),
+        "rollouts_finite": bool(all(np.isfinite(r).all() for r in roll)),
+        "det_points": len(det.dets),
+        "det_nonfinite": int((~finite).sum()),
+        "min_det_jacobian": float(dets_f[k_min]),
+        "min_det_at": det.points[k_min].tolist(),
+        "pos_extent_m": box[2] if pos else None,
+        "horizon_steps": st.horizon,
+        "horizon_s": st.horizon * dt,
+        "grid_per_dim": max(3, int(s.grid_points ** (1.0 / m))),
+        "box_lo": box[0].tolist(),
+        "box_hi": box[1].tolist(),
+        "train": M.average_metrics(rows[0]) if rows[0] else None,
+        "val": M.average_metrics(rows[1]) if rows[1] else None,
+    }
+    checks["stable"] = bool(
+        st.conv.all()
+        and len(st.conv) > 0
+        and (st.lyap is None or st.lyap == 1.0)
+        and checks["rollouts_finite"]
+        and st.pert_ok.all()
+        and st.push_ok.all()
+    )
+    return checks
+
+
 def evaluate_skill(
     model: StableVectorField,
     data: SkillData,
     split: tuple[list[int], list[int]],
     settings: EvalSettings | None = None,
     progress: Callable[[str], None] | None = None,
+    thresholds: FI.Thresholds | None = None,
 ) -> Evaluation:
     """Run the report's rollouts and checks for one skill (see the module docstring).
 
@@ -330,218 +573,74 @@ def evaluate_skill(
         split: (train demo indices, validation demo indices).
         settings: tolerances and sizes; defaults of :class:`EvalSettings`.
         progress: called with a short message before each phase.
+        thresholds: when a fidelity figure is good, warns or fails (DESIGN defaults).
 
     Returns:
         The :class:`Evaluation`; ``metrics`` holds the rollout metrics (the training
         metrics are added by the report).
     """
     s = settings or EvalSettings()
+    th = thresholds or FI.Thresholds()
     say = progress or (lambda _msg: None)
-    eng = _Engine(data, model, s.chunk)
-    rng = np.random.default_rng(s.seed)
+    run = Runner(data.name, data.group, data.chart, np.asarray(data.target), model, s.chunk)
     names, pos, rot = _dim_names(model)
-    m = model.dim
-    is_cycle = isinstance(model.primitive, LimitCyclePrimitive) or bool(
-        getattr(model.primitive, "is_cycle", False)
-    )
-    dt = float(data.dt)
-    slices_idx = data.demo_slices()
-    demo_ids = [i for i, sl in enumerate(slices_idx) if len(sl) >= 2]
-    demo_chart = [np.asarray(data.states[slices_idx[i]], dtype=np.float64) for i in demo_ids]
-    lens = [len(d) for d in demo_chart]
-    train_set, val_set = set(split[0]), set(split[1])
-
-    # ---- rollouts from every demo start ------------------------------------------------
+    cycle, dt = _is_cycle(model), float(data.dt)
+    d = _demos(run, data, split)
     say("rollouts from the demo starts")
-    starts = eng.from_chart(eng.t(np.stack([d[0] for d in demo_chart])))
-    traj = eng.rollout(starts, dt, max(lens) - 1)
-    roll_chart = eng.chart(traj).double().numpy()
-    demo_states = [eng.from_chart(eng.t(d)) for d in demo_chart]
-    per_demo: list[dict[str, Any]] = []
-    rollout_chart: list[F64] = []
-    demo_pos: list[F64 | None] = []
-    rollout_pos: list[F64 | None] = []
-    for k, i in enumerate(demo_ids):
-        T = lens[k]
-        rc = roll_chart[:T, k]
-        rollout_chart.append(rc)
-        pr, qr = eng.pos_quat(traj[:T, k])
-        pd, qd = eng.pos_quat(demo_states[k])
-        demo_pos.append(pd)
-        rollout_pos.append(pr)
-        row: dict[str, Any] = {
-            "demo": data.demo_names[i],
-            "index": i,
-            "split": "train" if i in train_set else ("val" if i in val_set else "unused"),
-            "samples": T,
-        }
-        finite = bool(np.isfinite(rc).all())
-        if pr is not None and pd is not None and finite:
-            row["rmse_pos_m"] = M.rmse_pos(pr, pd)
-            row["dtw_pos_m"] = M.dtw_distance(pr, pd)
-            row["frechet_pos_m"] = M.frechet_distance(pr, pd)
-            row["final_pos_err_m"] = M.final_pos_err(pr, pd)
-        else:
-            for key in ("rmse_pos_m", "dtw_pos_m", "frechet_pos_m", "final_pos_err_m"):
-                row[key] = None if pr is None else math.inf
-        if qr is not None and qd is not None and finite:
-            row["rmse_rot_rad"] = M.rmse_rot(qr, qd)
-            row["final_rot_err_rad"] = M.final_rot_err(qr, qd)
-        else:
-            row["rmse_rot_rad"] = row["final_rot_err_rad"] = None if qr is None else math.inf
-        per_demo.append(row)
-
-    # ---- workspace box ---------------------------------------------------------------------
-    allc = np.concatenate(demo_chart)
-    lo, hi = allc.min(0), allc.max(0)
-    rng_w = hi - lo
-    scale = model.scale.detach().double().numpy()
-    margin = np.maximum(s.box_margin * rng_w, 0.1 * scale)
-    box_lo, box_hi = lo - margin, hi + margin
-    if rot:
-        rb = np.minimum(np.maximum(np.abs(box_lo[rot]), np.abs(box_hi[rot])), 0.9 * math.pi)
-        box_lo[rot], box_hi[rot] = np.maximum(box_lo[rot], -rb), np.minimum(box_hi[rot], rb)
-    extent = float(np.max(rng_w[pos])) if pos else 1.0
-    extent = max(extent, 1e-3)
-
-    # ---- perturbed starts and pushes -------------------------------------------------------
-    say("perturbed and pushed rollouts")
-    pick = _pick_demos(demo_ids, split, s.n_demos_perturbed)
-    pk = [demo_ids.index(i) for i in pick]
-    y0 = np.repeat(np.stack([demo_chart[k][0] for k in pk]), s.n_perturbed, 0)
-    off = _offsets(rng, len(y0), m, pos, rot, s.perturb_pos_frac * extent, s.perturb_rot_rad)
-    y0 = _clip_rot(y0 + off, rot)
-    horizon = math.ceil(s.horizon_factor * max(lens))
-    ptraj = eng.chart(eng.rollout(eng.from_chart(eng.t(y0)), dt, horizon)).double().numpy()
-    perturbed_chart = [ptraj[:, b] for b in range(ptraj.shape[1])]
-    perturbed_demo = [pick[b // s.n_perturbed] for b in range(len(y0))]
-
-    push_step = max(1, int(0.5 * min(lens[k] for k in pk)))
-    push = _offsets(rng, len(pk), m, pos, rot, s.push_pos_frac * extent, s.push_rot_rad)
-    push_t = eng.t(push)
-
-    def disturbance(t: int, x: Tensor) -> Tensor:
-        if t != push_step:
-            return x
-        return eng.from_chart(eng.chart(x) + push_t)
-
-    x0 = eng.from_chart(eng.t(np.stack([demo_chart[k][0] for k in pk])))
-    pushc = eng.chart(eng.rollout(x0, dt, horizon, disturbance)).double().numpy()
-    push_chart = [pushc[:, b] for b in range(pushc.shape[1])]
-
-    # ---- convergence from random starts ------------------------------------------------------
-    say(f"convergence from {s.n_random} random starts")
-    ys = rng.uniform(box_lo, box_hi, size=(s.n_random, m))
-    ys = _clip_rot(ys, rot)
-    steps = horizon
-    xr = eng.from_chart(eng.t(ys))
-    xf = _converge_rollout(
-        eng,
-        xr,
-        dt,
-        steps,
-        lambda x: _converged(eng, model, eng.chart(x).double().numpy(), pos, rot, s, is_cycle),
-    )
-    yf = eng.chart(xf).double().numpy()
-    conv = _converged(eng, model, yf, pos, rot, s, is_cycle)
-    lyap = _lyapunov_decrease(eng, model, ys, is_cycle)
-    perturbed_final = np.stack([p[-1] for p in perturbed_chart])
-    push_final = np.stack([p[-1] for p in push_chart])
-    pert_ok = _converged(eng, model, perturbed_final, pos, rot, s, is_cycle)
-    push_ok = _converged(eng, model, push_final, pos, rot, s, is_cycle)
-
-    # ---- det J: dense grid, slices, demo samples ----------------------------------------------
+    steps = _rollout_steps(run, d, s, dt, cycle, pos)
+    traj = run.rollout(run.from_chart(np.stack([c[0] for c in d.chart])), dt, steps)
+    roll_chart = run.chart(traj)
+    rows = _per_demo_rows(run, data, d, traj)
+    say("fidelity against the demos' own spread")
+    fid, feature = _fidelity(run, d, traj, roll_chart, (pos, rot), dt, cycle, th)
+    box = _box(d, model, s, pos, rot)
+    st = _stability(run, d, box, (pos, rot), s, dt, cycle, say)
     say("det J on a dense grid and on slices")
-    grid = _grid(box_lo, box_hi, s.grid_points)
-    pts = np.concatenate([grid, allc])
-    dets = eng.det(eng.t(pts)).double().numpy()
-    slices: list[SliceResult] = []
-    for i, j in _slice_pairs(pos, rot):
-        xs = np.linspace(box_lo[i], box_hi[i], s.slice_res)
-        yy = np.linspace(box_lo[j], box_hi[j], s.slice_res)
-        X, Y = np.meshgrid(xs, yy)
-        P = np.zeros((X.size, m))
-        P[:, i], P[:, j] = X.ravel(), Y.ravel()
-        Pt = eng.t(P)
-        d = eng.det(Pt).double().numpy().reshape(X.shape)
-        v = eng.velocity(Pt).double().numpy()[:, [i, j]].reshape(*X.shape, 2)
-        slices.append(SliceResult((i, j), (names[i], names[j]), xs, yy, d, v))
-        pts = np.concatenate([pts, P])
-        dets = np.concatenate([dets, d.ravel()])
-    finite = np.isfinite(dets)
-    dets_f = np.where(finite, dets, -np.inf)
-    k_min = int(np.argmin(dets_f))
-    min_det = float(dets_f[k_min])
-
-    # ---- metrics ------------------------------------------------------------------------------
-    avg = M.average_metrics(per_demo)
-    tr_rows = [r for r in per_demo if r["split"] == "train"]
-    val_rows = [r for r in per_demo if r["split"] == "val"]
-    metrics: dict[str, Any] = dict(avg)
-    metrics["convergence_rate"] = float(conv.mean()) if len(conv) else None
-    metrics["min_det_jacobian"] = min_det
-    if is_cycle and pos:
-        metrics.update(_cycle(rollout_chart, demo_chart, pos, model, dt))
-    checks = {
-        "n_random": int(s.n_random),
-        "n_converged": int(conv.sum()),
-        "lyapunov_decrease_rate": lyap,
-        "perturbed_converged": int(pert_ok.sum()),
-        "perturbed_total": len(pert_ok),
-        "push_converged": int(push_ok.sum()),
-        "push_total": len(push_ok),
-        "rollouts_finite": bool(all(np.isfinite(r).all() for r in rollout_chart)),
-        "det_points": len(dets),
-        "det_nonfinite": int((~finite).sum()),
-        "min_det_at": pts[k_min].tolist(),
-        "pos_extent_m": extent if pos else None,
-        "horizon_steps": steps,
-        "horizon_s": steps * dt,
-        "grid_per_dim": max(3, int(s.grid_points ** (1.0 / m))),
-        "box_lo": box_lo.tolist(),
-        "box_hi": box_hi.tolist(),
-        "train": M.average_metrics(tr_rows) if tr_rows else None,
-        "val": M.average_metrics(val_rows) if val_rows else None,
-    }
-    stable = (
-        metrics["convergence_rate"] == 1.0
-        and (lyap is None or lyap == 1.0)
-        and checks["rollouts_finite"]
-        and bool(pert_ok.all())
-        and bool(push_ok.all())
-    )
-    checks["stable"] = bool(stable)
+    det = _detj(run, d, box, names, (pos, rot), s)
+    rollout_chart = [roll_chart[:n, k] for k, n in enumerate(d.lens)]
+    split_rows = ([r for r in rows if r["split"] == "train"], [r for r in rows if r["split"] == "val"])
+    checks = _checks(st, det, rollout_chart, box, pos, s, dt, model.dim, split_rows)
+    metrics: dict[str, Any] = dict(M.average_metrics(rows))
+    metrics["convergence_rate"] = float(st.conv.mean()) if len(st.conv) else None
+    metrics["min_det_jacobian"] = checks.pop("min_det_jacobian")
+    if cycle and pos:
+        feats = [_features(run, x, c, pos, rot) for x, c in zip(d.states, d.chart, strict=True)]
+        rf = [_features(run, traj[:, k], roll_chart[:, k], pos, rot)[0] for k in range(len(d.ids))]
+        metrics.update(_cycle_metrics(fid, [f for f, _ in feats], rf, d.lens))
     return Evaluation(
         skill=data.name,
         group=data.group,
         dim_names=names,
         pos_dims=pos,
         rot_dims=rot,
-        is_cycle=is_cycle,
+        is_cycle=cycle,
         dt=dt,
-        demo_names=[data.demo_names[i] for i in demo_ids],
-        train_demos=[demo_ids.index(i) for i in split[0] if i in demo_ids],
-        val_demos=[demo_ids.index(i) for i in split[1] if i in demo_ids],
-        demo_chart=demo_chart,
+        demo_names=[data.demo_names[i] for i in d.ids],
+        train_demos=[d.ids.index(i) for i in split[0] if i in d.ids],
+        val_demos=[d.ids.index(i) for i in split[1] if i in d.ids],
+        demo_chart=d.chart,
         rollout_chart=rollout_chart,
-        demo_pos=demo_pos,
-        rollout_pos=rollout_pos,
-        per_demo=per_demo,
-        perturbed_chart=perturbed_chart,
-        perturbed_demo=[demo_ids.index(i) for i in perturbed_demo],
-        push_chart=push_chart,
-        push_demo=pk,
-        push_step=push_step,
-        random_starts=ys,
-        random_final=yf,
-        random_converged=conv,
-        box_lo=box_lo,
-        box_hi=box_hi,
-        slices=slices,
-        min_det_jacobian=min_det,
-        min_det_at=pts[k_min],
+        rollout_long_chart=[roll_chart[:, k] for k in range(len(d.ids))],
+        demo_pos=[run.pos_quat(x)[0] for x in d.states],
+        rollout_pos=[run.pos_quat(traj[:n, k])[0] for k, n in enumerate(d.lens)],
+        per_demo=rows,
+        perturbed_chart=st.perturbed,
+        perturbed_demo=st.perturbed_demo,
+        push_chart=st.push,
+        push_demo=st.push_demo,
+        push_step=st.push_step,
+        random_starts=st.ys,
+        random_final=st.yf,
+        random_converged=st.conv,
+        box_lo=box[0],
+        box_hi=box[1],
+        slices=det.slices,
+        min_det_jacobian=metrics["min_det_jacobian"],
+        min_det_at=np.asarray(checks["min_det_at"]),
         metrics=metrics,
         checks=checks,
+        fidelity=fid,
+        feature=feature,
         settings=asdict(s),
     )
 
@@ -558,54 +657,18 @@ def _pick_demos(demo_ids: list[int], split: tuple[list[int], list[int]], n: int)
     return out or demo_ids[:n]
 
 
-def _converge_rollout(
-    eng: _Engine,
-    x: Tensor,
-    dt: float,
-    steps: int,
-    done: Callable[[Tensor], NDArray[np.bool_]] | None = None,
-    every: int = 25,
-) -> Tensor:
-    """The states after ``steps`` Euler steps (no history kept).
-
-    With ``done``, every ``every`` steps the states it reports converged are frozen
-    (kept as they are, no longer stepped): "converged within the horizon".
-    """
-    out = x.clone()
-    active = torch.arange(x.shape[0])
-    cur = x
-    with torch.no_grad():
-        for k in range(steps):
-            y = eng.group.log_at(cur, eng.target)
-            yd = torch.nan_to_num(eng.velocity(y), nan=0.0, posinf=0.0, neginf=0.0)
-            cur = eng.group.compose(cur, eng.group.exp(dt * eng.group.chart_to_body(y, yd)))
-            if done is not None and (k + 1) % every == 0 and k + 1 < steps:
-                fin = torch.from_numpy(done(cur))
-                out[active[fin]] = cur[fin]
-                active, cur = active[~fin], cur[~fin]
-                if active.numel() == 0:
-                    break
-        out[active] = cur
-    return out
-
-
 def _converged(
-    eng: _Engine,
-    model: StableVectorField,
-    y: F64,
-    pos: list[int],
-    rot: list[int],
-    s: EvalSettings,
-    is_cycle: bool,
+    run: Runner, y: F64, pos: list[int], rot: list[int], s: EvalSettings, is_cycle: bool
 ) -> NDArray[np.bool_]:
-    """Which final chart states count as converged (see :class:`EvalSettings`)."""
+    """Which chart states count as converged (see :class:`EvalSettings`); non-finite ones never."""
     finite: NDArray[np.bool_] = np.asarray(np.isfinite(y).all(1), dtype=bool)
     yc = np.where(finite[:, None], y, 0.0)
+    model = run.model
     if is_cycle:
-        z = eng.latent(eng.t(yc))
         prim = model.primitive
         assert isinstance(prim, LimitCyclePrimitive)
         with torch.no_grad():
+            z = torch.as_tensor(run.latent(yc), dtype=run.dtype)
             d = prim.orbital_distance(z).double().numpy()
         out: NDArray[np.bool_] = finite & (d <= s.tol_cycle)
         return out
@@ -621,42 +684,15 @@ def _converged(
     return ok
 
 
-def _lyapunov_decrease(eng: _Engine, model: StableVectorField, ys: F64, is_cycle: bool) -> float | None:
+def _lyapunov_decrease(run: Runner, ys: F64, is_cycle: bool) -> float | None:
     """Share of points (z ≠ 0) where the latent V = ‖z‖² decreases, ``2 z·g(z) < 0`` (point primitives)."""
     if is_cycle or len(ys) == 0:
         return None
-    z = eng.latent(eng.t(ys))
+    z = torch.as_tensor(run.latent(ys), dtype=run.dtype)
     with torch.no_grad():
-        g = model.primitive(z)
+        g = run.model.primitive(z)
     vdot = (2 * (z * g).sum(-1)).double().numpy()
     nz = np.linalg.norm(z.double().numpy(), axis=1) > 1e-6
     if not nz.any():
         return 1.0
     return float((vdot[nz] < 0).mean())
-
-
-def _cycle(
-    rollout_chart: list[F64], demo_chart: list[F64], pos: list[int], model: StableVectorField, dt: float
-) -> dict[str, float | None]:
-    """Limit-cycle metrics in chart positions (the target frame), against the demos' plane."""
-    p3 = pos[:3]
-
-    def to3(a: F64) -> F64:
-        out = np.zeros((len(a), 3))
-        out[:, : len(p3)] = a[:, p3]
-        return out
-
-    demos = [to3(d) for d in demo_chart]
-    rolls = [to3(r) for r in rollout_chart if np.isfinite(r).all()]
-    tails = np.concatenate([d[len(d) // 2 :] for d in demos])
-    frame = M.CycleFrame.fit(tails)
-    if len(p3) == 2:  # planar: the plane is the chart plane
-        frame = M.CycleFrame(np.r_[tails[:, :2].mean(0), 0.0], np.eye(3))
-    if not rolls:
-        return {
-            "cycle_period_s": None,
-            "demo_cycle_period_s": None,
-            "cycle_radius_err_m": math.inf,
-            "cycle_height_dev_m": math.inf,
-        }
-    return M.cycle_metrics(rolls, demos, frame, dt)

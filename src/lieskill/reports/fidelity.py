@@ -18,7 +18,7 @@ Definitions (DESIGN "Fidelity"):
   fail beyond. The same for the discrete Fréchet distance, for the end pose (the
   distance of the rollout's end to the target against the demos' ends around it) and for
   the duration (arrival time, :func:`arrival_time`).
-- One demo (or demos whose spread is 0): no spread; the reference falls back to
+- One demo (or demos whose spread is 0, below 0.01 % of the extent): no spread; the reference falls back to
   :attr:`Thresholds.fallback_fraction` of the motion's extent (:func:`motion_extent`),
   and the :class:`Comparison` says so in its ``note``.
 
@@ -73,8 +73,8 @@ Measure = Literal["dtw", "frechet"]
 _ORDER: dict[Status, int] = {"good": 0, "warn": 1, "fail": 2}
 ARRIVAL_FRACTION = 0.05
 """A path has arrived within this share of its start's distance to the target (or at its demo's end)."""
-_ZERO = 1e-9
-"""A spread below this share of the extent counts as no spread (identical demos)."""
+_ZERO = 1e-4
+"""A spread below this share of the extent counts as no spread (identical demos, up to rounding)."""
 
 
 @dataclass(frozen=True)

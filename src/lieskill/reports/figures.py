@@ -26,6 +26,7 @@ __all__ = [
     "DemoTimeline",
     "fig_convergence",
     "fig_detj_slices",
+    "fig_fidelity",
     "fig_loss",
     "fig_perturbed",
     "fig_rollouts_3d",
@@ -112,37 +113,100 @@ def fig_loss(rows: Sequence[dict[str, Any]], path: Path, best_epoch: int | None 
     return _save(fig, path)
 
 
-def _pos3(ev: Evaluation, a: F64) -> F64:
-    p = ev.pos_dims[:3]
-    out = np.zeros((len(a), 3))
-    out[:, : len(p)] = a[:, p]
-    return out
-
-
 def fig_rollouts_3d(ev: Evaluation, path: Path) -> Path:
-    """Rollouts from every demo start (blue: training, orange: validation demos) against the demos."""
+    """Rollouts from every demo start (blue: training, orange: validation demos) against the demos.
+
+    3-D axes when the skill has three view dims (positions, or rotation vectors for SO(3)),
+    else 2-D (or 1-D over time).
+    """
     fig = Figure(figsize=(7.0, 6.0), layout="constrained")
-    three = len(ev.pos_dims) >= 3
+    dims = ev.view_dims
+    three = len(dims) >= 3
     ax: Any = fig.add_subplot(1, 1, 1, projection="3d" if three else None)
-    dims = ev.pos_dims[:3] if ev.pos_dims else list(range(min(3, len(ev.dim_names))))
+
+    def cols(a: F64) -> list[F64]:
+        if len(dims) == 1:  # one dim: over time
+            return [np.arange(len(a), dtype=np.float64) * ev.dt, a[:, dims[0]]]
+        return [a[:, i] for i in dims]
+
     for k, (d, r) in enumerate(zip(ev.demo_chart, ev.rollout_chart, strict=True)):
         c = _role_color(ev, k)
-        cols_d = [d[:, i] for i in dims]
-        cols_r = [r[:, i] for i in dims]
-        ax.plot(*cols_d, color=DEMO_C, lw=0.8, ls="--", label="demo" if k == 0 else None)
-        ax.plot(*cols_r, color=c, lw=1.2)
-        ax.scatter(*[[v[0]] for v in cols_r], color=c, s=10)
+        ax.plot(*cols(d), color=DEMO_C, lw=0.8, ls="--", label="demo" if k == 0 else None)
+        ax.plot(*cols(r), color=c, lw=1.2)
+        ax.scatter(*[v[:1] for v in cols(r)], color=c, s=10)
     ax.plot([], [], color=TRAIN_C, label="rollout (training demo)")
     ax.plot([], [], color=VAL_C, label="rollout (validation demo)")
-    ax.scatter(*([0.0] for _ in dims), marker="*", color="gold", s=160, edgecolors="k", label="target")
-    names = [ev.dim_names[i] for i in dims]
+    origin = [[0.0] for _ in range(max(len(dims), 2))]
+    ax.scatter(*origin, marker="*", color="gold", s=160, edgecolors="k", label="target")
+    names = ["t (s)", ev.dim_names[dims[0]]] if len(dims) == 1 else [ev.dim_names[i] for i in dims]
     ax.set_xlabel(names[0])
-    if len(names) > 1:
-        ax.set_ylabel(names[1])
+    ax.set_ylabel(names[1])
     if three:
         ax.set_zlabel(names[2])
     ax.legend(fontsize=8, loc="upper left")
     ax.set_title(f"{ev.skill}: rollouts from the demo starts (target frame)")
+    return _save(fig, path)
+
+
+_STATUS_C = {"good": "#2e7d32", "warn": "#f9a825", "fail": "#c62828"}
+
+
+def fig_fidelity(ev: Evaluation, path: Path) -> Path:
+    """Faithful at a glance: each demo with the rollout from its start (small multiples).
+
+    The last panel shows each fidelity figure as a ratio to the demos' own spread (1×
+    faithful, 2× fail; the period's relative error scaled so that ±10 % sits at 2×).
+    """
+    n = len(ev.demo_chart)
+    cols = min(4, n + 1)
+    rows = math.ceil((n + 1) / cols)
+    fig = Figure(figsize=(3.3 * cols, 3.0 * rows), layout="constrained")
+    dims = ev.view_dims[:2] if len(ev.view_dims) >= 2 else ev.view_dims
+    dtw = ev.fidelity.get("dtw")
+    for k in range(n):
+        ax = fig.add_subplot(rows, cols, k + 1)
+        d, r, long = ev.demo_chart[k], ev.rollout_chart[k], ev.rollout_long_chart[k]
+        if len(dims) == 1:
+            t = np.arange(len(long)) * ev.dt
+            ax.plot(t[: len(d)], d[:, dims[0]], color=DEMO_C, ls="--", lw=1.0)
+            ax.plot(t, long[:, dims[0]], color=_role_color(ev, k), lw=1.0)
+        else:
+            i, j = dims
+            if ev.is_cycle:
+                ax.plot(long[len(d) :, i], long[len(d) :, j], color="0.7", lw=0.6, label="after the demo")
+            ax.plot(d[:, i], d[:, j], color=DEMO_C, ls="--", lw=1.0, label="demo")
+            ax.plot(r[:, i], r[:, j], color=_role_color(ev, k), lw=1.1, label="rollout")
+            ax.plot(r[0, i], r[0, j], "o", color=_role_color(ev, k), ms=3)
+            ax.set_aspect("equal", adjustable="datalim")
+        title = ev.demo_names[k]
+        if dtw is not None and k < len(dtw.per_demo):
+            v = dtw.per_demo[k]
+            title += f"\nDTW {v * 1000:.1f} mm" if dtw.unit == "m" and math.isfinite(v) else f"\nDTW {v:.3g}"
+            if math.isfinite(v) and dtw.reference > 0:
+                title += f" ({v / dtw.reference:.2g}× spread)"
+        ax.set_title(title, fontsize=8)
+        ax.tick_params(labelsize=6)
+        if k == 0:
+            ax.legend(fontsize=6)
+    ax = fig.add_subplot(rows, cols, n + 1)
+    figs = [c for c in ev.fidelity.comparisons if c.kind != "check"]
+    th = ev.fidelity.thresholds
+    vals = [
+        (abs(c.ratio - 1) / th.period_fail * th.fail if c.kind == "relative" else c.ratio)
+        if math.isfinite(c.ratio)
+        else 3 * th.fail
+        for c in figs
+    ]
+    ypos = np.arange(len(figs))
+    ax.barh(ypos, np.minimum(vals, 3 * th.fail), color=[_STATUS_C[c.status] for c in figs])
+    ax.axvline(th.faithful, color="k", ls="--", lw=0.8)
+    ax.axvline(th.fail, color="#c62828", ls=":", lw=1.0)
+    ax.set_yticks(ypos)
+    ax.set_yticklabels([c.name for c in figs], fontsize=7)
+    ax.invert_yaxis()
+    ax.set_xlabel("× the demos' spread (period: scaled, ±10 % at 2×)", fontsize=7)
+    ax.set_title(f"faithful: {ev.fidelity.status}", fontsize=9, color=_STATUS_C[ev.fidelity.status])
+    fig.suptitle(f"{ev.skill}: rollout (solid) over demo (dashed), per demo; fidelity figures", fontsize=10)
     return _save(fig, path)
 
 

@@ -16,17 +16,18 @@ import json
 import logging
 import math
 import os
-import shutil
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from lieskill.atomic import atomic_directory, atomic_file
 from lieskill.errors import InputError
 from lieskill.reports import figures as F
 from lieskill.reports.evaluate import EvalSettings, Evaluation, evaluate_skill, split_from_summary
+from lieskill.reports.fidelity import Fidelity, Status, Thresholds
 from lieskill.reports.html import FigureRef, SkillLink, skill_page, task_page
 from lieskill.skill import StableVectorField
 from lieskill.stages.skilldata import SkillData
@@ -40,8 +41,6 @@ HTML_FILE = "index.html"
 RRD_FILE = "rollouts.rrd"
 VAL_TRAIN_RATIO = 3.0
 MIN_DEMOS = 3
-COARSE = 0.1
-"""Position RMSE above this share of the demos' extent is reported as a coarse reproduction."""
 
 Progress = Callable[[str], None]
 """A progress sink: called with a short message before each phase."""
@@ -64,58 +63,79 @@ def _progress_fn(progress: Any, name: str) -> Callable[[str], None]:
 
 @dataclass
 class Verdict:
-    """The judgement of a skill.
+    """The judgement of a skill: *stable* and *faithful*, judged separately (issue 12).
 
     Attributes:
-        ok: no failure (the skill is stable from every tested start and det J > 0 everywhere tested).
+        ok: no failure: stable from every tested start, det J > 0 everywhere tested, and no
+            fidelity figure beyond ``Thresholds.fail`` × the demos' spread.
         text: the verdict in plain language.
         failures: what failed (each also makes ``ok`` false).
         warnings: what a reviewer should look at (does not fail the skill).
+        stable: the stability judgement alone.
+        faithful: the fidelity judgement alone (``good``, ``warn`` or ``fail``).
     """
 
     ok: bool
     text: str
     failures: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    stable: bool = True
+    faithful: Status = "good"
+
+    @property
+    def status(self) -> str:
+        """``PASS`` (stable, faithful), ``WARN`` (stable, a figure between 1× and 2× the spread), ``FAIL``."""
+        if not self.ok:
+            return "FAIL"
+        return "WARN" if self.faithful == "warn" else "PASS"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``verdict`` section of ``metrics.json``."""
+        return {
+            "ok": self.ok,
+            "status": self.status,
+            "stable": self.stable,
+            "faithful": self.faithful,
+            "text": self.text,
+            "failures": self.failures,
+            "warnings": self.warnings,
+        }
 
 
-def _mm(v: float | None) -> str:
-    return "n/a" if v is None or not math.isfinite(v) else f"{1000 * v:.1f} mm"
+_ADVICE = {
+    "dtw": "the rollouts leave the demos' path: record more demos (from starts like the ones that fail), "
+    "cut the demos where they pass one state with different velocities (segments file), or train longer",
+    "end": "the rollouts are not at the demos' end when the demos are: the skill is too slow or stops "
+    "elsewhere; try the tanh primitive (it keeps its speed near the target) or train longer",
+    "duration": "the skill's timing is not the demos': the tanh primitive's speed floor sets the final "
+    "approach; the linear primitive slows down exponentially near the target; or try another primitive",
+    "period": "the cycle runs at another period than the demos': give more laps per demo or more demos, or "
+    "train longer",
+    "shape": "the cycle's loop is not the demos': give more laps per demo, cut the approach off (segments "
+    "file), or train longer",
+    "centre": "set the target inside the demonstrated loop",
+}
+_ADVICE["frechet"] = _ADVICE["dtw"]
+_ADVICE["end_rot"] = _ADVICE["end"]
+_ADVICE["amplitude"] = _ADVICE["tilt"] = _ADVICE["shape"]
 
 
-def assess(
-    metrics: dict[str, Any], checks: dict[str, Any], settings: dict[str, Any], context: dict[str, Any]
-) -> Verdict:
-    """Judge a skill from its metrics and checks.
-
-    Failures: a failed stability check (a random, perturbed or pushed start that
-    does not converge, a Lyapunov increase, a non-finite rollout) and det J ≤ 0
-    anywhere tested. Warnings: velocity conflicts left in the data, fewer than 3
-    demonstrations, validation loss more than 3× the training loss, a position RMSE
-    above 10 % of the demos' extent (point primitives), and the training stage's
-    own warnings.
-
-    Args:
-        metrics: the metrics (``convergence_rate``, ``min_det_jacobian``, losses, ...).
-        checks: the evaluation's checks (counts, ``lyapunov_decrease_rate``, ...).
-        settings: the evaluation settings (tolerances, N).
-        context: ``n_demos``, ``conflicts``, ``is_cycle``, ``train_warnings``.
-    """
+def _stability(
+    checks: dict[str, Any], metrics: dict[str, Any], settings: dict[str, Any], is_cycle: bool
+) -> tuple[list[str], str]:
+    """The stability failures and the condition checked ("to the target within …")."""
     fail: list[str] = []
-    warn: list[str] = []
     n = int(checks.get("n_random", 0))
     conv = metrics.get("convergence_rate")
-    is_cycle = bool(context.get("is_cycle"))
     where = (
         f"to the limit cycle (latent orbital distance ≤ {settings['tol_cycle']})"
         if is_cycle
         else f"to the target within {settings['tol_pos_m']} m and {settings['tol_rot_rad']} rad"
     )
-    horizon = f"{checks.get('horizon_s', 0):.3g} s"
     if conv is None or conv < 1.0:
         fail.append(
             f"Stability check failed: only {checks.get('n_converged', 0)} of {n} random starts in the "
-            f"workspace converged {where} within {horizon}."
+            f"workspace converged {where} within {checks.get('horizon_s', 0):.3g} s."
         )
     lyap = checks.get("lyapunov_decrease_rate")
     if lyap is not None and lyap < 1.0:
@@ -137,6 +157,11 @@ def assess(
             f"det J ≤ 0 somewhere: min det J = {mdet if mdet is None else f'{mdet:.3g}'}{at_s}; the flow "
             "folds there and is not a diffeomorphism, so stability is not guaranteed."
         )
+    return fail, where
+
+
+def _context_warnings(metrics: dict[str, Any], context: dict[str, Any]) -> list[str]:
+    warn: list[str] = []
     conflicts = int(context.get("conflicts", 0) or 0)
     if conflicts:
         warn.append(
@@ -155,46 +180,91 @@ def assess(
             f"Validation loss far above training loss: {vl:.3g} is {vl / tl:.1f}× the training loss {tl:.3g} "
             f"(> {VAL_TRAIN_RATIO:g}×); the skill may not generalise to new starts."
         )
-    rp, ext = metrics.get("rmse_pos_m"), checks.get("pos_extent_m")
-    if not is_cycle and rp is not None and ext and math.isfinite(rp) and rp > COARSE * ext:
-        warn.append(
-            f"Coarse reproduction: the position RMSE {_mm(rp)} is {rp / ext:.0%} of the demos' extent "
-            f"({_mm(ext)}; > {COARSE:.0%}); compare the rollouts with the demos below before using the skill."
-        )
-    warn += [f"Training: {w}" for w in context.get("train_warnings", [])]
+    return warn + [f"Training: {w}" for w in context.get("train_warnings", [])]
 
-    if fail:
-        text = f"The skill failed {len(fail)} check(s): " + " ".join(fail)
-    else:
-        pert = checks.get("perturbed_total", 0)
-        push = checks.get("push_total", 0)
-        text = (
-            f"The skill is stable from every tested start ({n} random starts, {pert} perturbed starts and "
-            f"{push} pushes all converged {where})"
-        )
-        rp = metrics.get("rmse_pos_m")
-        if is_cycle and metrics.get("cycle_radius_err_m") is not None:
-            text += (
-                f" and reproduces the demos' cycle: radius within {_mm(metrics.get('cycle_radius_err_m'))}, "
-                f"{_mm(metrics.get('cycle_height_dev_m'))} from the demos' plane"
-            )
-            cp, dp = metrics.get("cycle_period_s"), metrics.get("demo_cycle_period_s")
-            if cp is not None and dp is not None:
-                text += f", period {cp:.2f} s (demos {dp:.2f} s)"
-            text += f"; the path is within {_mm(metrics.get('dtw_pos_m'))} of the demos (DTW per sample)"
-        elif rp is not None:
-            text += f" and reproduces the demos within {_mm(rp)} on average (position RMSE"
-            val = checks.get("val") or {}
-            if val.get("rmse_pos_m") is not None and context.get("has_val"):
-                text += f"; {_mm(val['rmse_pos_m'])} on the validation demos"
-            text += f"; final error {_mm(metrics.get('final_pos_err_m'))})"
-        rr = metrics.get("rmse_rot_rad")
-        if rr is not None:
-            text += f", orientation within {rr:.3g} rad (RMSE)"
-        text += "."
-        if warn:
-            text += f" Read the {len(warn)} warning(s) below."
-    return Verdict(ok=not fail, text=text, failures=fail, warnings=warn)
+
+def _fidelity_lines(fid: Fidelity | None) -> tuple[list[str], list[str]]:
+    """Failures and warnings of the faithful judgement: which figure, and what to try."""
+    if fid is None:
+        return [], []
+    fail = [f"Not faithful: {c.sentence()}. Try: {_ADVICE.get(c.name, 'more demos')}." for c in fid.failed()]
+    warn = [
+        f"Fidelity: {c.sentence()}. If it matters: {_ADVICE.get(c.name, 'more demos')}." for c in fid.warned()
+    ]
+    return fail, warn
+
+
+def _stable_text(checks: dict[str, Any], where: str, stable: bool) -> str:
+    if not stable:
+        return "Stable: NO (see the failures)."
+    return (
+        f"Stable: yes: {checks.get('n_random', 0)} random starts, {checks.get('perturbed_total', 0)} "
+        f"perturbed starts and {checks.get('push_total', 0)} pushes all converged {where}."
+    )
+
+
+def _faithful_text(fid: Fidelity | None) -> str:
+    if fid is None:
+        return "Faithful: not measured."
+    figs = "; ".join(
+        f"{c.label} {c.ratio:.2g}× the demos' spread"
+        if c.kind == "distance" and math.isfinite(c.ratio)
+        else c.sentence().rsplit(":", 1)[0]
+        for c in fid.comparisons
+        if c.kind != "check"
+    )
+    if fid.status == "good":
+        return f"Faithful: yes: every figure is within the demos' own spread ({figs})."
+    bad = fid.failed() or fid.warned()
+    names = ", ".join(c.label for c in bad)
+    if fid.status == "fail":
+        return f"Faithful: NO: {names} clearly outside the demos' own spread ({figs})."
+    return f"Faithful: borderline: {names} between 1× and 2× the demos' spread ({figs})."
+
+
+def assess(
+    metrics: dict[str, Any],
+    checks: dict[str, Any],
+    settings: dict[str, Any],
+    context: dict[str, Any],
+    fidelity: Fidelity | None = None,
+) -> Verdict:
+    """Judge a skill: is it stable, and is it faithful to its demos (two judgements, issue 12).
+
+    Stable fails on a failed stability check (a random, perturbed or pushed start that
+    does not converge, a Lyapunov increase, a non-finite rollout) and on det J ≤ 0
+    anywhere tested. Faithful fails on any fidelity figure beyond ``Thresholds.fail`` ×
+    the demos' own spread (the period beyond ±10 %, a cycle centre outside the loop) and
+    warns between; each failure says which figure and what to try. Warnings besides:
+    velocity conflicts left in the data, fewer than 3 demonstrations, validation loss
+    more than 3× the training loss, and the training stage's own warnings.
+
+    Args:
+        metrics: the metrics (``convergence_rate``, ``min_det_jacobian``, losses, ...).
+        checks: the evaluation's checks (counts, ``lyapunov_decrease_rate``, ...).
+        settings: the evaluation settings (tolerances, N).
+        context: ``n_demos``, ``conflicts``, ``is_cycle``, ``train_warnings``.
+        fidelity: the faithful figures (``None``: not judged).
+    """
+    stab_fail, where = _stability(checks, metrics, settings, bool(context.get("is_cycle")))
+    fid_fail, fid_warn = _fidelity_lines(fidelity)
+    warn = fid_warn + _context_warnings(metrics, context)
+    stable = not stab_fail
+    faithful: Status = fidelity.status if fidelity is not None else "good"
+    text = _stable_text(checks, where, stable) + " " + _faithful_text(fidelity)
+    n_fail = len(stab_fail) + len(fid_fail)
+    if n_fail:
+        text = f"The skill failed {n_fail} check(s). " + text
+    if warn:
+        text += f" Read the {len(warn)} warning(s) below."
+    return Verdict(
+        ok=not (stab_fail or fid_fail),
+        text=text,
+        failures=stab_fail + fid_fail,
+        warnings=warn,
+        stable=stable,
+        faithful=faithful,
+    )
 
 
 def _clean(x: Any) -> Any:
@@ -259,6 +329,19 @@ def _figures(
     )
     out = [
         FigureRef(
+            F.fig_fidelity(ev, tmp / "fidelity.png"),
+            "Faithful: each rollout over its demo",
+            f"One panel per demo ({ev.feature}, projected on the first two view dims): dashed grey the demo, "
+            "solid the rollout from its first state at the demo's own time stamps"
+            + (
+                "; light grey: the rollout after the demo, where the cycle figures are measured"
+                if ev.is_cycle
+                else ""
+            )
+            + ". Last panel: every fidelity figure as a multiple of the demos' own spread (dashed: 1×, "
+            "faithful; dotted: the failure threshold); green good, yellow warn, red fail.",
+        ),
+        FigureRef(
             F.fig_detj_slices(ev, tmp / "detj_slices.png"),
             "det J of the flow on slices through the target",
             "det J_f on each pair of position dims and of rotation dims, other chart coordinates at the "
@@ -315,13 +398,119 @@ def _figures(
     return out
 
 
-def _replace_dir(tmp: Path, out_dir: Path) -> None:
-    old = out_dir.parent / f".{out_dir.name}.old-{os.getpid()}"
-    if out_dir.exists():
-        os.replace(out_dir, old)
-    os.replace(tmp, out_dir)
-    if old.exists():
-        shutil.rmtree(old, ignore_errors=True)
+def _report_doc(
+    data: SkillData,
+    ev: Evaluation,
+    verdict: Verdict,
+    parts: tuple[dict[str, Any], dict[str, Any], dict[str, Any], dict[str, Any]],
+    split: tuple[list[int], list[int]],
+    provenance: dict[str, Any],
+) -> dict[str, Any]:
+    """The content of ``metrics.json`` (before :func:`_clean`)."""
+    metrics, checks, spec_d, summary = parts
+    return {
+        "skill": data.name,
+        "group": data.group,
+        "chart": data.chart,
+        "primitive": spec_d.get("primitive"),
+        "n_demos": len(ev.demo_chart),
+        "verdict": verdict.to_dict(),
+        **metrics,
+        "metrics": metrics,
+        "fidelity": {**ev.fidelity.to_dict(), "feature": ev.feature},
+        "thresholds": asdict(ev.fidelity.thresholds),
+        "per_demo": ev.per_demo,
+        "train": checks.get("train"),
+        "val": checks.get("val"),
+        "checks": checks,
+        "settings": ev.settings,
+        "split": {
+            "train": [data.demo_names[i] for i in split[0]],
+            "val": [data.demo_names[i] for i in split[1]],
+        },
+        "config": {"field_spec": spec_d, "train_summary": summary},
+        "provenance": provenance,
+    }
+
+
+def _provenance(
+    train_dir: Path, data: SkillData, summary: dict[str, Any], data_now: str | None, extra: dict[str, Any]
+) -> dict[str, Any]:
+    return {
+        "train_dir": str(train_dir.resolve()),
+        "model_sha256": _sha256(train_dir / "model.safetensors"),
+        "field_spec_sha256": _sha256(train_dir / "field_spec.json"),
+        "data_sha256": summary.get("data_sha256"),
+        "data_sha256_reported": data_now,
+        "run_key": summary.get("run_key"),
+        "lieskill_version": summary.get("lieskill_version"),
+        "demos": data.demo_names,
+        "dt": data.dt,
+        "target": np.asarray(data.target).tolist(),
+        "segment": {k: v for k, v in data.extra.items() if k != "bounds"},
+        "sources": data.extra.get("sources"),
+        **extra,
+    }
+
+
+def _headline(
+    ev: Evaluation, summary: dict[str, Any], verdict_parts: tuple[bool, Fidelity]
+) -> dict[str, Any]:
+    """The flat metrics (``metrics.json`` top level and ``metrics``; numbers go into the manifest)."""
+    stable, fid = verdict_parts
+    metrics = dict(ev.metrics)
+    metrics["train_loss"] = summary.get("best_train_loss")
+    metrics["val_loss"] = summary.get("best_val_loss")
+    metrics["train_seconds"] = summary.get("train_seconds")
+    metrics["epochs"] = summary.get("epochs_run")
+    metrics["stable"] = stable
+    metrics["faithful"] = fid.status != "fail"
+    for c in fid.comparisons:
+        metrics[f"fidelity_{c.name}_ratio"] = c.ratio if c.kind != "check" else float(c.status != "fail")
+    th = fid.thresholds
+    metrics["fidelity_threshold_faithful"] = th.faithful
+    metrics["fidelity_threshold_fail"] = th.fail
+    metrics["fidelity_threshold_period_good"] = th.period_good
+    metrics["fidelity_threshold_period_fail"] = th.period_fail
+    return metrics
+
+
+def _write_files(
+    ev: Evaluation,
+    data: SkillData,
+    doc: dict[str, Any],
+    figs_in: tuple[list[dict[str, Any]], dict[str, Any]],
+    verdict: Verdict,
+    tmp: Path,
+    say: Callable[[str], None],
+) -> None:
+    """Figures, the rerun recording, ``metrics.json`` and ``index.html`` into ``tmp``."""
+    rows, summary = figs_in
+    say(f"report {data.name}: figures")
+    figs = _figures(ev, rows, summary, tmp)
+    say(f"report {data.name}: rerun recording")
+    rrd_ok = True
+    try:
+        from lieskill.reports.rerun_rec import write_recording
+
+        pose = np.asarray(data.target, dtype=np.float64) if data.group.startswith("se3") else None
+        write_recording(ev, tmp / RRD_FILE, pose)
+    except Exception as exc:  # a report without a recording is still a report
+        rrd_ok = False
+        verdict.warnings.append(f"Report: the rerun recording could not be written ({exc}).")
+        log.warning("rerun recording failed: %s", exc)
+    doc["verdict"] = verdict.to_dict()
+    doc["files"] = {
+        "html": HTML_FILE,
+        "metrics": METRICS_FILE,
+        "rerun": RRD_FILE if rrd_ok else None,
+        "figures": [f.path.name for f in figs],
+    }
+    clean = _clean(doc)
+    doc.clear()
+    doc.update(clean)
+    (tmp / METRICS_FILE).write_text(json.dumps(doc, indent=2, sort_keys=False, allow_nan=False))
+    skill_page(doc, figs, tmp / HTML_FILE)
 
 
 def report_skill(
@@ -335,6 +524,7 @@ def report_skill(
     model: StableVectorField | None = None,
     settings: EvalSettings | None = None,
     provenance: dict[str, Any] | None = None,
+    thresholds: Thresholds | None = None,
 ) -> dict[str, Any]:
     """Write one skill's report (``index.html``, PNGs, ``metrics.json``, ``rollouts.rrd``) atomically.
 
@@ -350,6 +540,8 @@ def report_skill(
         settings: all evaluation settings (``n_random`` and ``seed`` then come from it).
         provenance: extra provenance for the page and ``metrics.json`` (e.g. the pipeline's
             source files and their content hashes, the workspace config); merged in.
+        thresholds: when a fidelity figure is good, warns or fails (DESIGN defaults;
+            ``report.thresholds`` of ``lieskill.yaml``).
 
     Returns:
         The content of ``metrics.json``.
@@ -368,25 +560,18 @@ def report_skill(
     model.eval()
     s = settings or EvalSettings(n_random=n_random, seed=seed)
     split = split_from_summary(data, summary)
-    ev = evaluate_skill(model, data, split, s, progress=lambda m: say(f"report {data.name}: {m}"))
-    rows = _loss_rows(train_dir)
-
-    metrics = dict(ev.metrics)
-    metrics["train_loss"] = summary.get("best_train_loss")
-    metrics["val_loss"] = summary.get("best_val_loss")
-    metrics["train_seconds"] = summary.get("train_seconds")
-    metrics["epochs"] = summary.get("epochs_run")
+    ev = evaluate_skill(model, data, split, s, lambda m: say(f"report {data.name}: {m}"), thresholds)
     checks = dict(ev.checks)
     checks["push_step"] = ev.push_step
-    n_demos = len(ev.demo_chart)
+    stable_now = bool(checks.get("stable"))
+    metrics = _headline(ev, summary, (stable_now, ev.fidelity))
     context = {
-        "n_demos": n_demos,
+        "n_demos": len(ev.demo_chart),
         "conflicts": data.extra.get("conflicts", 0),
         "is_cycle": ev.is_cycle,
         "train_warnings": summary.get("warnings", []),
-        "has_val": not summary.get("val_is_train", False) and bool(set(split[1]) - set(split[0])),
     }
-    verdict = assess(metrics, checks, ev.settings, context)
+    verdict = assess(metrics, checks, ev.settings, context, ev.fidelity)
     data_now = _data_hash(data)
     if summary.get("data_sha256") and data_now and data_now != summary["data_sha256"]:
         verdict.warnings.append(
@@ -394,81 +579,12 @@ def report_skill(
             f"(sha256 {data_now[:12]}… now, {str(summary['data_sha256'])[:12]}… at training); "
             "re-run `lieskill train`."
         )
-
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out_dir.parent / f".{out_dir.name}.tmp-{os.getpid()}"
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir()
-    try:
-        say(f"report {data.name}: figures")
-        figs = _figures(ev, rows, summary, tmp)
-        say(f"report {data.name}: rerun recording")
-        rrd_ok = True
-        try:
-            from lieskill.reports.rerun_rec import write_recording
-
-            pose = np.asarray(data.target, dtype=np.float64) if data.group.startswith("se3") else None
-            write_recording(ev, tmp / RRD_FILE, pose)
-        except Exception as exc:  # a report without a recording is still a report
-            rrd_ok = False
-            verdict.warnings.append(f"Report: the rerun recording could not be written ({exc}).")
-            log.warning("rerun recording failed: %s", exc)
-        report: dict[str, Any] = {
-            "skill": data.name,
-            "group": data.group,
-            "chart": data.chart,
-            "primitive": spec_d.get("primitive"),
-            "n_demos": n_demos,
-            "verdict": {
-                "ok": verdict.ok,
-                "text": verdict.text,
-                "failures": verdict.failures,
-                "warnings": verdict.warnings,
-            },
-            **metrics,
-            "metrics": metrics,
-            "per_demo": ev.per_demo,
-            "train": checks.get("train"),
-            "val": checks.get("val"),
-            "checks": checks,
-            "settings": ev.settings,
-            "split": {
-                "train": [data.demo_names[i] for i in split[0]],
-                "val": [data.demo_names[i] for i in split[1]],
-            },
-            "config": {"field_spec": spec_d, "train_summary": summary},
-            "provenance": {
-                "train_dir": str(train_dir.resolve()),
-                "model_sha256": _sha256(train_dir / "model.safetensors"),
-                "field_spec_sha256": _sha256(train_dir / "field_spec.json"),
-                "data_sha256": summary.get("data_sha256"),
-                "data_sha256_reported": data_now,
-                "run_key": summary.get("run_key"),
-                "lieskill_version": summary.get("lieskill_version"),
-                "demos": data.demo_names,
-                "dt": data.dt,
-                "target": np.asarray(data.target).tolist(),
-                "segment": {k: v for k, v in data.extra.items() if k != "bounds"},
-                "sources": data.extra.get("sources"),
-                **(provenance or {}),
-            },
-            "files": {
-                "html": HTML_FILE,
-                "metrics": METRICS_FILE,
-                "rerun": RRD_FILE if rrd_ok else None,
-                "figures": [f.path.name for f in figs],
-            },
-        }
-        report = _clean(report)
-        (tmp / METRICS_FILE).write_text(json.dumps(report, indent=2, sort_keys=False, allow_nan=False))
-        skill_page(report, figs, tmp / HTML_FILE)
-        _replace_dir(tmp, out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    say(f"report {data.name}: {'PASS' if verdict.ok else 'FAIL'} -> {out_dir / HTML_FILE}")
-    return report
+    prov = _provenance(train_dir, data, summary, data_now, provenance or {})
+    doc = _report_doc(data, ev, verdict, (metrics, checks, spec_d, summary), split, prov)
+    with atomic_directory(out_dir) as tmp:
+        _write_files(ev, data, doc, (_loss_rows(train_dir), summary), verdict, tmp, say)
+    say(f"report {data.name}: {verdict.status} -> {out_dir / HTML_FILE}")
+    return doc
 
 
 def _timeline_rows(segments_dir: Path, skills: dict[str, SkillData]) -> list[F.DemoTimeline]:
@@ -561,7 +677,6 @@ def report_task(
         )
         if rows:
             timeline = F.fig_task_timeline(task, rows, out_dir / "timeline.png")
-    tmp = out_dir / f".{HTML_FILE}.tmp"
-    task_page(task, links, tmp, timeline)
-    os.replace(tmp, out_dir / HTML_FILE)
+    with atomic_file(out_dir / HTML_FILE) as tmp:
+        task_page(task, links, tmp, timeline)
     return out_dir / HTML_FILE

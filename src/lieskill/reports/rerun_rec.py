@@ -35,7 +35,7 @@ F64 = NDArray[np.float64]
 
 
 def _pos3(ev: Evaluation, a: F64) -> F64:
-    p = ev.pos_dims[:3]
+    p = ev.view_dims
     out = np.zeros((len(a), 3))
     out[:, : len(p)] = a[:, p]
     return out
@@ -128,8 +128,8 @@ def _log(rec: rr.RecordingStream, ev: Evaluation, target_pose: F64 | None) -> No
         origins = np.zeros((X.size, 3))
         vecs = np.zeros((X.size, 3))
         ii, jj = (
-            ev.pos_dims.index(i) if i in ev.pos_dims else 0,
-            ev.pos_dims.index(j) if j in ev.pos_dims else 1,
+            ev.view_dims.index(i) if i in ev.view_dims else 0,
+            ev.view_dims.index(j) if j in ev.view_dims else 1,
         )
         if ii < 3 and jj < 3:
             origins[:, ii], origins[:, jj] = X.ravel(), Y.ravel()
