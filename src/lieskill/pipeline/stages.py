@@ -132,6 +132,7 @@ def run_train(ws: Workspace, cfg: WorkspaceConfig, skill: str, echo: Echo = prin
 def run_report(ws: Workspace, cfg: WorkspaceConfig, skill: str, echo: Echo = print) -> None:
     """Write ``reports/<skill>/`` (index.html, figures, metrics.json, rollouts.rrd) from the trained run."""
     from lieskill.pipeline.cache import content_hash
+    from lieskill.reports.fidelity import Thresholds
     from lieskill.reports.report import report_skill
     from lieskill.stages.skilldata import SkillData
 
@@ -145,9 +146,10 @@ def run_report(ws: Workspace, cfg: WorkspaceConfig, skill: str, echo: Echo = pri
         seed=cfg.report.seed,
         progress=lambda m: echo(f"  report: {skill}: {m}"),
         provenance={"workspace": str(ws.root), "sources": sources},
+        thresholds=Thresholds(**cfg.report.thresholds.model_dump()),
     )
     verdict = rep.get("verdict", {})
-    status = "PASS" if verdict.get("ok") else "FAIL"
+    status = verdict.get("status") or ("PASS" if verdict.get("ok") else "FAIL")
     echo(f"  report: {skill}: {status}: {verdict.get('text', '')} ({ws.reports / skill / 'index.html'})")
 
 

@@ -201,6 +201,36 @@ class TaskConfig(_Strict):
     skills: list[str] = Field(min_length=1)
 
 
+class ReportThresholds(_Strict):
+    """When a fidelity figure is good, a warning or a failure (DESIGN "Fidelity"; issue 12).
+
+    The same fields and defaults as :class:`lieskill.reports.fidelity.Thresholds`.
+
+    Attributes:
+        faithful: Good when the skill's figure is ≤ this × the demos' own spread.
+        fail: Fail when it is > this × the spread (warn in between).
+        period_good: Limit cycles: good when the period is within this share of the demos'.
+        period_fail: Fail when the period is off by more than this share.
+        fallback_fraction: One demo or no spread: the reference is this share of the motion's extent.
+        tilt_floor_rad: The cycle plane's tilt is compared with at least this angle.
+        spread_floor_fraction: The reference is never below this share of the extent (0: as measured).
+    """
+
+    faithful: float = Field(1.0, gt=0)
+    fail: float = Field(2.0, gt=0)
+    period_good: float = Field(0.05, ge=0)
+    period_fail: float = Field(0.10, ge=0)
+    fallback_fraction: float = Field(0.05, gt=0)
+    tilt_floor_rad: float = Field(0.035, gt=0)
+    spread_floor_fraction: float = Field(0.0, ge=0)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> ReportThresholds:
+        if self.fail < self.faithful or self.period_fail < self.period_good:
+            raise ValueError("report.thresholds: need faithful ≤ fail and period_good ≤ period_fail")
+        return self
+
+
 class ReportConfig(_Strict):
     """Options of the report stage (issue 4).
 
@@ -208,11 +238,13 @@ class ReportConfig(_Strict):
         enabled: Write a report per skill (and per task) in ``reports/``.
         n_random: Random starts in the workspace for ``convergence_rate``.
         seed: Seed of every random draw of the evaluation.
+        thresholds: When a fidelity figure is good, warns or fails (issue 12).
     """
 
     enabled: bool = True
     n_random: int = Field(1000, ge=1)
     seed: int = 0
+    thresholds: ReportThresholds = ReportThresholds()
 
 
 class VelocityLimitsConfig(_Strict):
