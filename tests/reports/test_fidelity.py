@@ -111,7 +111,7 @@ def test_identical_demos_have_no_spread_and_fall_back_to_the_extent() -> None:
     assert extent == pytest.approx(0.4, rel=1e-3)
     c = FI.path_figure(demos, [d + np.array([0.0, 0.0, 0.01]) for d in demos])
     assert c.reference == pytest.approx(0.05 * extent)
-    assert c.note is not None and "do not differ" in c.note and "5%" in c.note
+    assert c.note is not None and "spread is below 0.01%" in c.note and "5%" in c.note
     assert c.ratio == pytest.approx(0.01 / (0.05 * extent))
 
 

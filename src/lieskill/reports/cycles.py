@@ -45,11 +45,13 @@ from lieskill.reports.fidelity import (
 
 __all__ = [
     "CycleShape",
+    "Loop",
     "amplitude",
     "centre_figure",
     "cycle_figures",
     "cycle_shape",
     "judge_cycle",
+    "loop_of",
     "one_cycle",
     "plane_tilt",
     "recurrence_period",
@@ -60,8 +62,8 @@ __all__ = [
 ]
 
 F64 = NDArray[np.float64]
-LOOP_POINTS = 256
-"""Points of an arc-length resampled cycle (the shape distance shifts over 4× as many)."""
+LOOP_POINTS = 1024
+"""Points of an arc-length resampled cycle (the shape distance's resolution in phase)."""
 HARMONICS = 20
 """Fourier harmonics kept of one cycle (:func:`smooth_loop`)."""
 
@@ -149,7 +151,7 @@ def one_cycle(path: Array, period: float, dt: float) -> F64 | None:
     return x[len(x) - n :]
 
 
-def smooth_loop(cycle: Array, harmonics: int = HARMONICS, points: int = 8 * LOOP_POINTS) -> F64:
+def smooth_loop(cycle: Array, harmonics: int = HARMONICS, points: int = 4 * LOOP_POINTS) -> F64:
     """One cycle as a closed curve: its first ``harmonics`` Fourier harmonics at ``points`` points.
 
     The samples are one period, uniform in time; dropping the higher harmonics removes the
@@ -178,44 +180,64 @@ def resample_loop(cycle: Array, k: int = LOOP_POINTS) -> F64:
     return out
 
 
-def amplitude(cycle: Array) -> float:
-    """RMS distance of one cycle (arc-length resampled) from its centroid: a circle's radius."""
-    p = resample_loop(cycle)
-    return float(np.sqrt(np.mean(np.sum((p - p.mean(0)) ** 2, axis=1))))
+@dataclass(frozen=True)
+class Loop:
+    """One cycle, resampled once (:func:`loop_of`) for every cycle figure.
+
+    Attributes:
+        points: (LOOP_POINTS, d) equally spaced by arc length (:func:`resample_loop`).
+        centroid: their mean (d,).
+        basis: orthonormal basis (d, 2) of their least-squares plane.
+        amplitude: RMS distance of the points from the centroid (a circle's radius).
+    """
+
+    points: F64
+    centroid: F64
+    basis: F64
+    amplitude: float
 
 
-def _plane(cycle: Array) -> tuple[F64, F64]:
-    """Centroid (d,) and orthonormal basis (d, 2) of one cycle's least-squares plane."""
+def loop_of(cycle: Array | Loop) -> Loop:
+    """The :class:`Loop` of one cycle (samples of one period, uniform in time)."""
+    if isinstance(cycle, Loop):
+        return cycle
     p = resample_loop(cycle)
     c = p.mean(0)
     _, _, vt = np.linalg.svd(p - c, full_matrices=False)
-    basis: F64 = vt[:2].T
-    return c, basis
+    amp = float(np.sqrt(np.mean(np.sum((p - c) ** 2, axis=1))))
+    return Loop(p, c, vt[:2].T.copy(), amp)
 
 
-def plane_tilt(a: Array, b: Array) -> float:
+def amplitude(cycle: Array | Loop) -> float:
+    """RMS distance of one cycle (arc-length resampled) from its centroid: a circle's radius."""
+    return loop_of(cycle).amplitude
+
+
+def plane_tilt(a: Array | Loop, b: Array | Loop) -> float:
     """The largest principal angle (rad) between two cycles' planes (0 for planar paths, d = 2)."""
-    if _path(a).shape[1] < 3:
+    la, lb = loop_of(a), loop_of(b)
+    if la.points.shape[1] < 3:
         return 0.0
-    _, ua = _plane(a)
-    _, ub = _plane(b)
-    sv = np.linalg.svd(ua.T @ ub, compute_uv=False)
+    sv = np.linalg.svd(la.basis.T @ lb.basis, compute_uv=False)
     return float(np.arccos(np.clip(sv.min(), -1.0, 1.0)))
 
 
-def shape_distance(a: Array, b: Array, k: int = LOOP_POINTS) -> float:
+def shape_distance(a: Array | Loop, b: Array | Loop, refine: int = 8) -> float:
     """Phase-free shape distance of two cycles: ``min_s mean_i ‖A_i − B_{i+s}‖``.
 
     A and B are the cycles resampled by arc length (so speed along the loop does not
-    count), B four times finer, and s runs over every cyclic shift (so phase does not
-    count; the direction of travel does).
+    count) and s runs over the cyclic shifts (so phase does not count; the direction of
+    travel does): the shift that minimises the squared distance (one FFT
+    cross-correlation), refined on the mean distance within ``refine`` points of it.
     """
-    A = resample_loop(a, k)
-    B = resample_loop(b, 4 * k)
-    idx = (4 * np.arange(k)[None, :] + np.arange(4 * k)[:, None]) % (4 * k)  # (shifts, k)
+    A, B = loop_of(a).points, loop_of(b).points
+    k = len(A)
+    corr = np.fft.irfft(np.conj(np.fft.rfft(A, axis=0)) * np.fft.rfft(B, axis=0), n=k, axis=0).sum(axis=1)
+    s0 = int(np.argmax(corr))  # Σ_i A_i·B_{i+s}: largest where Σ‖A_i − B_{i+s}‖² is smallest
+    shifts = (s0 + np.arange(-refine, refine + 1)) % k
+    idx = (np.arange(k)[None, :] + shifts[:, None]) % k
     diff = B[idx] - A[None, :, :]
-    d = np.sqrt(np.einsum("skd,skd->sk", diff, diff)).mean(axis=1)
-    return float(d.min())
+    return float(np.sqrt(np.einsum("skd,skd->sk", diff, diff)).mean(axis=1).min())
 
 
 def winding_number(loop: Array, point: Array) -> int:
@@ -253,12 +275,13 @@ def _rollout_period(r: F64, start: int, p_ref: float, dt: float) -> float | None
     return recurrence_period(seg, dt, window=w) if len(seg) > w + 3 else None
 
 
-def centre_figure(demo_cycles: Sequence[F64], centre: Array) -> Comparison:
+def centre_figure(demo_cycles: Sequence[Array | Loop], centre: Array) -> Comparison:
     """Whether the demos' cycles wind around the centre (in each cycle's own plane); FAIL if not."""
     wind = []
     for c in demo_cycles:
-        o, basis = _plane(c)
-        uv = (c - o) @ basis
+        lp = loop_of(c)
+        o, basis = lp.centroid, lp.basis
+        uv = (lp.points - o) @ basis
         cp = (np.asarray(centre, dtype=np.float64).reshape(-1) - o) @ basis
         wind.append(abs(winding_number(uv, cp)))
     n_in = sum(w >= 1 for w in wind)
@@ -292,9 +315,9 @@ def _per_demo(
     name: str,
     label: str,
     unit: str,
-    dist: Callable[[F64, F64], float],
-    rc: Sequence[F64 | None],
-    dc: Sequence[F64],
+    dist: Callable[[Loop, Loop], float],
+    rc: Sequence[Loop | None],
+    dc: Sequence[Loop],
     scale: float,
     th: Thresholds,
     fallback: float | None = None,
@@ -310,8 +333,17 @@ def _per_demo(
     return compare_distance(name, label, per, nearest_other(D), scale, th, unit, fallback=fallback)
 
 
-def _radius_error(a: F64, b: F64) -> float:
-    return abs(amplitude(a) - amplitude(b))
+def _radius_error(a: Loop, b: Loop) -> float:
+    return abs(a.amplitude - b.amplitude)
+
+
+def _period_note(past: float, periods: float, missing: int) -> str:
+    note = f"rollouts measured over {past:.1f} demo periods past their demo"
+    if past < periods:
+        note += f" (fewer than {periods:g})"
+    if missing:
+        note += f"; {missing} rollout(s) do not recur"
+    return note
 
 
 def cycle_figures(
@@ -373,19 +405,13 @@ def cycle_figures(
         vals,
         np.array([math.nan if p is None else p for p in d_per]),
     )
-    missing = sum(p is None for p in r_per)
-    note = f"rollouts measured over {past:.1f} demo periods past their demo"
-    if past < periods:
-        note += f" (fewer than {periods:g})"
-    if missing:
-        note += f"; {missing} rollout(s) do not recur"
-    figs = [replace(per, note=note)]
+    figs = [replace(per, note=_period_note(past, periods, sum(p is None for p in r_per)))]
     pairs = [
         (cycle_shape(d, dt, p if p is not None else p_ref).cycle, cycle_shape(r, dt, q).cycle)
         for d, r, p, q in zip(ds, rs, d_per, r_per, strict=True)
     ]
-    dc = [c for c, _ in pairs if c is not None]
-    rc = [r for c, r in pairs if c is not None]
+    dc = [loop_of(c) for c, _ in pairs if c is not None]
+    rc = [None if r is None else loop_of(r) for c, r in pairs if c is not None]
     scale = motion_extent(ds)
     figs.append(_per_demo("amplitude", "cycle radius error", "m", _radius_error, rc, dc, scale, th))
     if ds[0].shape[1] >= 3:

@@ -488,9 +488,13 @@ def _detj(
 
 
 def _cycle_metrics(
-    ev_fid: FI.Fidelity, demo_f: list[F64], roll_f: list[F64], lens: list[int]
+    run: Runner, d: _Demos, rollouts: tuple[F64, F64], pos: list[int], ev_fid: FI.Fidelity
 ) -> dict[str, float | None]:
     """The limit-cycle headline metrics (issue 4 names) from the cycle figures."""
+    traj, roll_chart = rollouts
+    demo_f = [_features(run, x, c, pos, [])[0] for x, c in zip(d.states, d.chart, strict=True)]
+    roll_f = [_features(run, traj[:, k], roll_chart[:, k], pos, [])[0] for k in range(len(d.ids))]
+    lens = d.lens
     per, amp = ev_fid.get("period"), ev_fid.get("amplitude")
     tails = np.concatenate([f[len(f) // 2 :] for f in demo_f])
     if tails.shape[1] < 3:
@@ -576,8 +580,7 @@ def evaluate_skill(
         thresholds: when a fidelity figure is good, warns or fails (DESIGN defaults).
 
     Returns:
-        The :class:`Evaluation`; ``metrics`` holds the rollout metrics (the training
-        metrics are added by the report).
+        The :class:`Evaluation` (the report adds the training metrics to ``metrics``).
     """
     s = settings or EvalSettings()
     th = thresholds or FI.Thresholds()
@@ -591,11 +594,9 @@ def evaluate_skill(
     traj = run.rollout(run.from_chart(np.stack([c[0] for c in d.chart])), dt, steps)
     roll_chart = run.chart(traj)
     rows = _per_demo_rows(run, data, d, traj)
-    say("fidelity against the demos' own spread")
     fid, feature = _fidelity(run, d, traj, roll_chart, (pos, rot), dt, cycle, th)
     box = _box(d, model, s, pos, rot)
     st = _stability(run, d, box, (pos, rot), s, dt, cycle, say)
-    say("det J on a dense grid and on slices")
     det = _detj(run, d, box, names, (pos, rot), s)
     rollout_chart = [roll_chart[:n, k] for k, n in enumerate(d.lens)]
     split_rows = ([r for r in rows if r["split"] == "train"], [r for r in rows if r["split"] == "val"])
@@ -604,9 +605,7 @@ def evaluate_skill(
     metrics["convergence_rate"] = float(st.conv.mean()) if len(st.conv) else None
     metrics["min_det_jacobian"] = checks.pop("min_det_jacobian")
     if cycle and pos:
-        feats = [_features(run, x, c, pos, rot) for x, c in zip(d.states, d.chart, strict=True)]
-        rf = [_features(run, traj[:, k], roll_chart[:, k], pos, rot)[0] for k in range(len(d.ids))]
-        metrics.update(_cycle_metrics(fid, [f for f, _ in feats], rf, d.lens))
+        metrics.update(_cycle_metrics(run, d, (traj, roll_chart), pos, fid))
     return Evaluation(
         skill=data.name,
         group=data.group,

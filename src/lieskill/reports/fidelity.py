@@ -358,7 +358,7 @@ def _reference(
     if n < 2:
         return fb, f"one demo, no spread: {fb_text}"
     if not math.isfinite(ref) or ref <= _ZERO * max(scale, 1e-12):
-        return fb, f"the demos do not differ: {fb_text}"
+        return fb, f"the demos' spread is below {_ZERO:.2%} of the {what} (none): {fb_text}"
     if ref < floor:
         return floor, f"the demos' spread {_fmt(ref, unit)} raised to the floor of {floor_text}"
     return ref, None

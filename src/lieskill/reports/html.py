@@ -199,6 +199,24 @@ def _stable_section(report: dict[str, Any]) -> str:
     return f"<h2 id='stable'>Stable: {'yes' if stable else 'NO'}</h2>" + _table(rows, ["check", "result"])
 
 
+def _tolerances(report: dict[str, Any]) -> str:
+    """The stability checks' tolerances and sizes, in one paragraph."""
+    s = report["settings"]
+    tol = (
+        f"Tolerances: point primitives converge within {s['tol_pos_m']} m and {s['tol_rot_rad']} rad "
+        f"of the target (extra dims {s['tol_lin']}× their scale); limit cycles within a latent "
+        f"orbital distance of {s['tol_cycle']} (cycle radius 1). N = {s['n_random']} random starts "
+        f"in the workspace box (the demos' bounding box enlarged by {s['box_margin']:.0%} of its range "
+        f"per side), horizon {report['checks'].get('horizon_s', 0):.3g} s "
+        f"({s['horizon_factor']}× the longest demo). det J on a grid of "
+        f"{report['checks'].get('grid_per_dim')} points per chart dim, the slices and every demo sample "
+        f"({report['checks'].get('det_points')} points). Perturbed starts: ±{s['perturb_pos_frac']:.0%} "
+        f"of the position extent and {s['perturb_rot_rad']} rad; push: {s['push_pos_frac']:.0%} and "
+        f"{s['push_rot_rad']} rad at step {report['checks'].get('push_step')}; seed {s['seed']}."
+    )
+    return f"<p id='tolerances' class='muted'>{_e(tol)}</p>"
+
+
 def skill_page(report: dict[str, Any], figures: Sequence[FigureRef], out: Path) -> Path:
     """Write a skill's ``index.html``.
 
@@ -236,20 +254,8 @@ def skill_page(report: dict[str, Any], figures: Sequence[FigureRef], out: Path) 
     mt = report["metrics"]
     rows = [(label, key, mt.get(key)) for key, label in _HEADLINE if key in mt]
     parts.append(_table(rows, ["metric", "name in metrics.json", "value"], left=2))
-    s = report["settings"]
-    tol = (
-        f"Tolerances: point primitives converge within {s['tol_pos_m']} m and {s['tol_rot_rad']} rad "
-        f"of the target (extra dims {s['tol_lin']}× their scale); limit cycles within a latent "
-        f"orbital distance of {s['tol_cycle']} (cycle radius 1). N = {s['n_random']} random starts "
-        f"in the workspace box (the demos' bounding box enlarged by {s['box_margin']:.0%} of its range "
-        f"per side), horizon {report['checks'].get('horizon_s', 0):.3g} s "
-        f"({s['horizon_factor']}× the longest demo). det J on a grid of "
-        f"{report['checks'].get('grid_per_dim')} points per chart dim, the slices and every demo sample "
-        f"({report['checks'].get('det_points')} points). Perturbed starts: ±{s['perturb_pos_frac']:.0%} "
-        f"of the position extent and {s['perturb_rot_rad']} rad; push: {s['push_pos_frac']:.0%} and "
-        f"{s['push_rot_rad']} rad at step {report['checks'].get('push_step')}; seed {s['seed']}."
-    )
-    parts.append(f"<p id='tolerances' class='muted'>{_e(tol)}</p>")
+    parts.append(_tolerances(report))
+
     split_rows = []
     for role in ("train", "val"):
         sec = report.get(role)

@@ -87,36 +87,8 @@ def write_recording(ev: Evaluation, path: Path, target_pose: F64 | None = None) 
     return path
 
 
-def _log(rec: rr.RecordingStream, ev: Evaluation, target_pose: F64 | None) -> None:
-    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    if target_pose is not None and len(target_pose) >= 7:
-        tp = np.asarray(target_pose, dtype=np.float64)
-        rec.log(
-            "world/target",
-            rr.Transform3D(translation=tp[:3], quaternion=rr.Quaternion(xyzw=tp[3:7])),
-            static=True,
-        )
-    else:
-        rec.log("world/target", rr.Transform3D(translation=[0.0, 0.0, 0.0]), static=True)
-    demo_ext = np.concatenate([_pos3(ev, d) for d in ev.demo_chart])
-    ext = float(np.max(np.ptp(demo_ext, axis=0))) if len(demo_ext) > 1 else 1.0
-    ext = max(ext, 1e-3)
-    rec.log("world/target", rr.TransformAxes3D(0.15 * ext), static=True)
-    rad = 0.004 * ext
-    train_c, val_c, demo_c = [31, 119, 180], [255, 127, 14], [120, 120, 120]
-    for k, (d, r) in enumerate(zip(ev.demo_chart, ev.rollout_chart, strict=True)):
-        c = val_c if k in ev.val_demos and k not in ev.train_demos else train_c
-        name = ev.demo_names[k]
-        rec.log(
-            f"world/target/demos/{k}",
-            rr.LineStrips3D([_pos3(ev, d)], colors=[demo_c], radii=rad, labels=[name]),
-            static=True,
-        )
-        rec.log(
-            f"world/target/rollouts/{k}", rr.LineStrips3D([_pos3(ev, r)], colors=[c], radii=rad), static=True
-        )
-
-    # the field as arrows and det J as coloured points / an image on the first position slice
+def _log_slices(rec: rr.RecordingStream, ev: Evaluation) -> None:
+    """The field as arrows and det J as coloured points / an image on the first slice."""
     if ev.slices:
         s = ev.slices[0]
         i, j = s.dims
@@ -152,6 +124,38 @@ def _log(rec: rr.RecordingStream, ev: Evaluation, target_pose: F64 | None) -> No
             )
         for sl in ev.slices:
             rec.log(f"detj/{sl.names[0]}_{sl.names[1]}", rr.Image(_rgb(sl.det)[::-1]), static=True)
+
+
+def _log(rec: rr.RecordingStream, ev: Evaluation, target_pose: F64 | None) -> None:
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    if target_pose is not None and len(target_pose) >= 7:
+        tp = np.asarray(target_pose, dtype=np.float64)
+        rec.log(
+            "world/target",
+            rr.Transform3D(translation=tp[:3], quaternion=rr.Quaternion(xyzw=tp[3:7])),
+            static=True,
+        )
+    else:
+        rec.log("world/target", rr.Transform3D(translation=[0.0, 0.0, 0.0]), static=True)
+    demo_ext = np.concatenate([_pos3(ev, d) for d in ev.demo_chart])
+    ext = float(np.max(np.ptp(demo_ext, axis=0))) if len(demo_ext) > 1 else 1.0
+    ext = max(ext, 1e-3)
+    rec.log("world/target", rr.TransformAxes3D(0.15 * ext), static=True)
+    rad = 0.004 * ext
+    train_c, val_c, demo_c = [31, 119, 180], [255, 127, 14], [120, 120, 120]
+    for k, (d, r) in enumerate(zip(ev.demo_chart, ev.rollout_chart, strict=True)):
+        c = val_c if k in ev.val_demos and k not in ev.train_demos else train_c
+        name = ev.demo_names[k]
+        rec.log(
+            f"world/target/demos/{k}",
+            rr.LineStrips3D([_pos3(ev, d)], colors=[demo_c], radii=rad, labels=[name]),
+            static=True,
+        )
+        rec.log(
+            f"world/target/rollouts/{k}", rr.LineStrips3D([_pos3(ev, r)], colors=[c], radii=rad), static=True
+        )
+
+    _log_slices(rec, ev)
 
     # the timeline: rollout heads, pushed rollouts, distances
     T = max(len(r) for r in ev.rollout_chart)
