@@ -78,3 +78,19 @@ def test_a_nan_velocity_near_the_target_fails_the_report(
     assert not v["ok"] and not v["stable"]
     assert any("non-finite" in f for f in v["failures"]), v["failures"]
     assert rep["convergence_rate"] < 1.0  # the old loop: 1.0 and PASS
+
+
+def test_the_runner_commands_within_the_artifacts_velocity_limits(
+    train_dir: Path, skill_data: SkillData
+) -> None:
+    from lieskill.runtime import VelocityLimits
+
+    _, model = load_trained(train_dir)
+    args = (skill_data.name, skill_data.group, skill_data.chart, np.asarray(skill_data.target), model)
+    free = Runner(*args, limits=VelocityLimits())
+    slow = Runner(*args, limits=VelocityLimits(linear=0.01, angular=0.02))
+    x0 = free.from_chart(skill_data.states[[0, 30]])
+    a, b = free.chart(free.rollout(x0, 0.1, 10)), slow.chart(slow.rollout(x0, 0.1, 10))
+    step = np.linalg.norm(np.diff(b[:, :, :3], axis=0), axis=-1)
+    assert step.max() <= 0.01 * 0.1 * (1 + 1e-4)  # at most 1 cm/s for 0.1 s per step
+    assert np.linalg.norm(np.diff(a[:, :, :3], axis=0), axis=-1).max() > 2 * step.max()

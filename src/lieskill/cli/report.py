@@ -58,8 +58,15 @@ def report_command(
         )
     if data is None or out is None:
         raise InputError(f"{path}: a train folder needs --data SKILLDATA_DIR and --out DIR")
+    from lieskill.runtime import VelocityLimits
+    from lieskill.stages.package import velocity_limits
+
     skill = SkillData.load(data)
-    rep = report_skill(path, skill, out, n_random=n_random, seed=seed, progress=typer.echo)
+    lim = velocity_limits(skill)  # the package stage's defaults: what an artifact of it records
+    limits = VelocityLimits(linear=lim.linear, angular=lim.angular, gripper=lim.gripper)
+    rep = report_skill(
+        path, skill, out, n_random=n_random, seed=seed, progress=typer.echo, velocity_limits=limits
+    )
     v = rep["verdict"]
     typer.echo(f"{v.get('status') or ('PASS' if v['ok'] else 'FAIL')}: {v['text']}")
     for w in v["failures"] + v["warnings"]:

@@ -134,10 +134,13 @@ def run_report(ws: Workspace, cfg: WorkspaceConfig, skill: str, echo: Echo = pri
     from lieskill.pipeline.cache import content_hash
     from lieskill.reports.fidelity import Thresholds
     from lieskill.reports.report import report_skill
+    from lieskill.runtime import VelocityLimits
+    from lieskill.stages.package import velocity_limits
     from lieskill.stages.skilldata import SkillData
 
     data = SkillData.load(ws.skill_data(skill))
     sources = {k: content_hash(p) for k, p in _source_map(ws, cfg).items()}
+    lim = velocity_limits(data, cfg.package.velocity_limits.model_dump())  # what the artifact records
     rep = report_skill(
         ws.skill(skill),
         data,
@@ -147,6 +150,7 @@ def run_report(ws: Workspace, cfg: WorkspaceConfig, skill: str, echo: Echo = pri
         progress=lambda m: echo(f"  report: {skill}: {m}"),
         provenance={"workspace": str(ws.root), "sources": sources},
         thresholds=Thresholds(**cfg.report.thresholds.model_dump()),
+        velocity_limits=VelocityLimits(linear=lim.linear, angular=lim.angular, gripper=lim.gripper),
     )
     verdict = rep.get("verdict", {})
     status = verdict.get("status") or ("PASS" if verdict.get("ok") else "FAIL")
@@ -273,7 +277,11 @@ def build_stages(ws: Workspace, cfg: WorkspaceConfig, echo: Echo = print) -> lis
     for s in cfg.skills:
         stages.append(_train_stage(ws, cfg, s.name, echo))
     if cfg.report.enabled:
-        rep_keys = flatten(dump["report"], "report")
+        # the report runs the skill with the limits the artifact will record
+        rep_keys = {
+            **flatten(dump["report"], "report"),
+            **flatten(dump["package"]["velocity_limits"], "package.velocity_limits"),
+        }
         for s in cfg.skills:
             stages.append(_report_stage(ws, cfg, s.name, rep_keys, echo))
         for t in cfg.tasks:

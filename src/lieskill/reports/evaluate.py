@@ -46,6 +46,7 @@ from lieskill.reports import cycles as CY
 from lieskill.reports import fidelity as FI
 from lieskill.reports import metrics as M
 from lieskill.reports.runner import Runner
+from lieskill.runtime.skill import VelocityLimits
 from lieskill.skill import StableVectorField
 from lieskill.skill.primitives import LimitCyclePrimitive
 from lieskill.stages.skilldata import SkillData
@@ -568,6 +569,7 @@ def evaluate_skill(
     settings: EvalSettings | None = None,
     progress: Callable[[str], None] | None = None,
     thresholds: FI.Thresholds | None = None,
+    limits: VelocityLimits | None = None,
 ) -> Evaluation:
     """Run the report's rollouts and checks for one skill (see the module docstring).
 
@@ -578,6 +580,7 @@ def evaluate_skill(
         settings: tolerances and sizes; defaults of :class:`EvalSettings`.
         progress: called with a short message before each phase.
         thresholds: when a fidelity figure is good, warns or fails (DESIGN defaults).
+        limits: the command limits the artifact will run with (see :class:`Runner`).
 
     Returns:
         The :class:`Evaluation` (the report adds the training metrics to ``metrics``).
@@ -585,7 +588,7 @@ def evaluate_skill(
     s = settings or EvalSettings()
     th = thresholds or FI.Thresholds()
     say = progress or (lambda _msg: None)
-    run = Runner(data.name, data.group, data.chart, np.asarray(data.target), model, s.chunk)
+    run = Runner(data.name, data.group, data.chart, np.asarray(data.target), model, s.chunk, limits)
     names, pos, rot = _dim_names(model)
     cycle, dt = _is_cycle(model), float(data.dt)
     d = _demos(run, data, split)
@@ -601,6 +604,7 @@ def evaluate_skill(
     rollout_chart = [roll_chart[:n, k] for k, n in enumerate(d.lens)]
     split_rows = ([r for r in rows if r["split"] == "train"], [r for r in rows if r["split"] == "val"])
     checks = _checks(st, det, rollout_chart, box, pos, s, dt, model.dim, split_rows)
+    checks["velocity_limits"] = run.skill.velocity_limits._asdict()
     metrics: dict[str, Any] = dict(M.average_metrics(rows))
     metrics["convergence_rate"] = float(st.conv.mean()) if len(st.conv) else None
     metrics["min_det_jacobian"] = checks.pop("min_det_jacobian")

@@ -29,6 +29,7 @@ from lieskill.reports import figures as F
 from lieskill.reports.evaluate import EvalSettings, Evaluation, evaluate_skill, split_from_summary
 from lieskill.reports.fidelity import Fidelity, Status, Thresholds
 from lieskill.reports.html import FigureRef, SkillLink, skill_page, task_page
+from lieskill.runtime.skill import VelocityLimits
 from lieskill.skill import StableVectorField
 from lieskill.stages.skilldata import SkillData
 
@@ -525,6 +526,7 @@ def report_skill(
     settings: EvalSettings | None = None,
     provenance: dict[str, Any] | None = None,
     thresholds: Thresholds | None = None,
+    velocity_limits: VelocityLimits | None = None,
 ) -> dict[str, Any]:
     """Write one skill's report (``index.html``, PNGs, ``metrics.json``, ``rollouts.rrd``) atomically.
 
@@ -542,6 +544,8 @@ def report_skill(
             source files and their content hashes, the workspace config); merged in.
         thresholds: when a fidelity figure is good, warns or fails (DESIGN defaults;
             ``report.thresholds`` of ``lieskill.yaml``).
+        velocity_limits: the command limits the artifact will record (the package stage's
+            :func:`~lieskill.stages.package.velocity_limits`): the rollouts run with them.
 
     Returns:
         The content of ``metrics.json``.
@@ -560,7 +564,9 @@ def report_skill(
     model.eval()
     s = settings or EvalSettings(n_random=n_random, seed=seed)
     split = split_from_summary(data, summary)
-    ev = evaluate_skill(model, data, split, s, lambda m: say(f"report {data.name}: {m}"), thresholds)
+    ev = evaluate_skill(
+        model, data, split, s, lambda m: say(f"report {data.name}: {m}"), thresholds, velocity_limits
+    )
     checks = dict(ev.checks)
     checks["push_step"] = ev.push_step
     stable_now = bool(checks.get("stable"))

@@ -18,7 +18,7 @@ import torch
 from numpy.typing import NDArray
 from torch import Tensor
 
-from lieskill.runtime.skill import Skill
+from lieskill.runtime.skill import Skill, VelocityLimits
 from lieskill.skill import StableVectorField
 
 __all__ = ["Runner"]
@@ -37,15 +37,25 @@ class Runner:
         target: x_H in the group's storage.
         model: the trained chart-level field (eval mode).
         chunk: batch size of field evaluations on grids.
+        limits: the command limits the artifact will record (``None``: the runtime's
+            default for a manifest without limits).
     """
 
     def __init__(
-        self, name: str, group: str, chart: str, target: F64, model: StableVectorField, chunk: int = 4096
+        self,
+        name: str,
+        group: str,
+        chart: str,
+        target: F64,
+        model: StableVectorField,
+        chunk: int = 4096,
+        limits: VelocityLimits | None = None,
     ) -> None:
         self.model = model
         self.dtype = next(model.parameters()).dtype
         manifest = {"kind": "skill", "name": name, "group": group, "chart": chart}
-        self.skill = Skill(name, manifest, model, np.asarray(target, dtype=np.float64), dtype=self.dtype)
+        tgt = np.asarray(target, dtype=np.float64)
+        self.skill = Skill(name, manifest, model, tgt, dtype=self.dtype, velocity_limits=limits)
         self.group = self.skill.group
         self.cf = self.skill.compiled
         self.scale = model.scale.detach().to(self.dtype)
