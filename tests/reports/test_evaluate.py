@@ -44,6 +44,7 @@ def test_runner_rollouts_are_the_skills_control_law_open_loop_and_reactive(
     assert np.allclose(run.rollout(x0, 0.1, 15, dist_np), ref, atol=2e-5)
     # the report's rollout is the runtime's Skill.rollout, bit for bit
     assert np.array_equal(run.rollout(x0, 0.1, 15), run.skill.rollout(x0, 0.1, 15).desired)
+    assert run.refused == 0
 
 
 def test_converge_freezes_converged_and_non_finite_states(train_dir: Path, skill_data: SkillData) -> None:
@@ -77,6 +78,8 @@ def test_a_nan_velocity_near_the_target_fails_the_report(
     v = rep["verdict"]
     assert not v["ok"] and not v["stable"]
     assert any("non-finite" in f for f in v["failures"]), v["failures"]
+    assert rep["checks"]["runtime_refused"] > 0
+    assert any("the runtime refused to command" in f for f in v["failures"])
     assert rep["convergence_rate"] < 1.0  # the old loop: 1.0 and PASS
 
 

@@ -605,6 +605,7 @@ def evaluate_skill(
     split_rows = ([r for r in rows if r["split"] == "train"], [r for r in rows if r["split"] == "val"])
     checks = _checks(st, det, rollout_chart, box, pos, s, dt, model.dim, split_rows)
     checks["velocity_limits"] = run.skill.velocity_limits._asdict()
+    checks["runtime_refused"] = run.refused
     metrics: dict[str, Any] = dict(M.average_metrics(rows))
     metrics["convergence_rate"] = float(st.conv.mean()) if len(st.conv) else None
     metrics["min_det_jacobian"] = checks.pop("min_det_jacobian")

@@ -150,6 +150,12 @@ def _stability(
             fail.append(f"Stability check failed: {tot - ok} of {tot} {what} did not converge {where}.")
     if not checks.get("rollouts_finite", True):
         fail.append("Stability check failed: a rollout from a demo start became non-finite.")
+    refused = int(checks.get("runtime_refused", 0) or 0)
+    if refused:
+        fail.append(
+            f"Stability check failed: the runtime refused to command at {refused} state(s) the rollouts "
+            "reached (the field is not finite there)."
+        )
     mdet = metrics.get("min_det_jacobian")
     if mdet is None or not math.isfinite(mdet) or mdet <= 0:
         at = checks.get("min_det_at")

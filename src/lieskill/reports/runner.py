@@ -1,10 +1,11 @@
 """The report runs the skill through the runtime's own code (issue 12: measure what the artifact runs).
 
 :class:`Runner` wraps a :class:`lieskill.runtime.Skill` built in memory from the
-trained model (the very class ``load_skill`` returns for a packaged artifact): every
-rollout and step of the report is ``Skill.rollout`` / ``Skill.step``. Nothing is
-patched on the way: a non-finite velocity stays non-finite in the states it produces,
-so the report sees it (the report's former loop replaced NaN velocities by 0).
+trained model (the very class ``load_skill`` returns for a packaged artifact), with the
+velocity limits the artifact will record: every step of the report is ``Skill.step``
+(the step ``Skill.rollout`` takes). Nothing is patched on the way: where the field is not
+finite the runtime refuses to command, and the report records the state as NaN (its
+former loop replaced NaN velocities by 0, so a NaN in the runtime passed the report).
 Chart conversions, det J and the chart velocity on slices use the group of the skill
 and its compiled field.
 """
@@ -18,6 +19,7 @@ import torch
 from numpy.typing import NDArray
 from torch import Tensor
 
+from lieskill.errors import ModelError
 from lieskill.runtime.skill import Skill, VelocityLimits
 from lieskill.skill import StableVectorField
 
@@ -62,6 +64,8 @@ class Runner:
         self.chunk = chunk
         self.gname = group.lower()
         self._target = torch.from_numpy(self.skill.target)
+        self.refused = 0
+        """States at which the runtime refused to command (a non-finite field)."""
 
     def _t(self, a: F64) -> Tensor:
         return torch.as_tensor(np.asarray(a), dtype=self.dtype)
@@ -112,19 +116,42 @@ class Runner:
         return self._chunked(lambda c: self.cf.latent_and_jacobian(c * (1.0 / self.scale))[0].clone(), y)
 
     # -------------------------------------------------------------- rollouts
+    def step(self, x: F64, dt: float) -> F64:
+        """One control step of ``Skill.step`` for a batch (B, rep).
+
+        Non-finite states stay non-finite; a state where the runtime refuses to command
+        (``ModelError``: the field is not finite there) becomes NaN and is counted in
+        :attr:`refused` (the rest of the batch is stepped as usual).
+        """
+        out = np.full_like(x, np.nan)
+        ok = np.flatnonzero(np.isfinite(x).all(axis=1))
+        if not len(ok):
+            return out
+        try:
+            out[ok] = self.skill.step(x[ok], dt)
+        except ModelError:
+            for i in ok:
+                try:
+                    out[i] = self.skill.step(x[i : i + 1], dt)[0]
+                except ModelError:
+                    self.refused += 1
+        return out
+
     def rollout(
         self, x0: F64, dt: float, steps: int, disturbance: Callable[[int, F64], F64] | None = None
     ) -> F64:
-        """(steps+1, B, rep) states from x0 (B, rep): ``Skill.rollout`` of the runtime.
+        """(steps+1, B, rep) states from x0 (B, rep), stepped by :meth:`step` (``Skill.step``).
 
-        Without a disturbance the open-loop law (eq. 3.20); with one the reactive law
-        (eq. 3.21): the measured states ``disturbance(t, x_des(t))`` are stepped from and
-        returned.
+        Without a disturbance the open-loop law (eq. 3.20, what ``Skill.rollout`` runs);
+        with one the reactive law (eq. 3.21): the measured states
+        ``disturbance(t, x_des(t))`` are stepped from and returned.
         """
-        if disturbance is None:
-            return self.skill.rollout(x0, dt, steps).measured
-        out = self.skill.rollout(x0, dt, steps, mode="reactive", disturbance=disturbance)
-        return out.measured
+        x = np.asarray(x0, dtype=np.float64)
+        out = [x if disturbance is None else np.asarray(disturbance(0, x), dtype=np.float64)]
+        for t in range(steps):
+            nxt = self.step(out[-1], dt)
+            out.append(nxt if disturbance is None else np.asarray(disturbance(t + 1, nxt), dtype=np.float64))
+        return np.stack(out)
 
     def converge(self, x0: F64, dt: float, steps: int, done: Done | None = None, every: int = 25) -> F64:
         """The states after ``steps`` steps of ``Skill.step`` (no history kept).
@@ -137,7 +164,7 @@ class Runner:
         active = np.arange(len(out))
         cur = out.copy()
         for k in range(steps):
-            cur = self.skill.step(cur, dt)
+            cur = self.step(cur, dt)
             bad = ~np.isfinite(cur).all(axis=1)
             check = done is not None and (k + 1) % every == 0 and k + 1 < steps
             fin = (done(cur) if check and done is not None else np.zeros(len(cur), bool)) | bad
