@@ -519,3 +519,21 @@ def test_keygen_package_sign_info_and_verify_key(
     os.chmod(priv, 0o640)
     code, _, err = _cli(["package", str(ws), "--sign", str(priv)], capsys)
     assert code == 2 and "chmod 600" in err
+
+
+def test_verify_of_manifests_without_dataset_or_weights_is_one_line(
+    swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    src = swipe_ws / "artifacts" / "swipe"
+    art = _crafted(src, tmp_path / "a" / "swipe", lambda m: m.update(dataset=None))
+    code, out, err = _cli(["verify", str(art), "--workspace", str(swipe_ws)], capsys)
+    assert code == 1 and "records no input files" in out and not err
+
+    def no_weights(m: dict[str, Any]) -> None:
+        del m["files"]["model.safetensors"]
+
+    art = _crafted(swipe_ws / "artifacts" / "swipe", tmp_path / "b" / "swipe", no_weights)
+    (art / "model.safetensors").unlink()
+    for cmd in (["verify", str(art), "--workspace", str(swipe_ws)], ["info", str(art)]):
+        code, _, err = _cli(cmd, capsys)
+        assert code == 8 and "lists no model.safetensors" in err and len(err.strip().splitlines()) == 1

@@ -138,7 +138,7 @@ def _compare(manifest: dict[str, Any], ws: Any, skill: str, tolerant: bool, res:
 
     name = str(manifest["name"])
     fp = data_hash(SkillData.load(ws.skill_data(skill)))
-    rec_fp = manifest.get("dataset", {}).get("fingerprint")
+    rec_fp = (manifest.get("dataset") or {}).get("fingerprint")
     same_data = fp == rec_fp
     res.lines.append(
         f"{name}: training data {'same' if same_data else 'DIFFERS'} "
@@ -207,7 +207,7 @@ def _verify_group(
     cfg = parse_config(workspace_cfg, f"{names}: config.json")
     sources: dict[str, str] = {}
     for m, _ in entries:
-        for s in m.get("dataset", {}).get("sources", []):
+        for s in (m.get("dataset") or {}).get("sources", []):
             sources[str(s["path"])] = str(s["sha256"])
     if not sources:
         return VerifyResult(False, f"skill {names}: the artifact records no input files")

@@ -90,6 +90,11 @@ class _Checker:
 
 
 def _check_skill(c: _Checker, m: dict[str, Any]) -> None:
+    if "model.safetensors" not in m["files"]:
+        raise ArtifactError(
+            f"{c.source}: manifest.json lists no model.safetensors; a skill artifact holds its "
+            "weights; re-create it with `lieskill package`"
+        )
     net = c.need(m, "network", _dict, "an object")
     c.need(net, "field_spec", _dict, "an object", "network.")
     c.need(net, "tensors", _dict, "an object", "network.")
