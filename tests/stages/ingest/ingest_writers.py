@@ -223,31 +223,41 @@ def motive_csv(
     rotation_type: str = "Quaternion",
     occluded: dict[str, list[int]] | None = None,
     rate: float = 120.0,
+    version: str = "1.23",
+    extra_rows: tuple[str, ...] = (),
 ) -> Path:
-    """A Motive 1.23 export; ``bodies[name]`` are (n, 7) poses in metres (xyzw)."""
+    """A Motive export; ``bodies[name]`` are (n, 7) poses in metres (xyzw).
+
+    ``version="1.23"`` writes the header as Motive 2.x does, its description rows
+    labelled in the second cell (``,Type,Rigid Body,…``); ``"1.21"`` as Motive 1.x
+    does: the same rows with empty label cells (``,,Rigid Body,…``), an ``Error Per
+    Marker`` column and quoted IDs. ``extra_rows`` adds labelled description rows
+    after ``ID`` (a later Motive's ``Parent``).
+    """
+    legacy = version in ("1.2", "1.21")
     scale = 1000.0 if unit == "Millimeters" else 1.0
     occluded = occluded or {}
     n = len(times)
     meta = (
-        f"Format Version,1.23,Take Name,Take 1,Take Notes,,Capture Frame Rate,{rate:.6f},"
+        f"Format Version,{version},Take Name,Take 1,Take Notes,,Capture Frame Rate,{rate:.6f},"
         f"Export Frame Rate,{rate:.6f},Capture Start Time,2024-01-01 10.00.00.000 AM,"
         f"Capture Start Frame,0,Total Frames in Take,{n},Total Exported Frames,{n},"
         f"Rotation Type,{rotation_type},Length Units,{unit},Coordinate Space,Global"
     )
-    types, names, ids, comps, axes = (
-        ["", "Type"],
-        ["", "Name"],
-        ["", "ID"],
-        ["", ""],
-        ["Frame", "Time (Seconds)"],
-    )
+    label = (lambda _: "") if legacy else (lambda text: text)
+    types, names, ids = ["", label("Type")], ["", label("Name")], ["", label("ID")]
+    extras = [["", label(r)] for r in extra_rows]
+    comps, axes = ["", ""], ["Frame", "Time (Seconds)"]
+    error = "Error Per Marker" if legacy else "Mean Marker Error"
     for k, name in enumerate(bodies):
         cols = [("Rotation", a) for a in "XYZW"] + [("Position", a) for a in "XYZ"]
-        cols += [("Mean Marker Error", "")]
+        cols += [(error, "")]
         for comp, ax in cols:
             types.append("Rigid Body")
             names.append(name)
-            ids.append(str(k + 1))
+            ids.append(f'"{k + 1}"' if legacy else str(k + 1))
+            for e in extras:
+                e.append("")
             comps.append(comp)
             axes.append(ax)
         for m in range(3):  # a marker of the body, to be ignored
@@ -255,17 +265,13 @@ def motive_csv(
                 types.append("Rigid Body Marker")
                 names.append(f"{name}:Marker{m + 1}")
                 ids.append(f"{k + 1}{m}")
+                for e in extras:
+                    e.append(name)
                 comps.append("Position")
                 axes.append(ax)
-    lines = [
-        meta,
-        "",
-        ",".join(types),
-        ",".join(names),
-        ",".join(ids),
-        ",".join(comps),
-        ",".join(axes),
-    ]
+    lines = [meta, "", ",".join(types), ",".join(names), ",".join(ids)]
+    lines += [",".join(e) for e in extras]
+    lines += [",".join(comps), ",".join(axes)]
     for i in range(n):
         cells = [str(i), f"{times[i]:.9f}"]
         for name, poses in bodies.items():

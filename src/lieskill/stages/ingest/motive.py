@@ -1,12 +1,19 @@
-"""OptiTrack Motive CSV exports (format 1.2x), one rigid body at a time.
+"""OptiTrack Motive CSV exports (format versions 1.2x), one rigid body at a time.
 
-Layout: the first row holds ``key,value`` pairs (``Export Frame Rate``,
-``Rotation Type``, ``Length Units`` …); then come ``Type`` / ``Name`` / ``ID``
-(/ ``Parent``) rows, a component row (``Rotation`` / ``Position``) and the axis
-row, found by its ``Frame,`` prefix; data rows follow. A rigid body has
-``Rotation X, Y, Z, W`` and ``Position X, Y, Z`` columns; occluded samples are
-empty cells and are dropped (the gap is then bridged by resampling, or split /
-refused by the gap rule).
+Layout, read by position as every Motive version writes it: the first row holds
+``key,value`` pairs (``Format Version``, ``Export Frame Rate``, ``Rotation Type``,
+``Length Units`` …); after an empty row come the column description rows —
+``Type`` (``Rigid Body``, ``Rigid Body Marker``, ``Marker`` …), ``Name``, ``ID``
+(and, in some later versions, further rows such as ``Parent``) — then the
+component row (``Rotation`` / ``Position`` / ``Mean Marker Error``) and the axis
+row, found by its ``Frame,`` prefix; data rows follow. Motive 2.x and 3.x label
+the description rows in their second cell (``,Type,Rigid Body,…``); Motive 1.x
+(format 1.2 and 1.21) leaves those label cells empty (``,,Rigid Body,…``), so a
+row is taken by its label when it has one and by its position otherwise: the
+first description row is ``Type``, the second ``Name``, the row before the axis
+row the component. A rigid body has ``Rotation X, Y, Z, W`` and ``Position X,
+Y, Z`` columns; occluded samples are empty cells and are dropped (the gap is
+then bridged by resampling, or split / refused by the gap rule).
 """
 
 from __future__ import annotations
@@ -52,8 +59,7 @@ class _Header:
         if first:
             first[0] = first[0].lstrip("\ufeff")
         self.meta = {first[i]: first[i + 1] for i in range(0, len(first) - 1, 2) if first[i]}
-        self.rows: dict[str, list[str]] = {}
-        previous: list[str] = []
+        described: list[list[str]] = []  # the non-empty rows between the first and the axis row
         for _ in range(_HEADER_ROWS_MAX):
             try:
                 row = next(rows)
@@ -61,18 +67,23 @@ class _Header:
                 raise IngestError(
                     f"{path}: no axis row starting with 'Frame,'; the Motive export is truncated"
                 ) from None
-            if row and row[0].strip() == "Frame":
-                self.axis = [c.strip() for c in row]
-                self.component = [c.strip() for c in previous]
+            cells = [c.strip() for c in row]
+            if cells and cells[0] == "Frame":
+                self.axis = cells
                 break
-            if len(row) > 1 and row[1].strip():
-                self.rows[row[1].strip()] = [c.strip() for c in row]
-            previous = row
+            if any(cells):
+                described.append(cells)
         else:
             raise IngestError(f"{path}: no axis row starting with 'Frame,' in the first rows")
-        self.types = self.rows.get("Type", [])
-        self.names = self.rows.get("Name", [])
-
+        if len(described) < 3:
+            raise IngestError(
+                f"{path}: {len(described)} header rows before the 'Frame,' row; a Motive export "
+                "has Type, Name, ID and component rows (export with header information on)"
+            )
+        labelled = {r[1]: r for r in described if len(r) > 1 and r[1]}
+        self.types = labelled.get("Type", described[0])
+        self.names = labelled.get("Name", described[1])
+        self.component = described[-1]
     def bodies(self) -> list[str]:
         out: list[str] = []
         for i, typ in enumerate(self.types):
@@ -147,7 +158,11 @@ def read_motive(
             scale = _UNITS[unit.lower()]
         bodies = header.bodies()
         if not bodies:
-            raise IngestError(f"{path}: the export holds no rigid bodies (Type 'Rigid Body')")
+            kinds = sorted({t for t in header.types[2:] if t})
+            raise IngestError(
+                f"{path}: the export holds no rigid bodies (Type 'Rigid Body'; its columns are "
+                f"{', '.join(kinds) or 'none'}); export rigid bodies from Motive"
+            )
         body = opts.rigid_body
         if body is None:
             if len(bodies) > 1:
@@ -242,6 +257,7 @@ def inspect_motive(path: Path) -> SourceSummary:
     for key in (
         "Format Version",
         "Take Name",
+        "Capture Frame Rate",
         "Export Frame Rate",
         "Rotation Type",
         "Length Units",
