@@ -25,14 +25,16 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, model_validator
 
 from lieskill.errors import ConfigError
+from lieskill.schemas.base import StrictModel, allowed_range
 from lieskill.schemas.ingest import IngestOptions
 from lieskill.schemas.skill import ModelConfig, TrainConfig
+from lieskill.schemas.yaml_io import read_yaml
 
 __all__ = [
     "CONFIG_VERSION",
@@ -57,11 +59,7 @@ CONFIG_VERSION = 1
 CutKind = Literal["gripper_open", "gripper_close", "dwell", "conflict"]
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class SourcesConfig(_Strict):
+class SourcesConfig(StrictModel):
     """Where the demonstrations are and how to read them.
 
     Attributes:
@@ -74,7 +72,7 @@ class SourcesConfig(_Strict):
     ingest: IngestOptions = IngestOptions()
 
 
-class PrepareConfig(_Strict):
+class PrepareConfig(StrictModel):
     """Savitzky–Golay smoothing and velocities in a chart (thesis §5.1).
 
     Attributes:
@@ -85,7 +83,7 @@ class PrepareConfig(_Strict):
             differentiated with the same filter).
     """
 
-    window: int = Field(25, ge=3, description="Savitzky-Golay window (odd)")
+    window: int = Field(25, ge=3, le=10001, description="Savitzky-Golay window (odd)")
     order: int = Field(3, ge=1, le=7, description="Savitzky-Golay polynomial order")
     reference: Literal["mean", "last"] = "mean"
     gripper: bool = True
@@ -99,7 +97,7 @@ class PrepareConfig(_Strict):
         return self
 
 
-class AutoSegmentConfig(_Strict):
+class AutoSegmentConfig(StrictModel):
     """Automatic cut proposals (thesis §3.3.4).
 
     Attributes:
@@ -121,10 +119,10 @@ class AutoSegmentConfig(_Strict):
     conflict_radius: float = Field(0.05, gt=0.0)
     conflict_angle_deg: float = Field(90.0, gt=0.0, lt=180.0)
     conflict_min_speed: float = Field(0.3, ge=0.0)
-    conflict_max_points: int = Field(20000, ge=10)
+    conflict_max_points: int = Field(20000, ge=10, le=1_000_000)
 
 
-class SegmentConfig(_Strict):
+class SegmentConfig(StrictModel):
     """How demonstrations are cut into segments (one skill per segment index).
 
     Attributes:
@@ -143,7 +141,7 @@ class SegmentConfig(_Strict):
     auto: AutoSegmentConfig = AutoSegmentConfig()
 
 
-class TargetConfig(_Strict):
+class TargetConfig(StrictModel):
     """The skill's target x_H.
 
     Attributes:
@@ -169,7 +167,7 @@ class TargetConfig(_Strict):
         return self
 
 
-class SkillConfig(_Strict):
+class SkillConfig(StrictModel):
     """One skill: a segment of the demonstrations and its model.
 
     Attributes:
@@ -182,14 +180,14 @@ class SkillConfig(_Strict):
     """
 
     name: str = Field(pattern=r"^[A-Za-z0-9_-]+$")
-    segment: int = 0
+    segment: int = Field(0, ge=-1000, le=1000)
     target: TargetConfig = TargetConfig()
-    stride: int = Field(1, ge=1)
+    stride: int = Field(1, ge=1, le=10_000)
     model: ModelConfig = ModelConfig()
     train: TrainConfig = TrainConfig()
 
 
-class TaskConfig(_Strict):
+class TaskConfig(StrictModel):
     """A task: its skills, executed in order.
 
     Attributes:
@@ -201,7 +199,7 @@ class TaskConfig(_Strict):
     skills: list[str] = Field(min_length=1)
 
 
-class ReportThresholds(_Strict):
+class ReportThresholds(StrictModel):
     """When a fidelity figure is good, a warning or a failure (DESIGN "Fidelity"; issue 12).
 
     The same fields and defaults as :class:`lieskill.reports.fidelity.Thresholds`.
@@ -231,7 +229,7 @@ class ReportThresholds(_Strict):
         return self
 
 
-class ReportConfig(_Strict):
+class ReportConfig(StrictModel):
     """Options of the report stage (issue 4).
 
     Attributes:
@@ -247,7 +245,7 @@ class ReportConfig(_Strict):
     thresholds: ReportThresholds = ReportThresholds()
 
 
-class VelocityLimitsConfig(_Strict):
+class VelocityLimitsConfig(StrictModel):
     """Command limits recorded in each skill artifact (the runtime scales commands down to them).
 
     Attributes:
@@ -263,7 +261,7 @@ class VelocityLimitsConfig(_Strict):
     gripper: float | None = Field(None, gt=0.0, allow_inf_nan=False)
 
 
-class PackageConfig(_Strict):
+class PackageConfig(StrictModel):
     """Options of the package stage (issue 5).
 
     Attributes:
@@ -280,7 +278,9 @@ class PackageConfig(_Strict):
     enabled: bool = True
     frame_id: str = "world"
     child_frame_id: str = "end_effector"
-    switch_tolerance: float | dict[str, float] = 0.01
+    switch_tolerance: (
+        Annotated[float, Field(gt=0.0)] | dict[str, Annotated[float, Field(gt=0.0)]]
+    ) = 0.01
     velocity_limits: VelocityLimitsConfig = VelocityLimitsConfig()
     sign_key: str | None = None
 
@@ -290,7 +290,7 @@ class PackageConfig(_Strict):
         return float(tol.get(skill, 0.01)) if isinstance(tol, dict) else float(tol)
 
 
-class WorkspaceConfig(_Strict):
+class WorkspaceConfig(StrictModel):
     """The whole ``lieskill.yaml``.
 
     Attributes:
@@ -339,13 +339,23 @@ class WorkspaceConfig(_Strict):
         raise ConfigError(f"no skill {name!r} in the config; skills: {[s.name for s in self.skills]}")
 
 
-def _allowed(err: Any) -> str:
+_NUMBER_ERRORS = ("bool_for_number", "finite_number")
+
+
+def _allowed(err: Any, model: str) -> str:
     ctx = err.get("ctx") or {}
     typ = str(err.get("type", ""))
     if "expected" in ctx:
         return f"; allowed: {ctx['expected']}"
     if typ == "extra_forbidden":
         return ""
+    bounds = allowed_range(model, tuple(err.get("loc", ())))
+    if typ == "number_for_bool":
+        return "; allowed: true, false"
+    if typ in _NUMBER_ERRORS:
+        return f"; allowed: a finite number {bounds}".rstrip()
+    if bounds:
+        return f"; allowed: {bounds}"
     for key, word in (("ge", ">="), ("gt", ">"), ("le", "<="), ("lt", "<")):
         if key in ctx:
             return f"; allowed: {word} {ctx[key]}"
@@ -354,26 +364,31 @@ def _allowed(err: Any) -> str:
     return ""
 
 
+# pydantic adds union-member / function / container tags to error paths; they are no keys
+_TAG_PREFIXES = (
+    "function-",
+    "literal[",
+    "union[",
+    "dict[",
+    "list[",
+    "tuple[",
+    "nullable[",
+    "constrained-",
+    "lax-or-strict[",
+    "json-or-python[",
+    "tagged-union[",
+)
+_TAGS = {"float", "int", "str", "bool", "list", "tuple", "dict", "PlaneConfig", "BoxConfig"}
+
+
 def _loc(loc: tuple[Any, ...]) -> str:
     out = ""
     for part in loc:
         if isinstance(part, int):
             out += f"[{part}]"
         else:
-            # pydantic adds union-member / function tags to the path; keep only real keys
             text = str(part)
-            if text.startswith(("function-", "literal[", "union[")) or text in {
-                "float",
-                "int",
-                "str",
-                "bool",
-                "list",
-                "tuple",
-                "dict",
-                "constrained-float",
-                "PlaneConfig",
-                "BoxConfig",
-            }:
+            if text.startswith(_TAG_PREFIXES) or text in _TAGS:
                 continue
             out += f".{text}" if out else text
     return out or "<root>"
@@ -404,7 +419,7 @@ def format_validation_error(exc: ValidationError, where: str = "lieskill.yaml") 
         msg = str(err.get("msg", "invalid"))
         if err.get("type") == "extra_forbidden":
             msg = "unknown key"
-        parts.append(f"{path}: {msg} (got {shown}{_allowed(err)})")
+        parts.append(f"{path}: {msg} (got {shown}{_allowed(err, exc.title)})")
     more = f" (+{len(parts) - 3} more)" if len(parts) > 3 else ""
     return f"{where}: " + "; ".join(parts[:3]) + more
 
@@ -433,6 +448,9 @@ def parse_config(data: Any, where: str = "lieskill.yaml") -> WorkspaceConfig:
 def load_config(path: Path) -> WorkspaceConfig:
     """Read and validate a ``lieskill.yaml``.
 
+    The file is read with the bounds of :func:`lieskill.schemas.yaml_io.read_yaml`
+    (size, alias expansion, nesting depth, UTF-8 text).
+
     Args:
         path: The file.
 
@@ -440,19 +458,16 @@ def load_config(path: Path) -> WorkspaceConfig:
         The validated config.
 
     Raises:
-        ConfigError: Missing file, YAML syntax error or invalid key/value.
+        ConfigError: Missing or unreadable file, not UTF-8 YAML text, a YAML syntax
+            error, a document beyond the bounds, or an invalid key/value.
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
+    if not path.exists() and not path.is_symlink():
         raise ConfigError(
-            f"{path}: cannot read the workspace config ({exc.strerror}); create one with `lieskill init`"
-        ) from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+            f"{path}: cannot read the workspace config (No such file or directory); "
+            "create one with `lieskill init`"
+        )
+    data = read_yaml(path, "workspace config")
     return parse_config(data, str(path))
 
 

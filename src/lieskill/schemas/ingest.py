@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
+
+from lieskill.schemas.base import StrictModel
 
 __all__ = [
+    "MAX_FPS",
     "SOURCE_FORMATS",
     "IngestOptions",
     "LeRobotMapping",
@@ -25,9 +28,11 @@ SOURCE_FORMATS: tuple[str, ...] = (
     "table",
     "lerobot",
 )
+#: Highest output rate accepted (frames per second).
+MAX_FPS = 10_000
 
 
-class TableMapping(BaseModel):
+class TableMapping(StrictModel):
     """Column mapping of a generic CSV or Parquet table (one row per sample).
 
     Give either ``quaternion_columns`` or ``euler_columns``.
@@ -45,8 +50,6 @@ class TableMapping(BaseModel):
         euler_unit: ``"rad"`` or ``"deg"``.
         gripper_columns: Optional gripper columns (stored as gripper values).
     """
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
     time_column: str = "time"
     time_unit: Literal["s", "ms", "us", "ns"] = "s"
@@ -72,7 +75,7 @@ class TableMapping(BaseModel):
         return self.quaternion_columns or ("qx", "qy", "qz", "qw")
 
 
-class LeRobotMapping(BaseModel):
+class LeRobotMapping(StrictModel):
     """Where the end-effector pose sits in an existing LeRobot v3 dataset's state.
 
     Attributes:
@@ -83,15 +86,13 @@ class LeRobotMapping(BaseModel):
         gripper_indices: Indices in the feature of gripper values to keep.
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
     state_feature: str = "observation.state"
-    pose_offset: int = Field(default=0, ge=0)
+    pose_offset: int = Field(default=0, ge=0, le=100_000)
     quaternion_order: Literal["xyzw", "wxyz"] = "xyzw"
-    gripper_indices: tuple[int, ...] = ()
+    gripper_indices: tuple[Annotated[int, Field(ge=0, le=100_000)], ...] = ()
 
 
-class IngestOptions(BaseModel):
+class IngestOptions(StrictModel):
     """Options of ``lieskill ingest`` (and of the pipeline's ingest stage).
 
     Attributes:
@@ -103,7 +104,9 @@ class IngestOptions(BaseModel):
         gripper_topic: Topic with gripper values (JointState or Float64/Float32).
         gripper_joints: Joint names to read from a JointState gripper topic.
         time_source: ``"header"`` stamps (falls back to log time when zero) or ``"log"``.
-        fps: Output rate; ``None`` uses the first source's median rate, rounded.
+        fps: Output rate (an integer, at most :data:`MAX_FPS`): every source is
+            resampled to it by time; ``None`` uses the first source's median rate,
+            rounded.
         length_unit: Unit of positions in the source; ``None`` reads it from the
             source (Motive header) or assumes metres.
         task: Task text stored with every demo; ``None`` keeps a LeRobot source's
@@ -122,8 +125,6 @@ class IngestOptions(BaseModel):
         lerobot: Pose layout for ``format="lerobot"``.
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
     format: SourceFormat = "auto"
     topic: str | None = None
     frame: tuple[str, str] | None = None
@@ -131,15 +132,15 @@ class IngestOptions(BaseModel):
     gripper_topic: str | None = None
     gripper_joints: tuple[str, ...] = ()
     time_source: Literal["header", "log"] = "header"
-    fps: int | None = Field(default=None, gt=0)
+    fps: int | None = Field(default=None, gt=0, le=MAX_FPS)
     length_unit: Literal["m", "mm"] | None = None
     task: str | None = None
     gap_s: float | None = Field(default=None, gt=0)
     on_gap: Literal["fail", "split"] = "fail"
     time_window: tuple[float, float] | None = None
-    max_reorder_s: float = Field(default=0.05, ge=0)
+    max_reorder_s: float = Field(default=0.05, ge=0, le=3600)
     quat_tolerance: float = Field(default=1e-2, gt=0, lt=1)
-    min_frames: int = Field(default=25, ge=2)
+    min_frames: int = Field(default=25, ge=2, le=1_000_000)
     table: TableMapping = TableMapping()
     lerobot: LeRobotMapping = LeRobotMapping()
 

@@ -8,11 +8,17 @@ it states them, scaled down where noted so the embedded examples train on a
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
+
+from lieskill.schemas.base import StrictModel
 
 __all__ = [
+    "MAX_DEPTH",
+    "MAX_SEED",
+    "MAX_THREADS",
+    "MAX_WIDTH",
     "BoxConfig",
     "ConstraintConfig",
     "FlowConfig",
@@ -24,19 +30,37 @@ __all__ = [
 
 Activation = Literal["relu", "tanh", "elu", "softplus"]
 
+#: Widest hidden layer accepted (a 4096² float64 layer is 134 MB).
+MAX_WIDTH = 4096
+#: Most hidden layers accepted in one network.
+MAX_DEPTH = 16
+#: Most torch CPU threads accepted (a fixed cap, so a config valid on one machine is valid on all).
+MAX_THREADS = 256
+#: Largest seed accepted (numpy and torch both take 0 … 2³² − 1).
+MAX_SEED = 2**32 - 1
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+Width = Annotated[int, Field(ge=1, le=MAX_WIDTH)]
+Positive = Annotated[float, Field(gt=0.0)]
 
 
-class BoxConfig(_Strict):
+def _widths(default: list[int], description: str) -> Any:
+    return Field(
+        default_factory=lambda: list(default),
+        max_length=MAX_DEPTH,
+        description=f"{description}; at most {MAX_DEPTH} layers of 1 to {MAX_WIDTH} units",
+    )
+
+
+class BoxConfig(StrictModel):
     """Workspace box in the target frame (metres): α vanishes on its faces."""
 
     center: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    half_width: tuple[float, float, float] = Field(description="half extents along x, y, z (m), > 0")
+    half_width: tuple[Positive, Positive, Positive] = Field(
+        description="half extents along x, y, z (m), > 0"
+    )
 
 
-class ConstraintConfig(_Strict):
+class ConstraintConfig(StrictModel):
     """Flow constraint α (thesis eq. 3.17, 4.4).
 
     ``lieflows`` (default) pins the target through ψ's anchor at the origin and
@@ -47,34 +71,34 @@ class ConstraintConfig(_Strict):
     """
 
     kind: Literal["poly", "lieflows"] = "lieflows"
-    delta: int = Field(5, ge=1, description="steepness δ of the poly constraint")
+    delta: int = Field(5, ge=1, le=64, description="steepness δ of the poly constraint")
     box: BoxConfig | None = None
 
 
-class FlowConfig(_Strict):
+class FlowConfig(StrictModel):
     """The diffeomorphism f_θ (thesis eq. 3.14): K Euler steps of α ⊙ ψ_θ."""
 
-    hidden: list[int] = Field(default_factory=lambda: [256, 256], description="ψ widths (thesis 512, 512)")
+    hidden: list[Width] = _widths([256, 256], "ψ widths (thesis 512, 512)")
     activation: Activation = "relu"
     steps: int = Field(5, ge=1, le=50, description="Euler steps K")
     kappa: float = Field(0.95, gt=0.0, lt=1.0, description="per-step contraction bound h·Lip < 1")
 
 
-class PlaneConfig(_Strict):
+class PlaneConfig(StrictModel):
     """A given cycle plane (overrides the fit): axes rows in the target frame."""
 
     major_axis: tuple[float, float, float]
     minor_axis: tuple[float, float, float]
-    radii: tuple[float, float] = Field(description="semi-axes (m)")
+    radii: tuple[Positive, Positive] = Field(description="semi-axes (m), > 0")
     direction: Literal[1, -1] = 1
 
 
-class PrimitiveConfig(_Strict):
+class PrimitiveConfig(StrictModel):
     """The latent primitive g (DESIGN §4)."""
 
     kind: Literal["linear", "tanh", "limit_cycle"] = "tanh"
-    hidden: list[int] = Field(default_factory=lambda: [100, 100], description="β (and γ) net widths")
-    omega_hidden: list[int] = Field(default_factory=lambda: [200, 200], description="ω net widths")
+    hidden: list[Width] = _widths([100, 100], "β (and γ) net widths")
+    omega_hidden: list[Width] = _widths([200, 200], "ω net widths")
     activation: Activation = "relu"
     eps: float = Field(0.05, gt=0.0, description="floor ε of β")
     plane: Literal["fit"] | PlaneConfig = "fit"
@@ -86,26 +110,28 @@ class PrimitiveConfig(_Strict):
     )
 
 
-class ModelConfig(_Strict):
+class ModelConfig(StrictModel):
     """Group, chart, normalisation and the three parts of the model."""
 
     group: Literal["se3", "se3xr", "so3", "r2", "r3"] = "se3"
     chart: Literal["decoupled", "se3"] = "decoupled"
-    length_scale: float | Literal["auto"] = Field(
-        "auto", description="position unit of the normalised chart (m); auto: from the demos"
+    length_scale: Positive | Literal["auto"] = Field(
+        "auto", description="position unit of the normalised chart (m), > 0; auto: from the demos"
     )
-    gripper_scale: float | Literal["auto"] = "auto"
+    gripper_scale: Positive | Literal["auto"] = Field(
+        "auto", description="gripper unit of the normalised chart, > 0; auto: from the demos"
+    )
     constraint: ConstraintConfig = ConstraintConfig()
     flow: FlowConfig = FlowConfig()
     primitive: PrimitiveConfig = PrimitiveConfig()
 
 
-class TrainConfig(_Strict):
+class TrainConfig(StrictModel):
     """Training (thesis Algorithm 1): Adamax on ‖ẋ − svf(x)‖², best-on-validation checkpoint."""
 
-    epochs: int = Field(200, ge=1)
-    batch_size: int = Field(512, ge=1)
-    lr: float = Field(1e-4, gt=0.0, description="Adamax learning rate (thesis 1e-4)")
+    epochs: int = Field(200, ge=1, le=1_000_000)
+    batch_size: int = Field(512, ge=1, le=1 << 20)
+    lr: float = Field(1e-4, gt=0.0, le=1.0, description="Adamax learning rate (thesis 1e-4)")
     lr_schedule: Literal["constant", "cosine"] = Field(
         "constant",
         description=(
@@ -117,19 +143,31 @@ class TrainConfig(_Strict):
     lr_final_factor: float = Field(
         0.01, gt=0.0, le=1.0, description="cosine schedule: final learning rate as a share of lr"
     )
-    weight_decay: float = Field(1e-5, ge=0.0)
+    weight_decay: float = Field(1e-5, ge=0.0, le=1.0)
     val_fraction: float = Field(1 / 3, ge=0.0, lt=1.0, description="share of demos for validation")
-    patience: int = Field(50, ge=1, description="epochs without validation improvement before stopping")
-    seed: int = 0
-    checkpoint_every: int = Field(5, ge=1, description="epochs between resumable checkpoints")
-    max_seconds: float | None = Field(None, gt=0.0, description="wall-clock budget")
-    threads: int = Field(2, ge=1, description="torch CPU threads")
+    patience: int = Field(
+        50, ge=1, le=1_000_000, description="epochs without validation improvement before stopping"
+    )
+    seed: int = Field(0, ge=0, le=MAX_SEED)
+    checkpoint_every: int = Field(
+        5, ge=1, le=1_000_000, description="epochs between resumable checkpoints"
+    )
+    max_seconds: float | None = Field(
+        None, gt=0.0, le=30 * 86400.0, description="wall-clock budget (at most 30 days)"
+    )
+    threads: int = Field(2, ge=1, le=MAX_THREADS, description="torch CPU threads")
     min_delta: float = Field(
         1e-3, ge=0.0, lt=1.0, description="relative validation improvement that resets the patience"
     )
     epoch_samples: int | None = Field(
-        None, ge=1, description="training samples drawn (without replacement) per epoch; None: all"
+        None,
+        ge=1,
+        le=1 << 30,
+        description="training samples drawn (without replacement) per epoch; None: all",
     )
     val_samples: int | None = Field(
-        8192, ge=1, description="validation samples (evenly spread over the validation demos); None: all"
+        8192,
+        ge=1,
+        le=1 << 30,
+        description="validation samples (evenly spread over the validation demos); None: all",
     )
