@@ -237,3 +237,62 @@ def test_round_trip_property(tmp_path_factory, lengths, k, fps, scale):
         np.testing.assert_array_equal(r.poses, d.poses)
         np.testing.assert_array_equal(r.gripper, d.gripper)
         np.testing.assert_allclose(r.times, np.arange(len(d)) / fps)
+
+
+_KILL_CHILD = """
+import os, shutil, signal, sys
+from pathlib import Path
+import dataclasses
+import lieskill.atomic as A
+from lieskill.datasets.store import read_store, write_store
+
+root, kill_at, steps = Path(sys.argv[1]), int(sys.argv[2]), 0
+
+def step():
+    global steps
+    steps += 1
+    if steps == kill_at:
+        os.kill(os.getpid(), signal.SIGKILL)
+
+for mod, name in ((os, "rename"), (os, "replace"), (shutil, "rmtree")):
+    orig = getattr(mod, name)
+    setattr(mod, name, lambda *a, _o=orig, **k: (step(), _o(*a, **k))[1])
+if A._EXCHANGE is not None:
+    ex = A._EXCHANGE
+    A._EXCHANGE = lambda a, b: (step(), ex(a, b))[1]
+write_store([dataclasses.replace(read_store(root)[0], name="new")], root)
+print(steps)
+"""
+
+
+def test_sigkill_at_every_step_of_the_store_swap_leaves_a_readable_store(tmp_path):
+    """Issue 11.5: the old two-rename swap left store/ missing after a kill between them."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from lieskill.atomic import clean_stale_temps
+
+    src = str(Path(store_mod.__file__).resolve().parents[2])
+    env = {**os.environ, "PYTHONPATH": src}
+
+    def child(root, k):
+        return subprocess.run(
+            [sys.executable, "-c", _KILL_CHILD, str(root), str(k)],
+            capture_output=True, text=True, env=env, timeout=120, check=False,
+        )  # fmt: skip
+
+    dry = write_store([_demo("old", 30)], tmp_path / "dry" / "store")
+    done = child(dry, 0)
+    assert done.returncode == 0, done.stderr[-2000:]
+    n_steps = int(done.stdout.split()[-1])
+    assert [d.name for d in read_store(dry)] == ["new"]
+    for k in range(1, n_steps + 1):
+        root = write_store([_demo("old", 30)], tmp_path / f"kill-{k}" / "store")
+        killed = child(root, k)
+        assert killed.returncode == -signal.SIGKILL, (k, killed.stderr[-2000:])
+        assert [d.name for d in read_store(root)] in (["old"], ["new"]), k
+        clean_stale_temps(root.parent)
+        assert sorted(p.name for p in root.parent.iterdir()) == ["store"], k

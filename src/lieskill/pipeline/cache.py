@@ -5,13 +5,11 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
-import os
-import uuid
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-from lieskill.datasets._atomic import atomic_directory
+from lieskill import atomic
 from lieskill.errors import PipelineError
 
 __all__ = ["atomic_dir", "content_hash", "flatten", "read_lock", "stage_key", "write_lock"]
@@ -77,9 +75,10 @@ def atomic_dir(target: Path) -> Iterator[Path]:
     """Yield a hidden temporary sibling of ``target`` that replaces it when the block succeeds.
 
     On an exception (or interruption) the temporary folder is removed and the
-    previous ``target`` stays as it was (a stage's outputs are always replaceable).
+    previous ``target`` stays as it was (a stage's outputs are always replaceable);
+    the swap is one atomic exchange (:func:`lieskill.atomic.atomic_directory`).
     """
-    with atomic_directory(target, replaceable=lambda _p: True) as tmp:
+    with atomic.atomic_directory(target) as tmp:
         yield tmp
 
 
@@ -103,7 +102,5 @@ def read_lock(path: Path) -> dict[str, Any]:
 
 
 def write_lock(path: Path, data: Mapping[str, Any]) -> None:
-    """Write the lock file atomically (temp file, then rename)."""
-    tmp = path.with_name(f".{path.name}.tmp-{uuid.uuid4().hex[:8]}")
-    tmp.write_text(json.dumps(dict(data), indent=2, sort_keys=True, default=str) + "\n")
-    os.replace(tmp, path)
+    """Write the lock file atomically (temporary sibling, fsync, rename)."""
+    atomic.write_text(path, json.dumps(dict(data), indent=2, sort_keys=True, default=str) + "\n")

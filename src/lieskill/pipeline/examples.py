@@ -12,6 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from lieskill import atomic
 from lieskill.errors import ConfigError, InputError
 from lieskill.pipeline.workspace import CONFIG_FILE
 from lieskill.schemas.config import WorkspaceConfig, dump_config, parse_config
@@ -163,7 +164,6 @@ def init_workspace(
     (root / "sources").mkdir(exist_ok=True)
     if example is not None:
         generate_example(example, root / "sources", n_demos, **gen_kw)
-    path.write_text(
-        f"# lieskill workspace ({example or 'template'}); schema: `lieskill schema`\n" + dump_config(cfg)
-    )
+    head = f"# lieskill workspace ({example or 'template'}); schema: `lieskill schema`\n"
+    atomic.write_text(path, head + dump_config(cfg))
     return path

@@ -3,21 +3,29 @@
 A checkpoint folder holds ``state.safetensors`` (model weights, best weights, the
 optimiser's per-parameter state tensors, the torch RNG states) and ``state.json``
 (the run key, epoch, best-so-far, metrics so far, the optimiser's param groups and
-the layout of its state). It is written to a sibling temp folder and renamed into
-place, so a kill leaves either the previous checkpoint or the new one.
+the layout of its state). It is written with the shared atomic writer
+(:func:`lieskill.atomic.atomic_directory`: a temporary sibling, fsync, one atomic
+exchange), so a kill leaves either the previous checkpoint or the new one, and a
+failed write (a full disk) leaves no partial temporary behind.
+
+A checkpoint belongs to one run: its key (:func:`~lieskill.stages.train.loop.run_key`)
+covers the configuration including the stop criteria, and only interrupted runs
+have one (a finished run's outputs do not keep it), so a finished run is never
+continued.
 """
 
 from __future__ import annotations
 
 import json
-import os
-import shutil
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import torch
-from safetensors.torch import load_file, save_file
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save
+
+from lieskill.atomic import atomic_directory
 
 __all__ = ["TrainState", "load_checkpoint", "save_checkpoint"]
 
@@ -41,21 +49,6 @@ class TrainState:
     best_weights: dict[str, torch.Tensor] = field(default_factory=dict)
 
 
-def _write_atomic_dir(target: Path, fill: Any) -> None:
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(f".{target.name}.tmp-{os.getpid()}")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir()
-    fill(tmp)
-    old = target.with_name(f".{target.name}.old-{os.getpid()}")
-    if target.exists():
-        os.replace(target, old)
-    os.replace(tmp, target)
-    if old.exists():
-        shutil.rmtree(old)
-
-
 def save_checkpoint(
     folder: Path,
     key: str,
@@ -64,7 +57,12 @@ def save_checkpoint(
     generator: torch.Generator,
     state: TrainState,
 ) -> None:
-    """Write a checkpoint of the run after ``state.epoch`` epochs."""
+    """Write a checkpoint of the run after ``state.epoch`` epochs (atomically).
+
+    Raises:
+        OSError: The folder cannot be written (read-only, full disk); the previous
+            checkpoint is then intact and no temporary is left.
+    """
     tensors: dict[str, torch.Tensor] = {}
     for k, v in model.state_dict().items():
         tensors[f"model.{k}"] = v.detach().clone().contiguous()
@@ -89,11 +87,12 @@ def save_checkpoint(
         **{k: v for k, v in asdict(state).items() if k != "best_weights"},
     }
 
-    def fill(tmp: Path) -> None:
-        save_file(tensors, str(tmp / STATE_TENSORS))
+    # serialised here and written by Python, so a full disk is an OSError (ENOSPC), not
+    # safetensors' own error type
+    blob = save(tensors)
+    with atomic_directory(folder) as tmp:
+        (tmp / STATE_TENSORS).write_bytes(blob)
         (tmp / STATE_JSON).write_text(json.dumps(meta, indent=1, sort_keys=True))
-
-    _write_atomic_dir(folder, fill)
 
 
 def load_checkpoint(
@@ -114,7 +113,7 @@ def load_checkpoint(
         if meta.get("format") != FORMAT or meta.get("key") != key:
             return None
         tensors = load_file(str(folder / STATE_TENSORS))
-    except (OSError, ValueError):
+    except (OSError, ValueError, SafetensorError):
         return None
     model_sd = {k[6:]: v for k, v in tensors.items() if k.startswith("model.")}
     best = {k[5:]: v for k, v in tensors.items() if k.startswith("best.")}

@@ -12,8 +12,11 @@ and a fixed thread count while training; the demo split is a NumPy permutation o
 ``seed``. Same inputs, configuration and seed ⇒ bit-identical weights on one
 machine. Resume: every ``checkpoint_every`` epochs the complete state (weights,
 Adamax moments, RNG states, best-so-far, metrics) goes to ``out_dir/checkpoint/``;
-a later call with the same run key (configuration and data hash) continues from
-it and reaches the same weights as an uninterrupted run.
+a later call with the same run key (configuration including the stop criteria,
+and data hash) continues from it and reaches the same weights as an
+uninterrupted run. Only an interrupted run has a checkpoint: a finished run's
+outputs do not keep one, so it is never continued (``resume=False`` ignores a
+checkpoint too: ``--force`` starts fresh).
 """
 
 from __future__ import annotations
@@ -23,8 +26,6 @@ import hashlib
 import json
 import logging
 import math
-import os
-import shutil
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -35,9 +36,10 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 from rich.progress import Progress, TaskID
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load_file, save
 
 from lieskill import __version__
+from lieskill.atomic import atomic_directory
 from lieskill.errors import ArtifactError, TrainingError
 from lieskill.schemas.skill import ModelConfig, TrainConfig
 from lieskill.skill import FieldSpec, StableVectorField
@@ -64,12 +66,12 @@ SUMMARY_FILE = "train_summary.json"
 CHECKPOINT_DIR = "checkpoint"
 _EVAL_CHUNK = 4096
 
-# TrainConfig keys that only decide when to stop or to save, not the trajectory of the weights
-_STOP_KEYS = ("epochs", "patience", "max_seconds", "checkpoint_every", "min_delta")
-# with a constant learning rate the schedule keys are left out (run keys as before they existed);
-# a schedule's horizon (epochs, max_seconds) shapes the weights' trajectory, so it stays in
-_CONSTANT_LR_SKIP = (*_STOP_KEYS, "lr_schedule", "lr_final_factor")
-_SCHEDULE_SKIP = ("patience", "checkpoint_every", "min_delta")
+# The run key covers every TrainConfig key but checkpoint_every (when to save, not what is
+# trained). The stop keys (epochs, patience, max_seconds, min_delta) are in it: a checkpoint
+# resumes only the run it belongs to, never a longer or shorter one (issue 11.7).
+# With a constant learning rate the schedule keys are left out (they do not act).
+_CONSTANT_LR_SKIP = ("checkpoint_every", "lr_schedule", "lr_final_factor")
+_SCHEDULE_SKIP = ("checkpoint_every",)
 
 EpochMetrics = dict[str, float]
 """One line of ``metrics.jsonl``: epoch, train_loss, val_loss, lr, seconds."""
@@ -104,11 +106,14 @@ def data_hash(data: SkillData) -> str:
 
 
 def run_key(data: SkillData, model: ModelConfig, train: TrainConfig) -> str:
-    """The key a checkpoint must carry to be resumed: version, configs (minus stop keys), data.
+    """The key a checkpoint must carry to be resumed: version, configs, data.
 
-    With a constant learning rate the schedule keys are left out (the keys of earlier
-    versions' checkpoints stay valid); with a schedule its horizon (``epochs``,
-    ``max_seconds``) shapes the weights' trajectory, so those two stay in the key.
+    Every training key is in it, the stop criteria (``epochs``, ``patience``,
+    ``max_seconds``, ``min_delta``) included, so that a checkpoint resumes only
+    the run it was written by (lowering ``epochs`` after a longer run starts a
+    new run instead of returning the longer run's weights); ``checkpoint_every``
+    is not (it decides when to save, not what is trained), nor, with a constant
+    learning rate, the schedule keys.
     """
     skip = _CONSTANT_LR_SKIP if train.lr_schedule == "constant" else _SCHEDULE_SKIP
     tcfg = {k: v for k, v in train.model_dump(mode="json").items() if k not in skip}
@@ -228,27 +233,22 @@ def _write_outputs(
     state: TrainState,
     summary: dict[str, Any],
 ) -> None:
-    """Write the outputs to a temp folder, move the checkpoint in, and swap it into place."""
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out_dir.with_name(f".{out_dir.name}.tmp-{os.getpid()}")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir()
-    save_file({k: v.to(torch.float32).contiguous() for k, v in best.items()}, str(tmp / MODEL_FILE))
-    (tmp / SPEC_FILE).write_text(json.dumps(spec.to_dict(), indent=2, sort_keys=True))
-    (tmp / METRICS_FILE).write_text(
-        "".join(json.dumps(m, sort_keys=True) + "\n" for m in state.metrics)
-    )
-    (tmp / SUMMARY_FILE).write_text(json.dumps(summary, indent=2, sort_keys=True))
-    ck = out_dir / CHECKPOINT_DIR
-    if ck.exists():
-        os.replace(ck, tmp / CHECKPOINT_DIR)
-    old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")
-    if out_dir.exists():
-        os.replace(out_dir, old)
-    os.replace(tmp, out_dir)
-    if old.exists():
-        shutil.rmtree(old)
+    """Write the finished run's outputs and swap them into place in one atomic step.
+
+    The new folder (:func:`lieskill.atomic.atomic_directory`) holds the model,
+    spec, metrics and summary; the interrupted-run checkpoint of the old folder is
+    not carried over (a finished run has none) and goes with the old folder. A
+    kill before the swap leaves the old folder with its checkpoint, after it the
+    finished run.
+    """
+    weights = save({k: v.to(torch.float32).contiguous() for k, v in best.items()})
+    with atomic_directory(out_dir) as tmp:
+        (tmp / MODEL_FILE).write_bytes(weights)
+        (tmp / SPEC_FILE).write_text(json.dumps(spec.to_dict(), indent=2, sort_keys=True))
+        (tmp / METRICS_FILE).write_text(
+            "".join(json.dumps(m, sort_keys=True) + "\n" for m in state.metrics)
+        )
+        (tmp / SUMMARY_FILE).write_text(json.dumps(summary, indent=2, sort_keys=True))
 
 
 def train_skill(
@@ -258,6 +258,7 @@ def train_skill(
     out_dir: Path,
     progress: Progress | None = None,
     callback: Callable[[EpochMetrics], None] | None = None,
+    resume: bool = True,
 ) -> TrainResult:
     """Train one skill's stable vector field and write its outputs atomically.
 
@@ -266,19 +267,23 @@ def train_skill(
     learning rate set per epoch by ``train.lr_schedule`` (:func:`scheduled_lr`); keep
     the weights of the best validation epoch; stop after ``epochs``, when the
     validation loss has not improved by ``min_delta`` (relative) for ``patience``
-    epochs, or after ``max_seconds`` (checked at epoch ends).
+    epochs, or after ``max_seconds`` of training (checked at epoch ends; the
+    seconds of an interrupted run count, so a resumed run keeps its budget).
 
     Args:
         data: the skill's training pairs (from the segment stage).
         model: model configuration.
         train: training configuration.
         out_dir: output folder; gets ``model.safetensors`` (best weights, float32),
-            ``field_spec.json``, ``metrics.jsonl``, ``train_summary.json`` and
-            ``checkpoint/``. A compatible checkpoint there is resumed.
+            ``field_spec.json``, ``metrics.jsonl`` and ``train_summary.json``;
+            while training, ``checkpoint/`` (an interrupted run of the same
+            run key there is resumed).
         progress: a rich progress display to add a task to, or ``None``.
         callback: called after every epoch with its metrics (after the checkpoint,
             if one is due); an exception it raises aborts training (tests use it to
             simulate a kill).
+        resume: continue an interrupted run's checkpoint of the same run key
+            (``False``: start fresh, as ``--force`` does).
 
     Returns:
         The :class:`TrainResult`.
@@ -302,7 +307,7 @@ def train_skill(
         net = StableVectorField(spec)
         opt = torch.optim.Adamax(net.parameters(), lr=train.lr, weight_decay=train.weight_decay)
         gen = torch.Generator().manual_seed(train.seed)
-        state = load_checkpoint(ck_dir, key, net, opt, gen)
+        state = load_checkpoint(ck_dir, key, net, opt, gen) if resume else None
         resumed_from = state.epoch if state is not None else None
         if state is None:
             state = TrainState(best_weights=_clone_weights(net))
@@ -325,8 +330,7 @@ def train_skill(
                 f"train {data.name}", total=train.epochs, completed=state.epoch
             )
 
-        stop = _stop_reason(state, train, 0.0)
-        t_run = time.perf_counter()
+        stop = _stop_reason(state, train)
         while stop is None:
             t0 = time.perf_counter()
             lr = scheduled_lr(train, state.epoch, state.seconds)
@@ -387,8 +391,8 @@ def train_skill(
                         f"loss {train_loss:.4g} val {val_loss:.4g}"
                     ),
                 )
-            stop = _stop_reason(state, train, time.perf_counter() - t_run)
-            if state.epoch % train.checkpoint_every == 0 or stop is not None:
+            stop = _stop_reason(state, train)
+            if stop is None and state.epoch % train.checkpoint_every == 0:
                 save_checkpoint(ck_dir, key, net, opt, gen, state)
             if callback is not None:
                 callback(m)
@@ -420,12 +424,17 @@ def train_skill(
     return TrainResult(out_dir=out_dir, spec=spec, summary=summary, warnings=warnings)
 
 
-def _stop_reason(state: TrainState, train: TrainConfig, elapsed: float) -> str | None:
+def _stop_reason(state: TrainState, train: TrainConfig) -> str | None:
+    """Why the run stops after ``state.epoch`` epochs (``None``: it goes on).
+
+    The time budget counts the run's training seconds (``state.seconds``), those
+    before an interruption included.
+    """
     if state.epoch >= train.epochs:
         return "epochs"
     if state.epoch > 0 and state.epoch - state.last_improvement >= train.patience:
         return "plateau"
-    if train.max_seconds is not None and elapsed >= train.max_seconds:
+    if train.max_seconds is not None and state.seconds >= train.max_seconds:
         return "max_seconds"
     return None
 
