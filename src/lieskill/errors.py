@@ -64,3 +64,19 @@ class VerificationError(LieskillError):
     """A re-run did not reproduce the recorded artifact."""
 
     exit_code = 1
+
+
+class StorageError(LieskillError):
+    """The file system refused a write or a read: read-only, full, no permission, a symlink loop.
+
+    Exit code 74 (``EX_IOERR`` of sysexits.h): not bad input, not a bug; the
+    message names the path and what to do, and nothing was half-written.
+    """
+
+    exit_code = 74
+
+
+class WorkspaceBusyError(LieskillError):
+    """Another lieskill process holds the workspace lock (exit 75, ``EX_TEMPFAIL``: try again later)."""
+
+    exit_code = 75

@@ -41,7 +41,9 @@ def fake_train(monkeypatch: pytest.MonkeyPatch) -> list[str]:
     """Replace ``lieskill.stages.train`` by a deterministic stand-in; returns the trained names."""
     calls: list[str] = []
 
-    def train_skill(data: Any, model: Any, train: Any, out_dir: Path, progress: Any = None) -> None:
+    def train_skill(
+        data: Any, model: Any, train: Any, out_dir: Path, progress: Any = None, resume: bool = True
+    ) -> None:
         calls.append(data.name)
         h = hashlib.sha256(data.states.tobytes() + model.model_dump_json().encode())
         h.update(train.model_dump_json().encode())

@@ -124,3 +124,33 @@ def test_atomic_dir_replaces_only_on_success(tmp_path: Path) -> None:
         raise RuntimeError
     assert (target / "a").read_text() == "1"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_a_file_system_without_atomic_exchange_still_replaces_outputs(
+    door_ws: Path, fake_train: list[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The fallback of lieskill.atomic (two renames, rolled back by the next run's cleanup)."""
+    import lieskill.atomic
+
+    monkeypatch.setattr(lieskill.atomic, "_EXCHANGE", None)
+    _run(door_ws)
+    before = content_hash(door_ws / "prepared")
+    _edit(door_ws, "prepare", "window", value=21)
+    out = _run(door_ws)
+    assert out["prepare"].ran and content_hash(door_ws / "prepared") != before
+    assert not [p for p in door_ws.iterdir() if p.name.startswith(".")]
+
+
+def test_stage_selection_by_name_and_group(door_ws: Path) -> None:
+    from lieskill.errors import ConfigError
+    from lieskill.pipeline.stages import select_stages
+
+    ws = Workspace.open(door_ws)
+    cfg = ws.config()
+    stages = build_stages(ws, cfg, print)
+    assert select_stages(stages, ["train"], cfg) == {"train:approach", "train:grasp_twist_pull"}
+    assert select_stages(stages, ["train:approach", "ingest"], cfg) == {"train:approach", "ingest"}
+    with pytest.raises(ConfigError, match=r"no stage 'train:appr'.*train:approach"):
+        select_stages(stages, ["train:appr"], cfg)
+    with pytest.raises(ConfigError, match=r"package stages are off \(package.enabled: false"):
+        select_stages(stages, ["package"], cfg)

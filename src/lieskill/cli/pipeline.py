@@ -9,29 +9,48 @@ from typing import Annotated
 
 import typer
 
-from lieskill.cli.app import app
+from lieskill.cli.app import app, command_line
 from lieskill.errors import ConfigError
 
 __all__ = ["app"]
 
 Workspace_ = Annotated[Path, typer.Argument(help="Workspace folder.")]
-Force = Annotated[bool, typer.Option("--force", help="Rerun even if up to date.")]
+Force = Annotated[bool, typer.Option("--force", help="Rerun even if up to date (training starts fresh).")]
+Wait = Annotated[
+    bool,
+    typer.Option(
+        "--wait", help="If another lieskill process is writing the workspace, wait for it instead of failing."
+    ),
+]
 
 
 def _echo(msg: str) -> None:
     typer.echo(msg)
 
 
-def _run(workspace: Path, only: set[str] | None, force: bool, prefix: str | None = None) -> None:
+def _run(
+    workspace: Path, only: set[str] | None, force: bool, prefix: str | None = None, wait: bool = False
+) -> None:
+    """Run the workspace's stages holding its lock (``only``/``prefix``: ``--stage`` values)."""
+    from lieskill.pipeline import Workspace
+    from lieskill.pipeline.wslock import workspace_lock
+
+    ws = Workspace.open(workspace)  # the one-line "no workspace config here" error
+    with workspace_lock(ws.root, wait=wait, command=command_line(), echo=_echo):
+        _run_locked(workspace, only, force, prefix)
+
+
+def _run_locked(workspace: Path, only: set[str] | None, force: bool, prefix: str | None) -> None:
     from lieskill.pipeline import Workspace, build_stages, run_stages
+    from lieskill.pipeline.stages import select_stages
 
     ws = Workspace.open(workspace)
     cfg = ws.config()
-    stages = build_stages(ws, cfg, _echo)
-    if prefix is not None:
-        only = {s.name for s in stages if s.name == prefix or s.name.startswith(prefix + ":")}
+    stages = build_stages(ws, cfg, _echo, resume=not force)
+    requested = [prefix] if prefix is not None else sorted(only) if only else []
+    selected = select_stages(stages, requested, cfg) if requested else None
     t0 = time.perf_counter()
-    outcomes = run_stages(stages, ws.lock_path, _echo, force=force, only=only)
+    outcomes = run_stages(stages, ws.lock_path, _echo, force=force, only=selected)
     ran = sum(o.ran for o in outcomes)
     took = time.perf_counter() - t0
     _echo(f"{ran} of {len(outcomes)} stages ran in {took:.1f} s; lock: {ws.lock_path}")
@@ -43,11 +62,15 @@ def init_command(
     example: Annotated[str | None, typer.Option("--example", help="Embedded example: swipe or door.")] = None,
     demos: Annotated[int | None, typer.Option("--demos", min=1, help="Example demos.")] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite lieskill.yaml.")] = False,
+    wait: Wait = False,
 ) -> None:
     """Create a workspace: lieskill.yaml (and the example's demo files in sources/)."""
     from lieskill.pipeline.examples import init_workspace
+    from lieskill.pipeline.wslock import workspace_lock
 
-    path = init_workspace(directory, example, demos, overwrite=force)
+    _make_root(directory)
+    with workspace_lock(directory, wait=wait, command=command_line(), echo=_echo):
+        path = init_workspace(directory, example, demos, overwrite=force)
     extra = f" and the {example} demos in {directory / 'sources'}" if example else ""
     _echo(f"wrote {path}{extra}")
 
@@ -65,23 +88,29 @@ def run_command(
     workspace: Workspace_ = Path("."),
     force: Annotated[bool, typer.Option("--force", help="Rerun every stage.")] = False,
     stage: Annotated[
-        list[str] | None, typer.Option("--stage", help="Only these stages (repeatable).")
+        list[str] | None,
+        typer.Option(
+            "--stage",
+            help="Only these stages (repeatable): a stage name (train:NAME, report:NAME, …) "
+            "or a group (ingest, prepare, segment, train, report, package).",
+        ),
     ] = None,
+    wait: Wait = False,
 ) -> None:
     """Run the stale stages in order; say for each why it runs or that it is up to date."""
-    _run(workspace, set(stage) if stage else None, force)
+    _run(workspace, set(stage) if stage else None, force, wait=wait)
 
 
 @app.command("prepare")
-def prepare_command(workspace: Workspace_ = Path("."), force: Force = False) -> None:
+def prepare_command(workspace: Workspace_ = Path("."), force: Force = False, wait: Wait = False) -> None:
     """Savitzky-Golay smoothing and velocities of the demo store (prepared/)."""
-    _run(workspace, None, force, "prepare")
+    _run(workspace, None, force, "prepare", wait=wait)
 
 
 @app.command("segment")
-def segment_command(workspace: Workspace_ = Path("."), force: Force = False) -> None:
+def segment_command(workspace: Workspace_ = Path("."), force: Force = False, wait: Wait = False) -> None:
     """Cut the prepared demos into skills; write proposals and skill data (segments/)."""
-    _run(workspace, None, force, "segment")
+    _run(workspace, None, force, "segment", wait=wait)
 
 
 @app.command("train")
@@ -89,12 +118,13 @@ def train_command(
     workspace: Workspace_ = Path("."),
     skill: Annotated[str | None, typer.Option("--skill", help="Only this skill.")] = None,
     force: Force = False,
+    wait: Wait = False,
 ) -> None:
     """Train the workspace's skills (skills/<name>/), one after another."""
     if skill is not None:
-        _run(workspace, {f"train:{skill}"}, force)
+        _run(workspace, {f"train:{skill}"}, force, wait=wait)
     else:
-        _run(workspace, None, force, "train")
+        _run(workspace, None, force, "train", wait=wait)
 
 
 @app.command("demo")
@@ -112,6 +142,7 @@ def demo_command(
         int | None,
         typer.Option("--random-starts", min=1, help="Random starts of the report's stability check."),
     ] = None,
+    wait: Wait = False,
 ) -> None:
     """Init + generate the example's demos + run every stage, with progress output."""
     from lieskill.pipeline.examples import EXAMPLE_NAMES, example_config, init_workspace
@@ -119,13 +150,31 @@ def demo_command(
 
     if example not in EXAMPLE_NAMES:
         raise ConfigError(f"--example: got {example!r}; allowed: {list(EXAMPLE_NAMES)}")
+    from lieskill.pipeline.wslock import workspace_lock
+
     root = out or Path(f"lieskill-{example}")
     t0 = time.perf_counter()
-    if not (root / CONFIG_FILE).exists():
-        _echo(f"demo: generating the {example} example in {root / 'sources'} ...")
-        init_workspace(root, example, demos, config=example_config(example, budget, epochs, random_starts))
-        _echo(f"demo: wrote {root / CONFIG_FILE} ({time.perf_counter() - t0:.1f} s)")
-    else:
-        _echo(f"demo: reusing the workspace {root}")
-    _run(root, None, False)
+    _make_root(root)
+    with workspace_lock(root, wait=wait, command=command_line(), echo=_echo):
+        if not (root / CONFIG_FILE).exists():
+            _echo(f"demo: generating the {example} example in {root / 'sources'} ...")
+            cfg = example_config(example, budget, epochs, random_starts)
+            init_workspace(root, example, demos, config=cfg)
+            _echo(f"demo: wrote {root / CONFIG_FILE} ({time.perf_counter() - t0:.1f} s)")
+        else:
+            _echo(f"demo: reusing the workspace {root}")
+        _run_locked(root, None, False, None)
     _echo(f"demo: done in {time.perf_counter() - t0:.1f} s; skills in {root / 'skills'}")
+
+
+def _make_root(root: Path) -> None:
+    """Create a new workspace folder (a file system refusal is one line)."""
+    from lieskill.pipeline.storage import storage_error
+
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        err = storage_error(exc)
+        if err is None:
+            raise
+        raise err from None

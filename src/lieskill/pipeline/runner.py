@@ -8,10 +8,15 @@ lock file records the same key and its outputs still have the recorded hashes;
 otherwise the runner says why it runs (never run, version, which config keys,
 which inputs, which outputs changed) and runs it. The lock file is rewritten
 after every successful stage, so an interrupted run keeps what finished.
+
+The file system's refusals while a stage runs (read-only, full, no permission:
+:data:`~lieskill.pipeline.storage.USER_ERRNOS`) become one
+:class:`~lieskill.errors.StorageError` line naming the stage and the output.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,6 +25,7 @@ from typing import Any
 from lieskill import __version__
 from lieskill.errors import PipelineError
 from lieskill.pipeline.cache import content_hash, read_lock, stage_key, write_lock
+from lieskill.pipeline.storage import storage_error
 
 __all__ = ["Stage", "StageOutcome", "explain", "run_stages"]
 
@@ -49,9 +55,9 @@ class Stage:
     deps: list[str] = field(default_factory=list)
 
     def rel(self, p: Path) -> str:
-        """Path relative to the workspace root when inside it."""
+        """Path relative to the workspace root when inside it (symlinks are not followed)."""
         try:
-            return Path(p).resolve().relative_to(self.root).as_posix()
+            return Path(os.path.abspath(p)).relative_to(self.root).as_posix()
         except ValueError:
             return str(p)
 
@@ -127,8 +133,22 @@ def run_stages(
         One outcome per considered stage.
 
     Raises:
-        PipelineError: The lock file is unreadable; stage errors propagate unchanged.
+        PipelineError: The lock file is unreadable.
+        StorageError: The file system refused a read or write (read-only, full, …).
+        LieskillError: A stage's own error, unchanged.
     """
+    try:
+        return _run_stages(stages, lock_path, echo, force, only)
+    except OSError as exc:
+        err = storage_error(exc, Path(lock_path).parent)
+        if err is None:
+            raise
+        raise err from None
+
+
+def _run_stages(
+    stages: Sequence[Stage], lock_path: Path, echo: Echo, force: bool, only: set[str] | None
+) -> list[StageOutcome]:
     lock = read_lock(lock_path)
     records: dict[str, Any] = lock["stages"]
     outcomes: list[StageOutcome] = []
@@ -148,15 +168,21 @@ def run_stages(
             outcomes.append(StageOutcome(st.name, False, ()))
             continue
         echo(f"{st.name}: running ({'; '.join(reasons)})")
-        st.action()
-        records[st.name] = {
-            "key": stage_key(st.name, __version__, st.config, inputs),
-            "version": __version__,
-            "config": st.config,
-            "inputs": inputs,
-            "outputs": {st.rel(p): content_hash(p) for p in st.outputs},
-        }
-        lock["version"] = 1
-        write_lock(lock_path, lock)
+        try:
+            st.action()
+            records[st.name] = {
+                "key": stage_key(st.name, __version__, st.config, inputs),
+                "version": __version__,
+                "config": st.config,
+                "inputs": inputs,
+                "outputs": {st.rel(p): content_hash(p) for p in st.outputs},
+            }
+            lock["version"] = 1
+            write_lock(lock_path, lock)
+        except OSError as exc:
+            err = storage_error(exc, st.root, f"stage {st.name}")
+            if err is None:
+                raise
+            raise err from None
         outcomes.append(StageOutcome(st.name, True, tuple(reasons)))
     return outcomes

@@ -15,11 +15,11 @@ Config keys each stage reads (recorded in ``lieskill.lock``):
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from lieskill.errors import PipelineError
+from lieskill.errors import ConfigError, PipelineError
 from lieskill.pipeline.cache import atomic_dir, flatten
 from lieskill.pipeline.runner import Stage
 from lieskill.pipeline.workspace import Workspace
@@ -34,6 +34,7 @@ __all__ = [
     "run_report",
     "run_segment",
     "run_train",
+    "select_stages",
 ]
 
 #: Stage names in order (``train``, ``report``, ``package`` expand to one stage per skill).
@@ -95,11 +96,14 @@ def _load_train() -> Any:
     return train
 
 
-def run_train(ws: Workspace, cfg: WorkspaceConfig, skill: str, echo: Echo = print) -> None:
+def run_train(
+    ws: Workspace, cfg: WorkspaceConfig, skill: str, echo: Echo = print, resume: bool = True
+) -> None:
     """Train one skill from ``segments/skills/<skill>/`` into ``skills/<skill>/``.
 
-    Shows a progress bar with the train/validation loss; a compatible checkpoint in
-    ``skills/<skill>/checkpoint/`` is resumed by the train stage.
+    Shows a progress bar with the train/validation loss; the checkpoint of an
+    interrupted run of the same configuration in ``skills/<skill>/checkpoint/`` is
+    resumed by the train stage unless ``resume`` is false (``--force``: start fresh).
     """
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -116,7 +120,9 @@ def run_train(ws: Workspace, cfg: WorkspaceConfig, skill: str, echo: Echo = prin
         TimeElapsedColumn(),
     )
     with Progress(*columns, transient=False) as progress:
-        result = train.train_skill(data, sc.model, sc.train, ws.skill(skill), progress=progress)
+        result = train.train_skill(
+            data, sc.model, sc.train, ws.skill(skill), progress=progress, resume=resume
+        )
     summary: dict[str, Any] = dict(getattr(result, "summary", {}) or {})
     keys = ("epochs_run", "best_epoch", "best_val_loss", "stop_reason", "train_seconds")
     shown = ", ".join(
@@ -235,8 +241,18 @@ def _skill_seg_keys(cfg: WorkspaceConfig) -> dict[str, Any]:
     return out
 
 
-def build_stages(ws: Workspace, cfg: WorkspaceConfig, echo: Echo = print) -> list[Stage]:
-    """The workspace's stages in order (see the module docstring)."""
+def build_stages(
+    ws: Workspace, cfg: WorkspaceConfig, echo: Echo = print, resume: bool = True
+) -> list[Stage]:
+    """The workspace's stages in order (see the module docstring).
+
+    Args:
+        ws: The workspace.
+        cfg: Its configuration.
+        echo: Where progress lines go.
+        resume: Whether a train stage resumes an interrupted run's checkpoint
+            (``False`` for ``--force``: every train stage that runs starts fresh).
+    """
     root = ws.root
     dump = cfg.model_dump(mode="json")
     stages = [
@@ -275,7 +291,7 @@ def build_stages(ws: Workspace, cfg: WorkspaceConfig, echo: Echo = print) -> lis
         )
     )
     for s in cfg.skills:
-        stages.append(_train_stage(ws, cfg, s.name, echo))
+        stages.append(_train_stage(ws, cfg, s.name, echo, resume))
     if cfg.report.enabled:
         # the report runs the skill with the limits the artifact will record
         rep_keys = {
@@ -353,7 +369,7 @@ def _task_stage(
     )
 
 
-def _train_stage(ws: Workspace, cfg: WorkspaceConfig, name: str, echo: Echo) -> Stage:
+def _train_stage(ws: Workspace, cfg: WorkspaceConfig, name: str, echo: Echo, resume: bool) -> Stage:
     sk = dump_skill(cfg, name)
     keys = flatten({"model": sk["model"], "train": sk["train"]}, f"skills.{name}")
     return Stage(
@@ -361,7 +377,7 @@ def _train_stage(ws: Workspace, cfg: WorkspaceConfig, name: str, echo: Echo) -> 
         lambda: [ws.skill_data(name)],
         [ws.skill(name)],
         keys,
-        lambda: run_train(ws, cfg, name, echo),
+        lambda: run_train(ws, cfg, name, echo, resume),
         ws.root,
         ["segment"],
     )
@@ -370,4 +386,33 @@ def _train_stage(ws: Workspace, cfg: WorkspaceConfig, name: str, echo: Echo) -> 
 def dump_skill(cfg: WorkspaceConfig, name: str) -> dict[str, Any]:
     """JSON form of one skill's config."""
     out: dict[str, Any] = cfg.skill(name).model_dump(mode="json")
+    return out
+
+
+def select_stages(stages: Sequence[Stage], requested: Iterable[str], cfg: WorkspaceConfig) -> set[str]:
+    """The stage names that ``--stage`` values select.
+
+    A value selects the stage of that exact name (``train:swipe``, ``report:task:open_door``)
+    or every stage of its group (``train``, ``report``, ``package``, ``report:task``).
+
+    Raises:
+        ConfigError: A value selects no stage; the message lists the workspace's stages
+            (and says when report or package is disabled in ``lieskill.yaml``).
+    """
+    names = [s.name for s in stages]
+    out: set[str] = set()
+    for want in requested:
+        hit = {n for n in names if n == want or n.startswith(want + ":")}
+        if not hit:
+            kind = want.split(":", 1)[0]
+            off = ""
+            if kind == "report" and not cfg.report.enabled:
+                off = "; the report stages are off (report.enabled: false in lieskill.yaml)"
+            elif kind == "package" and not cfg.package.enabled:
+                off = "; the package stages are off (package.enabled: false in lieskill.yaml)"
+            raise ConfigError(
+                f"--stage: no stage {want!r} in this workspace{off}; its stages: {', '.join(names)} "
+                f"(or a group: {', '.join(dict.fromkeys(n.split(':', 1)[0] for n in names))})"
+            )
+        out |= hit
     return out

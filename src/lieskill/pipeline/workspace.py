@@ -16,7 +16,9 @@ WORKSPACE/
 
 from __future__ import annotations
 
+import errno
 import glob
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -116,7 +118,8 @@ class Workspace:
         ``ground_truth.json`` files and hidden files are skipped.
 
         Raises:
-            InputError: A pattern matches nothing.
+            InputError: A pattern matches nothing, or a match is a symlink loop or
+                a dangling symlink.
         """
         out: list[Path] = []
         for pattern in cfg.sources.paths:
@@ -124,12 +127,33 @@ class Workspace:
             if glob.has_magic(str(full)):
                 found = [Path(p) for p in sorted(glob.glob(str(full)))]
             else:
-                found = [full] if full.exists() else []
+                found = [full] if os.path.lexists(full) else []
             found = [p for p in found if p.name != "ground_truth.json" and not p.name.startswith(".")]
             if not found:
                 raise InputError(
                     f"sources.paths: {pattern!r} matches no file under {self.root}; "
                     "put demonstration files there or fix the pattern"
                 )
+            for p in found:
+                _check_link(p, pattern)
             out.extend(p for p in found if p not in out)
         return out
+
+
+def _check_link(path: Path, pattern: str) -> None:
+    """Refuse a source that is a symlink loop or points nowhere (one line, not a traceback)."""
+    try:
+        os.stat(path)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise InputError(
+                f"sources.paths: {pattern!r}: {path} is a symbolic link loop "
+                f"({path.name} → {os.readlink(path)} → …); "
+                "remove the link or point it at a demonstration file"
+            ) from None
+        if path.is_symlink() and exc.errno == errno.ENOENT:
+            raise InputError(
+                f"sources.paths: {pattern!r}: {path} is a symbolic link to {os.readlink(path)}, "
+                "which does not exist; remove the link or restore its target"
+            ) from None
+        raise
