@@ -37,3 +37,23 @@ def test_limit_cycle_report_has_cycle_metrics(tmp_path: Path) -> None:
     doc = json.loads((tmp_path / "rep" / "metrics.json").read_text())
     assert doc["checks"]["lyapunov_decrease_rate"] is None
     assert (tmp_path / "rep" / "rollouts.rrd").stat().st_size > 0
+
+
+def test_a_cycle_centre_outside_the_demonstrated_loop_fails_with_its_reason(tmp_path: Path) -> None:
+    import dataclasses
+
+    import numpy as np
+
+    data = r2_cycle_skill()
+    # the same loops, 0.25 m to the side of the target: the target (the cycle's centre) is outside
+    moved = dataclasses.replace(data, states=data.states + np.array([0.25, 0.0]))
+    train_dir = train_tiny_cycle(moved, tmp_path / "train")
+    s = EvalSettings(n_random=16, grid_points=300, slice_res=9, n_perturbed=1, n_demos_perturbed=2)
+    rep = report_skill(train_dir, moved, tmp_path / "rep", settings=s)
+    centre = next(f for f in rep["fidelity"]["figures"] if f["name"] == "centre")
+    assert centre["status"] == "fail" and "outside the demonstrated loop" in centre["note"]
+    v = rep["verdict"]
+    assert not v["ok"] and v["faithful"] == "fail"
+    assert any(
+        "cycle centre inside the demonstrated loop" in f and "target inside" in f for f in v["failures"]
+    )
