@@ -27,7 +27,7 @@ from lieskill.atomic import atomic_directory, atomic_file
 from lieskill.errors import InputError
 from lieskill.reports import figures as F
 from lieskill.reports.evaluate import EvalSettings, Evaluation, evaluate_skill, split_from_summary
-from lieskill.reports.fidelity import Fidelity, Status, Thresholds
+from lieskill.reports.fidelity import Comparison, Fidelity, Status, Thresholds
 from lieskill.reports.html import FigureRef, SkillLink, skill_page, task_page
 from lieskill.runtime.skill import VelocityLimits
 from lieskill.skill import StableVectorField
@@ -210,16 +210,19 @@ def _stable_text(checks: dict[str, Any], where: str, stable: bool) -> str:
     )
 
 
+def _figure_short(c: Comparison) -> str:
+    """One figure in a few words: ``DTW per sample 1.4× the demos' spread``, ``cycle period +4.5 %``."""
+    if not math.isfinite(c.ratio):
+        return f"{c.label} not measurable"
+    if c.kind == "relative":
+        return f"{c.label} {c.ratio - 1:+.1%} off the demos'"
+    return f"{c.label} {c.ratio:.2g}× the demos' spread"
+
+
 def _faithful_text(fid: Fidelity | None) -> str:
     if fid is None:
         return "Faithful: not measured."
-    figs = "; ".join(
-        f"{c.label} {c.ratio:.2g}× the demos' spread"
-        if c.kind == "distance" and math.isfinite(c.ratio)
-        else c.sentence().rsplit(":", 1)[0]
-        for c in fid.comparisons
-        if c.kind != "check"
-    )
+    figs = "; ".join(_figure_short(c) for c in fid.comparisons if c.kind != "check")
     if fid.status == "good":
         return f"Faithful: yes: every figure is within the demos' own spread ({figs})."
     bad = fid.failed() or fid.warned()
