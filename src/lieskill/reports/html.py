@@ -169,7 +169,11 @@ def _faithful_section(report: dict[str, Any]) -> str:
     ]
     for f in fid.get("figures", []):
         ratio = f.get("ratio")
-        rtxt = "–" if ratio is None else (f"{ratio:.2f}×" if f.get("kind") == "distance" else f"{ratio:.3f}")
+        rtxt = (
+            "–"
+            if ratio is None
+            else (f"{ratio:.2f}×" if f.get("kind") == "distance" else f"{ratio - 1:+.1%}")
+        )
         if f.get("kind") == "check":
             val, ref, rtxt = "–", "–", "–"
         else:
