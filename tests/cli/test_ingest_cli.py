@@ -200,3 +200,39 @@ def test_invalid_option_values_are_config_errors(tmp_path, capsys):
     assert code == 2 and "--format 'png'" in err
     code, _, err = run(["inspect", tmp_path / "missing.bag"], capsys)
     assert code == 3 and "missing.bag: no such file or folder" in err
+
+
+
+def _euroc_table(path, n=60):
+    """A ground-truth table whose column names carry units in brackets, as EuRoC's do."""
+    t, p, _ = trajectory(n)
+    cols = ["#timestamp [ns]", "p_RS_R_x [m]", "p_RS_R_y [m]", "p_RS_R_z [m]"]
+    cols += ["q_RS_w []", "q_RS_x []", "q_RS_y []", "q_RS_z []"]
+    lines = [",".join(cols)]
+    for ti, v in zip(t, p, strict=True):
+        row = [str(int(ti))] + [repr(float(x)) for x in (*v[:3], v[6], v[3], v[4], v[5])]
+        lines.append(",".join(row))
+    path.write_text("\n".join(lines) + "\n")
+    return p
+
+
+def test_inspect_prints_names_verbatim_and_ingest_accepts_them(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "200")  # rich folds table cells to the terminal width
+    path = tmp_path / "gt [bold].csv"
+    p = _euroc_table(path)
+    code, stdout, err = run(["inspect", path], capsys)
+    assert code == 0, err
+    assert "gt [bold].csv" in stdout  # a file name is not markup either
+    for name in ("#timestamp [ns]", "p_RS_R_x [m]", "q_RS_w []"):
+        assert name in stdout, stdout
+    code, stdout, err = run(
+        ["ingest", path, "--out", tmp_path / "s", "--time-column", "#timestamp [ns]",
+         "--time-unit", "ns", "--position-columns", "p_RS_R_x [m],p_RS_R_y [m],p_RS_R_z [m]",
+         "--quaternion-columns", "q_RS_w [],q_RS_x [],q_RS_y [],q_RS_z []",
+         "--quaternion-order", "wxyz"],
+        capsys,
+    )  # fmt: skip
+    assert code == 0, err
+    assert "p_RS_R_x [m]" in stdout and "q_RS_w []" in stdout  # the summary's selector
+    assert close(read_store(tmp_path / "s")[0].poses, p)
+

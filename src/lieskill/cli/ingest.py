@@ -1,4 +1,9 @@
-"""`lieskill` commands of the ingest area: ``inspect`` and ``ingest``."""
+"""`lieskill` commands of the ingest area: ``inspect`` and ``ingest``.
+
+Everything that comes from a file or from the user (topic, frame, column and
+body names, paths, fixes) is printed verbatim: rich would otherwise read
+``p_RS_R_x [m]`` as markup and print ``p_RS_R_x``, a name ``ingest`` then refuses.
+"""
 
 from __future__ import annotations
 
@@ -10,11 +15,14 @@ from typing import Annotated, Any
 import typer
 from pydantic import ValidationError
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
+from rich.text import Text
 
 from lieskill.cli.app import app
 from lieskill.errors import ConfigError, IngestError, InputError, LieskillError
+from lieskill.schemas.config import format_validation_error
 from lieskill.schemas.ingest import SOURCE_FORMATS, IngestOptions, LeRobotMapping, TableMapping
 from lieskill.stages.ingest import IngestReport, SourceSummary, ingest_sources, inspect_source
 
@@ -44,9 +52,7 @@ def _guard(what: str) -> Iterator[None]:
     except LieskillError:
         raise
     except ValidationError as exc:
-        err = exc.errors()[0]
-        loc = ".".join(str(p) for p in err.get("loc", ())) or "options"
-        raise ConfigError(f"invalid {loc}: {err.get('msg', exc)}") from None
+        raise ConfigError(format_validation_error(exc, "ingest options")) from None
     except OSError as exc:
         raise InputError(f"{what}: {exc}") from None
     except (typer.Exit, typer.Abort, KeyboardInterrupt):
@@ -58,15 +64,17 @@ def _guard(what: str) -> Iterator[None]:
 
 
 def _print_summary(console: Console, s: SourceSummary) -> None:
-    console.print(f"[bold]{s.path}[/bold]  ({s.fmt})")
+    head = Text(str(s.path), style="bold")
+    head.append(f"  ({s.fmt})", style="")
+    console.print(head)
     for key, value in s.facts:
-        console.print(f"  {key}: {value}")
+        console.print(f"  {key}: {value}", markup=False, highlight=False)
     for t in s.tables:
-        table = Table(title=t.title, title_justify="left")
+        table = Table(title=Text(t.title), title_justify="left")
         for c in t.columns:
-            table.add_column(c)
+            table.add_column(Text(c))
         for row in t.rows:
-            table.add_row(*row)
+            table.add_row(*(Text(cell) for cell in row))
         console.print(table)
     if s.tree:
         console.print("TF tree:")
@@ -98,12 +106,12 @@ def _report_table(report: IngestReport) -> Table:
     table.add_column("fixes (dropped / repaired, why)", overflow="fold")
     for d in report.demos:
         table.add_row(
-            d.name,
-            d.selector,
+            Text(d.name),
+            Text(d.selector),
             str(d.frames),
             f"{d.duration_s:.2f}",
             f"{d.original_rate_hz:.2f}",
-            "; ".join(d.fixes) or "-",
+            Text("; ".join(d.fixes) or "-"),
         )
     return table
 
@@ -113,7 +121,7 @@ def _progress_callback(progress: Progress) -> Callable[[str, int, int | None], N
 
     def update(source: str, done: int, total: int | None) -> None:
         if source not in tasks:
-            tasks[source] = progress.add_task(Path(source).name, total=total)
+            tasks[source] = progress.add_task(escape(Path(source).name), total=total)
         progress.update(tasks[source], completed=done, total=total)
 
     return update
@@ -221,5 +229,8 @@ def ingest_command(
     Console().print(_report_table(report))
     frames = sum(d.frames for d in report.demos)
     console.print(
-        f"wrote {len(report.demos)} demos ({frames} frames) at {report.fps} fps to {report.out}"
+        f"wrote {len(report.demos)} demos ({frames} frames) at {report.fps} fps to {report.out}",
+        markup=False,
+        highlight=False,
+        soft_wrap=True,
     )
