@@ -236,3 +236,23 @@ def test_inspect_prints_names_verbatim_and_ingest_accepts_them(tmp_path, capsys,
     assert "p_RS_R_x [m]" in stdout and "q_RS_w []" in stdout  # the summary's selector
     assert close(read_store(tmp_path / "s")[0].poses, p)
 
+
+def test_dropped_pieces_are_warned_about(tmp_path, capsys):
+    t, p, _ = trajectory(80)
+    t = t.copy()
+    t[1:] += 1_980_000_000  # a stray first sample, then 1.98 s of nothing
+    bag = write_pose_bag(tmp_path / "gt.bag", "ros1", t, p)
+    code, stdout, err = run(["ingest", bag, "--out", tmp_path / "s", "--on-gap", "split"], capsys)
+    assert code == 0, err
+    assert "warning: " in err and "gt.bag: /pose: dropped piece #0 (1 frame at 0.00 s)" in err
+    assert "dropped piece #0" in stdout  # and in the summary table's fixes
+    assert "wrote 1 demos (79 frames)" in err
+
+
+def test_a_huge_rate_is_a_config_error(tmp_path, capsys):
+    t, p, _ = trajectory(60)
+    good = rostopic_csv(tmp_path / "good.csv", t, p)
+    code, _, err = run(["ingest", good, "--out", tmp_path / "o", "--fps", "100000000"], capsys)
+    assert code == 2 and "fps" in err and "allowed: > 0 and <= 10000" in err
+    assert len(err.strip().splitlines()) == 1
+

@@ -227,6 +227,8 @@ def ingest_command(
     ):
         report = ingest_sources(sources, options, out, progress=_progress_callback(progress))
     Console().print(_report_table(report))
+    for warning in report.warnings:
+        console.print(Text(f"warning: {warning}", style="yellow"), soft_wrap=True)
     frames = sum(d.frames for d in report.demos)
     console.print(
         f"wrote {len(report.demos)} demos ({frames} frames) at {report.fps} fps to {report.out}",

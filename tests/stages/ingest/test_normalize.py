@@ -97,7 +97,9 @@ def test_downsampling_and_interpolating_resampling(tmp_path):
     t, p, _ = trajectory(101, rate=100.0)
     half = load_demos([_csv(tmp_path, t, p)], IngestOptions(fps=50))[0]
     assert close(half.poses, p[::2])
-    assert "resampled from 100 Hz to 50 fps" in half.provenance.fixes
+    assert "resampled by time from 100 Hz (101 samples) to 50 fps (51 frames)" in (
+        half.provenance.fixes
+    )
     t60, p60, _ = trajectory(61, rate=60.0, seed=2)
     demo = load_demos([_csv(tmp_path, t60, p60, "s.csv")], IngestOptions(fps=50))[0]
     src = (t60 - t60[0]) / 1e9
@@ -115,7 +117,9 @@ def test_default_rate_is_the_rounded_median_and_shared(tmp_path):
     a, b = load_demos([_csv(tmp_path, t, p), _csv(tmp_path, t2, p2, "b.csv")], OPTS)
     assert a.fps == b.fps == 30
     assert a.provenance.original_rate_hz == pytest.approx(29.97, rel=1e-6)
-    assert any("resampled from 45 Hz to 30 fps" in f for f in b.provenance.fixes)
+    assert any("resampled by time from 45 Hz (90 samples) to 30 fps" in f for f in b.provenance.fixes)
+    # a 0.1 % rate difference is resampled too, and said so
+    assert any(f.startswith("resampled by time from 29.97 Hz") for f in a.provenance.fixes)
 
 
 def test_short_demo_is_refused(tmp_path):

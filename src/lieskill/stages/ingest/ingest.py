@@ -15,7 +15,13 @@ from lieskill.stages.ingest.hashing import sha256_of
 from lieskill.stages.ingest.lerobot_source import inspect_lerobot, read_lerobot
 from lieskill.stages.ingest.mcap_json import inspect_mcap_json, read_mcap_json
 from lieskill.stages.ingest.motive import inspect_motive, read_motive
-from lieskill.stages.ingest.normalize import clean_track, resample_piece
+from lieskill.stages.ingest.normalize import (
+    MAX_FRAMES_PER_SOURCE,
+    CleanTrack,
+    clean_track,
+    frame_count,
+    resample_piece,
+)
 from lieskill.stages.ingest.rosbag import inspect_rosbag, read_rosbag
 from lieskill.stages.ingest.rostopic_csv import inspect_rostopic_csv, read_rostopic_csv
 from lieskill.stages.ingest.summary import SourceSummary
@@ -84,11 +90,14 @@ class IngestReport:
         out: The store folder (``None`` if nothing was written).
         fps: The store's rate.
         demos: One row per demo.
+        warnings: What was dropped and why (e.g. pieces shorter than ``min_frames``
+            after splitting at gaps), one line each.
     """
 
     out: Path | None
     fps: int
     demos: list[DemoReport] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
 
 
 def _check_applicable(path: Path, fmt: str, opts: IngestOptions) -> None:
@@ -127,32 +136,60 @@ def _unique(name: str, taken: set[str]) -> str:
     return out
 
 
-def load_demos(
-    sources: Sequence[Path], options: IngestOptions, progress: ProgressFn | None = None
-) -> list[Demo]:
-    """Read, normalise and resample every source into demos (nothing is written).
+def _check_frames(clean: CleanTrack, counts: list[int], fps: int) -> None:
+    total = sum(counts)
+    if total > MAX_FRAMES_PER_SOURCE:
+        span = sum((int(clean.t_ns[hi - 1]) - int(clean.t_ns[lo])) / 1e9 for lo, hi in clean.pieces)
+        raise DataError(
+            f"{clean.track.where}: {span:.1f} s at {fps} fps would make {total} frames, more than "
+            f"the {MAX_FRAMES_PER_SOURCE} one source may produce; lower --fps (sources.ingest.fps) "
+            "or cut the source with --time-window"
+        )
 
-    The rate is ``options.fps`` or the first source's median rate, rounded; every
-    demo is resampled to it.
 
-    Args:
-        sources: Files or folders, in order.
-        options: Ingest options.
-        progress: Optional progress callback ``(source, done, total)``.
-
-    Returns:
-        The demos, in source order (a source may give several: gaps, episodes).
+def _keep_pieces(
+    clean: CleanTrack, counts: list[int], fps: int, options: IngestOptions
+) -> tuple[list[int], list[str]]:
+    """Indices of the pieces long enough to keep, and one note per dropped piece.
 
     Raises:
-        InputError: A source is missing, unreadable, of an unknown format or lacks
-            the requested topic/frame/body (``IngestError``).
-        DataError: Invalid samples (NaN, non-unit quaternion, time going back, gap)
-            or a demo shorter than ``options.min_frames``.
+        DataError: No piece of the track is ``min_frames`` long.
     """
+    track, need = clean.track, options.min_frames
+    keep = [k for k, n in enumerate(counts) if n >= need]
+    if not keep:
+        if len(counts) == 1:
+            n = counts[0]
+            raise DataError(
+                f"{track.where}: demo {track.name!r} has {n} frames ({(n - 1) / fps:.2f} s at "
+                f"{fps} fps), fewer than the {need}-sample filter window; "
+                "record a longer demo, raise --fps or lower --min-frames"
+            )
+        raise DataError(
+            f"{track.where}: split at gaps into {len(counts)} pieces of {counts} frames at "
+            f"{fps} fps, none of them the {need} frames of the filter window; raise --gap, "
+            "raise --fps or lower --min-frames"
+        )
+    notes = []
+    for k, n in enumerate(counts):
+        if n < need:
+            lo, _ = clean.pieces[k]
+            at = (int(clean.t_ns[lo]) - int(clean.t_ns[0])) / 1e9
+            notes.append(
+                f"dropped piece #{k} ({n} frame{'s' if n != 1 else ''} at {at:.2f} s), shorter "
+                f"than min_frames {need}"
+            )
+    return keep, notes
+
+
+def _load(
+    sources: Sequence[Path], options: IngestOptions, progress: ProgressFn | None
+) -> tuple[list[Demo], list[str]]:
     if not sources:
         raise IngestError("no sources given")
     fps = options.fps
     demos: list[Demo] = []
+    warnings: list[str] = []
     taken: set[str] = set()
     for src in sources:
         path = Path(src)
@@ -164,18 +201,15 @@ def load_demos(
             clean = clean_track(track, options)
             if fps is None:
                 fps = max(1, round(clean.rate_hz))
+            counts = [frame_count(clean, piece, fps) for piece in clean.pieces]
+            _check_frames(clean, counts, fps)
+            keep, notes = _keep_pieces(clean, counts, fps, options)
+            warnings += [f"{track.where}: {note}" for note in notes]
             split = len(clean.pieces) > 1
-            for k, piece in enumerate(clean.pieces):
-                res = resample_piece(clean, piece, fps)
-                base = f"{track.name}#{k}" if split else track.name
+            for k in keep:
+                res = resample_piece(clean, clean.pieces[k], fps)
+                base = f"{track.name}#{k}" if len(keep) > 1 else track.name
                 name = _unique(base, taken)
-                n = res.poses.shape[0]
-                if n < options.min_frames:
-                    raise DataError(
-                        f"{track.where}: demo {name!r} has {n} frames ({(n - 1) / fps:.2f} s at "
-                        f"{fps} fps), fewer than the {options.min_frames}-sample filter window; "
-                        "record a longer demo, raise --fps or lower --min-frames"
-                    )
                 sig = track.gripper
                 prov = DemoProvenance(
                     source_path=str(path),
@@ -186,7 +220,7 @@ def load_demos(
                     start_time_s=res.start_ns / 1e9,
                     segment=track.segment + k if not split else k,
                     gripper_source=sig.source if sig is not None else "",
-                    fixes=tuple(res.fixes),
+                    fixes=(*res.fixes, *notes),
                 )
                 task = options.task or track.task or _DEFAULT_TASK
                 demos.append(
@@ -200,7 +234,37 @@ def load_demos(
                         provenance=prov,
                     )
                 )
-    return demos
+    return demos, warnings
+
+
+def load_demos(
+    sources: Sequence[Path], options: IngestOptions, progress: ProgressFn | None = None
+) -> list[Demo]:
+    """Read, normalise and resample every source into demos (nothing is written).
+
+    The rate is ``options.fps`` or the first source's median rate, rounded; every
+    demo is resampled to it by time. With ``on_gap="split"``, pieces shorter than
+    ``options.min_frames`` (a stray sample before a gap) are dropped and noted in
+    the fixes of the track's other demos; a track keeping a single piece gives a
+    demo named after the track.
+
+    Args:
+        sources: Files or folders, in order.
+        options: Ingest options.
+        progress: Optional progress callback ``(source, done, total)``.
+
+    Returns:
+        The demos, in source order (a source may give several: gaps, episodes).
+
+    Raises:
+        InputError: A source is missing, unreadable, of an unknown format or lacks
+            the requested topic/frame/body (``IngestError``).
+        DataError: Invalid samples (NaN, non-unit quaternion, time going back, gap),
+            a track with no piece of ``options.min_frames`` frames, or a source
+            that would make more than
+            :data:`~lieskill.stages.ingest.normalize.MAX_FRAMES_PER_SOURCE` frames.
+    """
+    return _load(sources, options, progress)[0]
 
 
 def ingest_sources(
@@ -224,7 +288,7 @@ def ingest_sources(
         InputError: See :func:`load_demos`; also when ``out`` exists and is not a store.
         DataError: See :func:`load_demos`.
     """
-    demos = load_demos(sources, options, progress)
+    demos, warnings = _load(sources, options, progress)
     write_store(demos, Path(out))
     rows = [
         DemoReport(
@@ -239,4 +303,4 @@ def ingest_sources(
         )
         for d in demos
     ]
-    return IngestReport(out=Path(out), fps=demos[0].fps, demos=rows)
+    return IngestReport(out=Path(out), fps=demos[0].fps, demos=rows, warnings=warnings)

@@ -12,6 +12,15 @@ The steps, in order (each repair is recorded as a human-readable fix):
 5. gaps longer than ``gap_s`` split the track or fail;
 6. each piece is resampled to a uniform integer ``fps`` (lerp for positions, slerp
    for rotations), the gripper signal is interpolated linearly at the same times.
+
+Resampling is by time, never by index: frame ``k`` is the source motion at
+``t_0 + k / fps`` (interpolated between the two samples around it), so a source
+at a non-integer rate (333.33 Hz) keeps its true timing in a store at an integer
+``fps`` (333): the duration is preserved and the demo has ⌊duration · fps⌋ + 1
+frames. The store's rate is an integer because LeRobotDataset v3.0 records one
+integer ``fps`` in ``meta/info.json`` and ``timestamp = frame_index / fps``; the
+fix "resampled by time from 333.33 Hz to 333 fps" says so in the summary.
+:func:`frame_count` gives the number of frames before anything is allocated.
 """
 
 from __future__ import annotations
@@ -28,10 +37,22 @@ from lieskill.lie.quaternion import quat_slerp
 from lieskill.schemas.ingest import IngestOptions
 from lieskill.stages.ingest.track import RawTrack
 
-__all__ = ["CleanTrack", "Piece", "clean_track", "resample_piece"]
+__all__ = [
+    "MAX_FRAMES_PER_SOURCE",
+    "CleanTrack",
+    "Piece",
+    "clean_track",
+    "frame_count",
+    "resample_piece",
+]
 
 # deviations below this are text rounding (Motive writes 6 decimals): renormalised silently
 _RENORM_COUNT_THRESHOLD = 1e-5
+#: Most output frames one source track may produce (fps × duration, all pieces):
+#: 5·10⁶ frames are 3.9 h at 360 Hz and 280 MB of poses.
+MAX_FRAMES_PER_SOURCE = 5_000_000
+# a rate within this relative distance of the fps is the fps (stamps rounded to ns)
+_SAME_RATE = 1e-5
 
 
 @dataclass
@@ -217,10 +238,28 @@ def _slerp_lerp(
     return out
 
 
+def frame_count(clean: CleanTrack, piece: tuple[int, int], fps: int) -> int:
+    """Number of frames :func:`resample_piece` makes of a piece (nothing is allocated).
+
+    Args:
+        clean: The cleaned track.
+        piece: ``[lo, hi)`` index range into ``clean``.
+        fps: Output rate.
+
+    Returns:
+        ⌊(t_last − t_first) · fps⌋ + 1.
+    """
+    lo, hi = piece
+    span = (int(clean.t_ns[hi - 1]) - int(clean.t_ns[lo])) / 1e9
+    # a last sample within 1e-3 frame of a grid point (float32 times) still counts
+    return math.floor(span * fps + 1e-3) + 1
+
+
 def resample_piece(clean: CleanTrack, piece: tuple[int, int], fps: int) -> Piece:
     """Resample one piece of a cleaned track onto the grid ``k / fps``.
 
-    The grid starts at the piece's first sample and ends at or before its last.
+    The grid starts at the piece's first sample and ends at or before its last;
+    frames are interpolated at their times (not taken by index).
 
     Args:
         clean: The cleaned track.
@@ -237,13 +276,15 @@ def resample_piece(clean: CleanTrack, piece: tuple[int, int], fps: int) -> Piece
     t_ns = clean.t_ns[lo:hi]
     start = int(t_ns[0])
     t = (t_ns - start) / 1e9
-    # a last sample within 1e-3 frame of a grid point (float32 times) still counts
-    n_out = math.floor(float(t[-1]) * fps + 1e-3) + 1
+    n_out = frame_count(clean, piece, fps)
     tk = np.arange(n_out, dtype=np.float64) / fps
     poses = _slerp_lerp(t, clean.poses[lo:hi], tk)
     fixes = list(clean.fixes)
-    if abs(clean.rate_hz - fps) > 1e-3 * fps:
-        fixes.append(f"resampled from {clean.rate_hz:.4g} Hz to {fps} fps")
+    if abs(clean.rate_hz - fps) > _SAME_RATE * fps:
+        fixes.append(
+            f"resampled by time from {clean.rate_hz:.6g} Hz ({hi - lo} samples) to {fps} fps "
+            f"({n_out} frames)"
+        )
     sig = clean.track.gripper
     if sig is None:
         return Piece(poses, np.zeros((n_out, 0)), start, fixes)
