@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "stages" / "ingest"))
 from cli_helpers import run_cli as run
@@ -202,7 +203,6 @@ def test_invalid_option_values_are_config_errors(tmp_path, capsys):
     assert code == 3 and "missing.bag: no such file or folder" in err
 
 
-
 def _euroc_table(path, n=60):
     """A ground-truth table whose column names carry units in brackets, as EuRoC's do."""
     t, p, _ = trajectory(n)
@@ -249,10 +249,33 @@ def test_dropped_pieces_are_warned_about(tmp_path, capsys):
     assert "wrote 1 demos (79 frames)" in err
 
 
+def test_orientation_only_rotation_vectors_from_the_command_line(tmp_path, capsys):
+    t, p, _ = trajectory(50)
+    rv = Rotation.from_quat(p[:, 3:]).as_rotvec()
+    lines = ["time,rx,ry,rz"] + [
+        f"{(ti - t[0]) / 1e9:.17g},{a:.17g},{b:.17g},{c:.17g}" for ti, (a, b, c) in zip(t, rv, strict=True)
+    ]
+    path = tmp_path / "imu.csv"
+    path.write_text("\n".join(lines) + "\n")
+    code, _, err = run(
+        ["ingest", path, "--out", tmp_path / "s", "--format", "table", "--position-columns",
+         "none", "--rotvec-columns", "rx,ry,rz"],
+        capsys,
+    )  # fmt: skip
+    assert code == 0, err
+    demo = read_store(tmp_path / "s")[0]
+    assert np.all(demo.positions == 0) and close(demo.quaternions, p[:, 3:], 1e-9)
+    code, _, err = run(
+        ["ingest", path, "--out", tmp_path / "t", "--format", "table", "--rotvec-columns",
+         "rx,ry,rz", "--euler-columns", "rx,ry,rz"],
+        capsys,
+    )  # fmt: skip
+    assert code == 2 and "give one of quaternion_columns, euler_columns, rotvec_columns" in err
+
+
 def test_a_huge_rate_is_a_config_error(tmp_path, capsys):
     t, p, _ = trajectory(60)
     good = rostopic_csv(tmp_path / "good.csv", t, p)
     code, _, err = run(["ingest", good, "--out", tmp_path / "o", "--fps", "100000000"], capsys)
     assert code == 2 and "fps" in err and "allowed: > 0 and <= 10000" in err
     assert len(err.strip().splitlines()) == 1
-

@@ -38,6 +38,13 @@ def _split(value: str | None) -> tuple[str, ...] | None:
     return tuple(v.strip() for v in value.split(",") if v.strip())
 
 
+def _positions(value: str) -> tuple[str, ...] | None:
+    """``--position-columns``: three names, or ``none`` / empty for orientation-only data."""
+    if value.strip().lower() in ("", "none"):
+        return None
+    return _split(value)
+
+
 def _check_format(value: str) -> str:
     if value not in SOURCE_FORMATS:
         raise ConfigError(f"--format {value!r} is not one of {', '.join(SOURCE_FORMATS)}")
@@ -157,7 +164,9 @@ def ingest_command(
     min_frames: int = typer.Option(25, "--min-frames", help="Shortest accepted demo (frames)."),
     time_column: str = typer.Option("time", "--time-column", help="Table: time column."),
     time_unit: str = typer.Option("s", "--time-unit", help="Table: s, ms, us or ns."),
-    position_columns: str = typer.Option("x,y,z", "--position-columns", help="Table: x,y,z."),
+    position_columns: str = typer.Option(
+        "x,y,z", "--position-columns", help="Table: x,y,z, or none (orientation only)."
+    ),
     quaternion_columns: str | None = typer.Option(
         None, "--quaternion-columns", help="Table: four columns (default qx,qy,qz,qw)."
     ),
@@ -165,6 +174,9 @@ def ingest_command(
     euler_columns: str | None = typer.Option(None, "--euler-columns", help="Table: 3 columns."),
     euler_convention: str = typer.Option("xyz", "--euler-convention", help="scipy convention."),
     euler_unit: str = typer.Option("rad", "--euler-unit", help="rad or deg."),
+    rotvec_columns: str | None = typer.Option(
+        None, "--rotvec-columns", help="Table: 3 rotation-vector columns (radians)."
+    ),
     gripper_columns: str | None = typer.Option(None, "--gripper-columns", help="Table columns."),
     state_feature: str = typer.Option(
         "observation.state", "--state-feature", help="LeRobot: feature holding the pose."
@@ -180,12 +192,13 @@ def ingest_command(
         table = {
             "time_column": time_column,
             "time_unit": time_unit,
-            "position_columns": _split(position_columns),
+            "position_columns": _positions(position_columns),
             "quaternion_columns": _split(quaternion_columns),
             "quaternion_order": quaternion_order,
             "euler_columns": _split(euler_columns),
             "euler_convention": euler_convention,
             "euler_unit": euler_unit,
+            "rotvec_columns": _split(rotvec_columns),
             "gripper_columns": _split(gripper_columns) or (),
         }
         lerobot = {

@@ -35,42 +35,58 @@ MAX_FPS = 10_000
 class TableMapping(StrictModel):
     """Column mapping of a generic CSV or Parquet table (one row per sample).
 
-    Give either ``quaternion_columns`` or ``euler_columns``.
+    The orientation comes from ``quaternion_columns`` (the default ``qx, qy, qz,
+    qw``), ``euler_columns`` or ``rotvec_columns``: give at most one of them.
 
     Attributes:
         time_column: Column holding the sample time.
         time_unit: Unit of ``time_column``.
-        position_columns: Columns of x, y, z (in ``length_unit`` of the options).
+        position_columns: Columns of x, y, z (in ``length_unit`` of the options);
+            ``None`` for orientation-only data (positions are stored as 0, for
+            SO(3) skills).
         quaternion_columns: Four quaternion columns, in ``quaternion_order``
-            (``None``: ``qx, qy, qz, qw`` unless ``euler_columns`` is given).
+            (``None``: ``qx, qy, qz, qw`` unless Euler or rotation-vector columns
+            are given).
         quaternion_order: Order of ``quaternion_columns``: ``"xyzw"`` or ``"wxyz"``.
         euler_columns: Three Euler-angle columns (instead of quaternions).
         euler_convention: scipy convention: upper case intrinsic (``"XYZ"``),
             lower case extrinsic (``"xyz"``).
         euler_unit: ``"rad"`` or ``"deg"``.
+        rotvec_columns: Three rotation-vector columns (axis × angle, radians),
+            instead of quaternions.
         gripper_columns: Optional gripper columns (stored as gripper values).
     """
 
     time_column: str = "time"
     time_unit: Literal["s", "ms", "us", "ns"] = "s"
-    position_columns: tuple[str, str, str] = ("x", "y", "z")
+    position_columns: tuple[str, str, str] | None = ("x", "y", "z")
     quaternion_columns: tuple[str, str, str, str] | None = None
     quaternion_order: Literal["xyzw", "wxyz"] = "xyzw"
     euler_columns: tuple[str, str, str] | None = None
     euler_convention: str = Field(default="xyz", pattern=r"^([xyz]{3}|[XYZ]{3})$")
     euler_unit: Literal["rad", "deg"] = "rad"
+    rotvec_columns: tuple[str, str, str] | None = None
     gripper_columns: tuple[str, ...] = ()
 
     @model_validator(mode="after")
     def _one_rotation(self) -> TableMapping:
-        if self.quaternion_columns is not None and self.euler_columns is not None:
-            raise ValueError("give quaternion_columns or euler_columns, not both")
+        given = [
+            name
+            for name, cols in (
+                ("quaternion_columns", self.quaternion_columns),
+                ("euler_columns", self.euler_columns),
+                ("rotvec_columns", self.rotvec_columns),
+            )
+            if cols is not None
+        ]
+        if len(given) > 1:
+            raise ValueError(f"give one of quaternion_columns, euler_columns, rotvec_columns, not {given}")
         return self
 
     @property
     def quat_columns(self) -> tuple[str, str, str, str] | None:
-        """The quaternion columns in use (``None`` when Euler angles are mapped)."""
-        if self.euler_columns is not None:
+        """The quaternion columns in use (``None`` when Euler angles or rotation vectors are mapped)."""
+        if self.euler_columns is not None or self.rotvec_columns is not None:
             return None
         return self.quaternion_columns or ("qx", "qy", "qz", "qw")
 
@@ -120,7 +136,8 @@ class IngestOptions(StrictModel):
         quat_tolerance: Largest accepted deviation of a quaternion's norm from 1
             (smaller deviations are renormalised).
         min_frames: Shortest accepted demo, in output frames (the 25-sample
-            Savitzky–Golay window of ``prepare``).
+            Savitzky–Golay window of ``prepare``); with ``on_gap="split"``, shorter
+            pieces are dropped (and reported) as long as a piece of the track is left.
         table: Column mapping for ``format="table"``.
         lerobot: Pose layout for ``format="lerobot"``.
     """

@@ -1,4 +1,10 @@
-"""Generic CSV or Parquet tables with a column mapping (:class:`TableMapping`)."""
+"""Generic CSV or Parquet tables with a column mapping (:class:`TableMapping`).
+
+The orientation comes from quaternion, Euler-angle or rotation-vector columns
+(axis × angle in radians, scipy's ``Rotation.from_rotvec``); the position columns
+may be left out (``position_columns: null``) for orientation-only data, whose
+positions are then stored as 0 for SO(3) skills.
+"""
 
 from __future__ import annotations
 
@@ -21,8 +27,8 @@ _TIME_SCALE = {"s": 1e9, "ms": 1e6, "us": 1e3, "ns": 1.0}
 
 
 def _columns(m: TableMapping) -> list[str]:
-    cols = [m.time_column, *m.position_columns]
-    cols += list(m.euler_columns or m.quat_columns or ())
+    cols = [m.time_column, *(m.position_columns or ())]
+    cols += list(m.euler_columns or m.rotvec_columns or m.quat_columns or ())
     return [*cols, *m.gripper_columns]
 
 
@@ -48,7 +54,8 @@ def _check(path: Path, wanted: list[str], have: list[str]) -> None:
     if missing:
         raise IngestError(
             f"{path}: no column(s) {', '.join(repr(c) for c in missing)}; columns: "
-            f"{', '.join(have)} (map them with the table column options)"
+            f"{', '.join(have)} (map them with the table column options; orientation-only "
+            "data: position_columns: null, --position-columns none)"
         )
 
 
@@ -89,21 +96,35 @@ def read_table(
         i = int(np.flatnonzero(np.isnan(t))[0])
         raise IngestError(f"{path}: row {i + offset}: empty time cell in {m.time_column!r}")
     scale = 1e-3 if opts.length_unit == "mm" else 1.0
-    pos = np.stack([_numeric(path, df, c, offset) for c in m.position_columns], axis=1) * scale
-    if m.euler_columns is not None:
-        ang = np.stack([_numeric(path, df, c, offset) for c in m.euler_columns], axis=1)
+    fixes: list[str] = []
+    if m.position_columns is not None:
+        pos = np.stack([_numeric(path, df, c, offset) for c in m.position_columns], axis=1)
+        pos *= scale
+        where = f"columns {', '.join(m.position_columns)}"
+    else:
+        pos = np.zeros((len(df), 3))
+        where = "no position columns"
+        fixes.append("no position columns: positions stored as 0 (orientation-only data)")
+    if m.euler_columns is not None or m.rotvec_columns is not None:
+        cols3 = m.euler_columns or m.rotvec_columns or ()
+        ang = np.stack([_numeric(path, df, c, offset) for c in cols3], axis=1)
         quat = np.full((len(df), 4), np.nan)
         ok = np.isfinite(ang).all(axis=1)
-        if ok.any():
-            rot = Rotation.from_euler(m.euler_convention, ang[ok], degrees=m.euler_unit == "deg")
-            quat[ok] = rot.as_quat()
-        selector = f"columns {', '.join(m.position_columns)} + euler {m.euler_convention}"
+        if m.euler_columns is not None:
+            if ok.any():
+                deg = m.euler_unit == "deg"
+                quat[ok] = Rotation.from_euler(m.euler_convention, ang[ok], degrees=deg).as_quat()
+            selector = f"{where} + euler {m.euler_convention}"
+        else:
+            if ok.any():
+                quat[ok] = Rotation.from_rotvec(ang[ok]).as_quat()
+            selector = f"{where} + rotation vector {', '.join(cols3)}"
     else:
         qcols = m.quat_columns or ()
         quat = np.stack([_numeric(path, df, c, offset) for c in qcols], axis=1)
         if m.quaternion_order == "wxyz":
             quat = quat[:, [1, 2, 3, 0]]
-        selector = f"columns {', '.join(m.position_columns)} + {', '.join(qcols)}"
+        selector = f"{where} + {', '.join(qcols)}"
     t_ns = np.round(t * _TIME_SCALE[m.time_unit]).astype(np.int64)
     gripper = None
     if m.gripper_columns:
@@ -120,6 +141,7 @@ def read_table(
             rows=rows,
             row_label="row",
             gripper=gripper,
+            fixes=fixes,
             name=path.stem,
         )
     ]
