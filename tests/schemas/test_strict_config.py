@@ -76,6 +76,10 @@ def test_sections_outside_skills_follow_the_same_rules():
     assert "package.switch_tolerance: a boolean is not a number" in msg
     assert "switch_tolerance" in _error({**_skill(), "package": {"switch_tolerance": -0.1}})
     assert "report.n_random: a boolean" in _error({**_skill(), "report": {"n_random": True}})
+    # a negative seed reached numpy's default_rng (ValueError, exit 70) in the report stage
+    assert "report.seed: " in _error({**_skill(), "report": {"seed": -1}})
+    msg = _error({**_skill(), "report": {"n_random": 10**9}})
+    assert "report.n_random" in msg and "allowed: >= 1 and <= 1000000" in msg
 
 
 def test_a_number_is_not_a_boolean():

@@ -33,7 +33,7 @@ from pydantic import Field, ValidationError, model_validator
 from lieskill.errors import ConfigError
 from lieskill.schemas.base import StrictModel, allowed_range
 from lieskill.schemas.ingest import IngestOptions
-from lieskill.schemas.skill import ModelConfig, TrainConfig
+from lieskill.schemas.skill import MAX_SEED, ModelConfig, TrainConfig
 from lieskill.schemas.yaml_io import read_yaml
 
 __all__ = [
@@ -240,8 +240,8 @@ class ReportConfig(StrictModel):
     """
 
     enabled: bool = True
-    n_random: int = Field(1000, ge=1)
-    seed: int = 0
+    n_random: int = Field(1000, ge=1, le=1_000_000)
+    seed: int = Field(0, ge=0, le=MAX_SEED)
     thresholds: ReportThresholds = ReportThresholds()
 
 
