@@ -18,7 +18,10 @@ Sections:
   flow, primitive) and :class:`~lieskill.schemas.skill.TrainConfig`;
 * ``tasks``: ordered lists of skills;
 * ``report`` / ``package``: options of the report and package stages (formerly free-form
-  mappings until those stages define them).
+  mappings until those stages define them);
+* ``run``: where the train and report stages run (:class:`RunConfig`: this process, or
+  a Ray cluster). It is no stage's input: excluded from every dump (stage keys,
+  artifacts), so changing it reruns nothing.
 """
 
 from __future__ import annotations
@@ -33,13 +36,15 @@ from pydantic import Field, ValidationError, model_validator
 from lieskill.errors import ConfigError
 from lieskill.schemas.base import StrictModel, allowed_range
 from lieskill.schemas.ingest import IngestOptions
-from lieskill.schemas.skill import MAX_SEED, ModelConfig, TrainConfig
+from lieskill.schemas.skill import MAX_SEED, MAX_THREADS, ModelConfig, TrainConfig
 from lieskill.schemas.yaml_io import read_yaml
 
 __all__ = [
     "CONFIG_VERSION",
     "AutoSegmentConfig",
     "PrepareConfig",
+    "RayConfig",
+    "RunConfig",
     "SegmentConfig",
     "SkillConfig",
     "SourcesConfig",
@@ -290,6 +295,45 @@ class PackageConfig(StrictModel):
         return float(tol.get(skill, 0.01)) if isinstance(tol, dict) else float(tol)
 
 
+class RayConfig(StrictModel):
+    """The Ray executor's options (``run.ray``; issue 17).
+
+    Attributes:
+        address: The cluster to join (``ray://host:10001`` or ``host:6379``); ``null``: the
+            ``RAY_ADDRESS`` environment variable, else a local Ray instance that starts and
+            stops with the run. ``--ray-address`` overrides both.
+        num_cpus: CPUs of that local instance (``null``: every CPU of this machine); ignored
+            when joining a cluster, whose nodes declare their own.
+        max_retries: Times a stage is resubmitted when its worker or node dies (a stage's own
+            error is never retried: the same inputs would fail the same way).
+        report_cpus: CPUs a report task declares (a train task declares its ``train.threads``).
+    """
+
+    address: str | None = Field(None, min_length=1, max_length=1000)
+    num_cpus: int | None = Field(None, ge=1, le=MAX_THREADS)
+    max_retries: int = Field(3, ge=0, le=100)
+    report_cpus: int = Field(1, ge=1, le=MAX_THREADS)
+
+
+class RunConfig(StrictModel):
+    """Where ``lieskill run`` executes the train and report stages (issue 17).
+
+    Only where the work runs changes: the cache keys, the workspace lock, the atomic
+    outputs and the messages are the same for both executors, and epoch-bounded training
+    gives bit-identical weights.
+
+    Attributes:
+        executor: ``local``: in this process, one stage after another; ``ray``: every
+            skill's train and report stage is a Ray task (``pip install 'lieskill[ray]'``);
+            the workspace must be on a file system every Ray node sees at the same path.
+            ``--executor`` overrides it.
+        ray: The Ray executor's options.
+    """
+
+    executor: Literal["local", "ray"] = "local"
+    ray: RayConfig = RayConfig()
+
+
 class WorkspaceConfig(StrictModel):
     """The whole ``lieskill.yaml``.
 
@@ -302,6 +346,8 @@ class WorkspaceConfig(StrictModel):
         tasks: Ordered skill lists.
         report: Options of the report stage.
         package: Options of the package stage.
+        run: Where the train and report stages run; not part of any dump (``exclude``):
+            no stage key or artifact depends on it.
     """
 
     version: Literal[1] = 1
@@ -312,6 +358,7 @@ class WorkspaceConfig(StrictModel):
     tasks: list[TaskConfig] = Field(default_factory=list)
     report: ReportConfig = ReportConfig()
     package: PackageConfig = PackageConfig()
+    run: RunConfig = Field(default_factory=RunConfig, exclude=True)
 
     @model_validator(mode="after")
     def _names(self) -> WorkspaceConfig:
