@@ -11,6 +11,11 @@ Config keys each stage reads (recorded in ``lieskill.lock``):
 * ``package:<name>``: ``package.*`` and the whole config (recorded in the artifact);
   inputs the trained skill, its data, its report and the sources;
 * ``report:task:<t>`` / ``package:task:<t>``: a task's index page / artifact from its skills'.
+
+The train and report stages of a skill also carry their work as a
+:class:`~lieskill.pipeline.remote.RemoteWork`, so that an executor may run them on
+another machine (``run.executor: ray``); the ``run`` section itself is read by no stage
+(it is not in the configuration's dump).
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from typing import Any
 
 from lieskill.errors import ConfigError, PipelineError
 from lieskill.pipeline.cache import atomic_dir, flatten
+from lieskill.pipeline.remote import RemoteWork
 from lieskill.pipeline.runner import Stage
 from lieskill.pipeline.workspace import Workspace
 from lieskill.schemas.config import WorkspaceConfig
@@ -97,13 +103,21 @@ def _load_train() -> Any:
 
 
 def run_train(
-    ws: Workspace, cfg: WorkspaceConfig, skill: str, echo: Echo = print, resume: bool = True
+    ws: Workspace,
+    cfg: WorkspaceConfig,
+    skill: str,
+    echo: Echo = print,
+    resume: bool = True,
+    progress: bool = True,
+    out: Path | None = None,
 ) -> None:
     """Train one skill from ``segments/skills/<skill>/`` into ``skills/<skill>/``.
 
-    Shows a progress bar with the train/validation loss; the checkpoint of an
-    interrupted run of the same configuration in ``skills/<skill>/checkpoint/`` is
-    resumed by the train stage unless ``resume`` is false (``--force``: start fresh).
+    Shows a progress bar with the train/validation loss (``progress``; off on a Ray worker,
+    whose terminal nobody sees); the checkpoint of an interrupted run of the same
+    configuration in ``skills/<skill>/checkpoint/`` is resumed by the train stage unless
+    ``resume`` is false (``--force``: start fresh). ``out`` trains into another folder
+    (a sweep's trial) instead of ``skills/<skill>/``.
     """
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -112,17 +126,19 @@ def run_train(
     train = _load_train()
     sc = cfg.skill(skill)
     data = SkillData.load(ws.skill_data(skill))
-    ws.skill(skill).parent.mkdir(parents=True, exist_ok=True)
-    columns = (
-        TextColumn("  {task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed:.0f}/{task.total:.0f}"),
-        TimeElapsedColumn(),
-    )
-    with Progress(*columns, transient=False) as progress:
-        result = train.train_skill(
-            data, sc.model, sc.train, ws.skill(skill), progress=progress, resume=resume
+    target = ws.skill(skill) if out is None else out
+    target.parent.mkdir(parents=True, exist_ok=True)
+    if progress:
+        columns = (
+            TextColumn("  {task.description}"),
+            BarColumn(),
+            TextColumn("{task.completed:.0f}/{task.total:.0f}"),
+            TimeElapsedColumn(),
         )
+        with Progress(*columns, transient=False) as bar:
+            result = train.train_skill(data, sc.model, sc.train, target, progress=bar, resume=resume)
+    else:
+        result = train.train_skill(data, sc.model, sc.train, target, progress=None, resume=resume)
     summary: dict[str, Any] = dict(getattr(result, "summary", {}) or {})
     keys = ("epochs_run", "best_epoch", "best_val_loss", "stop_reason", "train_seconds")
     shown = ", ".join(
@@ -135,8 +151,19 @@ def run_train(
         echo(f"  train: warning: {msg}")
 
 
-def run_report(ws: Workspace, cfg: WorkspaceConfig, skill: str, echo: Echo = print) -> None:
-    """Write ``reports/<skill>/`` (index.html, figures, metrics.json, rollouts.rrd) from the trained run."""
+def run_report(
+    ws: Workspace,
+    cfg: WorkspaceConfig,
+    skill: str,
+    echo: Echo = print,
+    train_dir: Path | None = None,
+    out: Path | None = None,
+) -> None:
+    """Write ``reports/<skill>/`` (index.html, figures, metrics.json, rollouts.rrd) from the trained run.
+
+    ``train_dir`` and ``out`` report another trained run into another folder (a sweep's
+    trial) instead of ``skills/<skill>/`` into ``reports/<skill>/``.
+    """
     from lieskill.pipeline.cache import content_hash
     from lieskill.reports.fidelity import Thresholds
     from lieskill.reports.report import report_skill
@@ -147,10 +174,12 @@ def run_report(ws: Workspace, cfg: WorkspaceConfig, skill: str, echo: Echo = pri
     data = SkillData.load(ws.skill_data(skill))
     sources = {k: content_hash(p) for k, p in _source_map(ws, cfg).items()}
     lim = velocity_limits(data, cfg.package.velocity_limits.model_dump())  # what the artifact records
+    trained = ws.skill(skill) if train_dir is None else train_dir
+    where = ws.reports / skill if out is None else out
     rep = report_skill(
-        ws.skill(skill),
+        trained,
         data,
-        ws.reports / skill,
+        where,
         n_random=cfg.report.n_random,
         seed=cfg.report.seed,
         progress=lambda m: echo(f"  report: {skill}: {m}"),
@@ -160,7 +189,7 @@ def run_report(ws: Workspace, cfg: WorkspaceConfig, skill: str, echo: Echo = pri
     )
     verdict = rep.get("verdict", {})
     status = verdict.get("status") or ("PASS" if verdict.get("ok") else "FAIL")
-    echo(f"  report: {skill}: {status}: {verdict.get('text', '')} ({ws.reports / skill / 'index.html'})")
+    echo(f"  report: {skill}: {status}: {verdict.get('text', '')} ({where / 'index.html'})")
 
 
 def _source_map(ws: Workspace, cfg: WorkspaceConfig) -> dict[str, Path]:
@@ -291,7 +320,7 @@ def build_stages(
         )
     )
     for s in cfg.skills:
-        stages.append(_train_stage(ws, cfg, s.name, echo, resume))
+        stages.append(_train_stage(ws, cfg, s.name, dump, echo, resume))
     if cfg.report.enabled:
         # the report runs the skill with the limits the artifact will record
         rep_keys = {
@@ -299,7 +328,7 @@ def build_stages(
             **flatten(dump["package"]["velocity_limits"], "package.velocity_limits"),
         }
         for s in cfg.skills:
-            stages.append(_report_stage(ws, cfg, s.name, rep_keys, echo))
+            stages.append(_report_stage(ws, cfg, s.name, rep_keys, dump, echo))
         for t in cfg.tasks:
             stages.append(_task_stage(ws, cfg, t.name, t.skills, "report", rep_keys, echo))
     if cfg.package.enabled:
@@ -312,7 +341,9 @@ def build_stages(
     return stages
 
 
-def _report_stage(ws: Workspace, cfg: WorkspaceConfig, name: str, keys: dict[str, Any], echo: Echo) -> Stage:
+def _report_stage(
+    ws: Workspace, cfg: WorkspaceConfig, name: str, keys: dict[str, Any], dump: dict[str, Any], echo: Echo
+) -> Stage:
     return Stage(
         f"report:{name}",
         lambda: [ws.skill(name), ws.skill_data(name)],
@@ -321,6 +352,7 @@ def _report_stage(ws: Workspace, cfg: WorkspaceConfig, name: str, keys: dict[str
         lambda: run_report(ws, cfg, name, echo),
         ws.root,
         [f"train:{name}"],
+        RemoteWork("report", name, dump, cpus=cfg.run.ray.report_cpus),
     )
 
 
@@ -369,7 +401,9 @@ def _task_stage(
     )
 
 
-def _train_stage(ws: Workspace, cfg: WorkspaceConfig, name: str, echo: Echo, resume: bool) -> Stage:
+def _train_stage(
+    ws: Workspace, cfg: WorkspaceConfig, name: str, dump: dict[str, Any], echo: Echo, resume: bool
+) -> Stage:
     sk = dump_skill(cfg, name)
     keys = flatten({"model": sk["model"], "train": sk["train"]}, f"skills.{name}")
     return Stage(
@@ -380,6 +414,7 @@ def _train_stage(ws: Workspace, cfg: WorkspaceConfig, name: str, echo: Echo, res
         lambda: run_train(ws, cfg, name, echo, resume),
         ws.root,
         ["segment"],
+        RemoteWork("train", name, dump, resume=resume, cpus=cfg.skill(name).train.threads),
     )
 
 

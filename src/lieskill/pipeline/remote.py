@@ -1,0 +1,141 @@
+"""The part of a stage that can run on another machine: what is sent, what runs, what comes back.
+
+A train or report stage (:mod:`lieskill.pipeline.stages`) carries a :class:`RemoteWork`:
+the stage's kind, its skill, the workspace configuration (as JSON), whether training
+may resume a checkpoint and the CPUs it needs. An executor that runs stages elsewhere
+(:class:`~lieskill.pipeline.executor.RayExecutor`) sends it with the workspace root and
+the input hashes the driver computed to :func:`execute` on a worker.
+
+The contract is a **shared file system**: the worker reads the stage's inputs from
+and writes its outputs to the workspace at the *same absolute path* as the driver
+(an NFS or other network mount on a cluster; the one local disk for a local Ray
+instance). The outputs are written as the local executor writes them — built in a
+hidden temporary sibling, fsynced, then swapped into place in one step
+(:mod:`lieskill.atomic`) — so a worker killed at any moment leaves the previous
+output or the new one. :func:`execute` checks the contract instead of trusting it:
+the workspace must be there, every input must hash to what the driver hashed (a stale
+copy on a node is refused, not trained on) and the outputs' hashes go back to the
+driver, which refuses to record outputs it does not see the same way. Everything
+else — the stage keys, the lock file, the workspace lock and the "why it runs"
+messages — stays with the driver (:func:`~lieskill.pipeline.runner.run_stages`).
+"""
+
+from __future__ import annotations
+
+import socket
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from lieskill import __version__
+from lieskill.errors import PipelineError
+
+__all__ = ["RemoteResult", "RemoteWork", "execute"]
+
+WorkKind = Literal["train", "report"]
+
+
+@dataclass(frozen=True)
+class RemoteWork:
+    """What a worker needs to run one train or report stage.
+
+    Attributes:
+        kind: ``train`` or ``report``.
+        skill: The skill's name.
+        config: The workspace configuration (``WorkspaceConfig.model_dump(mode="json")``);
+            the worker validates it again, so both sides run the same configuration.
+        resume: Training may resume an interrupted run's checkpoint (``False`` for ``--force``).
+        cpus: CPUs the task declares and the torch threads it runs with (a train stage's
+            ``train.threads``; a report stage's ``run.ray.report_cpus``).
+    """
+
+    kind: WorkKind
+    skill: str
+    config: dict[str, Any] = field(repr=False)
+    resume: bool = True
+    cpus: int = 1
+
+
+@dataclass(frozen=True)
+class RemoteResult:
+    """What comes back from a worker.
+
+    Attributes:
+        lines: The stage's progress lines, in order (the driver prints them).
+        host: The worker's host name.
+        seconds: Wall time of the stage on the worker.
+        outputs: Content hash of every output as the worker sees it after writing.
+    """
+
+    lines: tuple[str, ...]
+    host: str
+    seconds: float
+    outputs: dict[str, str]
+
+
+def _not_shared(root: Path, host: str, what: str) -> PipelineError:
+    return PipelineError(
+        f"{what} on the Ray node {host}: the Ray executor needs the workspace {root} on a file "
+        "system that every node mounts at the same path (e.g. NFS); mount it there, or run "
+        "with --executor local"
+    )
+
+
+def execute(
+    work: RemoteWork, root: str, inputs: dict[str, str], outputs: list[str], version: str
+) -> RemoteResult:
+    """Run one stage's work in this process (on a worker), writing into the shared workspace.
+
+    Args:
+        work: The stage's work.
+        root: The workspace's absolute path (the same on every node).
+        inputs: Relative input path → content hash, as the driver computed them.
+        outputs: The stage's outputs, relative to ``root``.
+        version: The driver's lieskill version (stage keys include it).
+
+    Returns:
+        The stage's lines, where and how long it ran and its outputs' hashes.
+
+    Raises:
+        PipelineError: Another lieskill version on this node, or the workspace or an input
+            is not what the driver sees (no shared file system at the same path).
+        LieskillError: The stage's own error, unchanged.
+    """
+    import torch
+
+    from lieskill.pipeline.cache import content_hash
+    from lieskill.pipeline.stages import run_report, run_train
+    from lieskill.pipeline.workspace import CONFIG_FILE, Workspace
+    from lieskill.schemas.config import parse_config
+
+    host = socket.gethostname()
+    name = f"{work.kind}:{work.skill}"
+    if version != __version__:
+        raise PipelineError(
+            f"stage {name}: the Ray node {host} has lieskill {__version__}, the driver {version}; "
+            "install the same version on every node"
+        )
+    ws_root = Path(root)
+    if not (ws_root / CONFIG_FILE).is_file():
+        raise _not_shared(ws_root, host, f"stage {name}: {ws_root / CONFIG_FILE} does not exist")
+    for rel, digest in sorted(inputs.items()):
+        if content_hash(ws_root / rel) != digest:
+            raise _not_shared(
+                ws_root, host, f"stage {name}: the input {rel} differs from the driver's"
+            )
+    cfg = parse_config(work.config, f"{ws_root / CONFIG_FILE} (as the driver read it)")
+    ws = Workspace(ws_root)
+    lines: list[str] = []
+    torch.set_num_threads(work.cpus)  # the declared CPUs (train sets its own train.threads too)
+    t0 = time.perf_counter()
+    if work.kind == "train":
+        run_train(ws, cfg, work.skill, lines.append, resume=work.resume, progress=False)
+    elif work.kind == "report":
+        run_report(ws, cfg, work.skill, lines.append)
+    else:  # pragma: no cover - WorkKind is a closed set
+        raise PipelineError(f"stage {name}: unknown kind of remote work {work.kind!r}")
+    took = time.perf_counter() - t0
+    outs = {rel: content_hash(ws_root / rel) for rel in outputs}
+    return RemoteResult(tuple(lines), host, took, outs)
+
