@@ -59,6 +59,15 @@ def test_run_without_workspace(tmp_path: Path, capsys: pytest.CaptureFixture[str
     assert code == 2 and "lieskill init" in err
 
 
+def test_bad_executor_options_are_one_line(door_ws: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err = _cli(["run", str(door_ws), "--executor", "dask"], capsys)
+    assert code == 2 and err.strip().endswith("--executor: got 'dask'; allowed: local, ray")
+    assert len(err.strip().splitlines()) == 1 and "running" not in out
+    code, _, err = _cli(["train", str(door_ws), "--ray-address", "127.0.0.1:6379"], capsys)
+    assert code == 2 and "only with the Ray executor; add --executor ray" in err
+    assert not (door_ws / "lieskill.lock").exists()
+
+
 def test_stage_commands_with_cache(door_ws: Path, capsys: pytest.CaptureFixture[str]) -> None:
     code, _, err = _cli(["segment", str(door_ws)], capsys)
     assert code == 7 and "input prepared does not exist" in err

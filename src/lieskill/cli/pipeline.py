@@ -1,4 +1,8 @@
-"""`lieskill` commands of the pipeline area: init, schema, run, prepare, segment, train, demo."""
+"""`lieskill` commands of the pipeline area: init, schema, run, prepare, segment, train, demo.
+
+``run`` and ``train`` take ``--executor local|ray`` and ``--ray-address``
+(:mod:`lieskill.pipeline.executor`).
+"""
 
 from __future__ import annotations
 
@@ -28,8 +32,32 @@ def _echo(msg: str) -> None:
     typer.echo(msg)
 
 
+Executor_ = Annotated[
+    str | None,
+    typer.Option(
+        "--executor",
+        help="Where the train and report stages run: local (this process) or ray (Ray tasks; "
+        "needs `pip install 'lieskill[ray]'`). Default: run.executor of lieskill.yaml (local).",
+    ),
+]
+RayAddress = Annotated[
+    str | None,
+    typer.Option(
+        "--ray-address",
+        help="The Ray cluster to join (else RAY_ADDRESS, else run.ray.address; none: a local Ray "
+        "instance for this run). The workspace must be at the same path on every node.",
+    ),
+]
+
+
 def _run(
-    workspace: Path, only: set[str] | None, force: bool, prefix: str | None = None, wait: bool = False
+    workspace: Path,
+    only: set[str] | None,
+    force: bool,
+    prefix: str | None = None,
+    wait: bool = False,
+    executor: str | None = None,
+    ray_address: str | None = None,
 ) -> None:
     """Run the workspace's stages holding its lock (``only``/``prefix``: ``--stage`` values)."""
     from lieskill.pipeline import Workspace
@@ -37,11 +65,19 @@ def _run(
 
     ws = Workspace.open(workspace)  # the one-line "no workspace config here" error
     with workspace_lock(ws.root, wait=wait, command=command_line(), echo=_echo):
-        _run_locked(workspace, only, force, prefix)
+        _run_locked(workspace, only, force, prefix, executor, ray_address)
 
 
-def _run_locked(workspace: Path, only: set[str] | None, force: bool, prefix: str | None) -> None:
+def _run_locked(
+    workspace: Path,
+    only: set[str] | None,
+    force: bool,
+    prefix: str | None,
+    executor: str | None = None,
+    ray_address: str | None = None,
+) -> None:
     from lieskill.pipeline import Workspace, build_stages, run_stages
+    from lieskill.pipeline.executor import make_executor
     from lieskill.pipeline.stages import select_stages
 
     ws = Workspace.open(workspace)
@@ -50,7 +86,8 @@ def _run_locked(workspace: Path, only: set[str] | None, force: bool, prefix: str
     requested = [prefix] if prefix is not None else sorted(only) if only else []
     selected = select_stages(stages, requested, cfg) if requested else None
     t0 = time.perf_counter()
-    outcomes = run_stages(stages, ws.lock_path, _echo, force=force, only=selected)
+    with make_executor(executor, ray_address, cfg.run, _echo) as ex:
+        outcomes = run_stages(stages, ws.lock_path, _echo, force=force, only=selected, executor=ex)
     ran = sum(o.ran for o in outcomes)
     took = time.perf_counter() - t0
     _echo(f"{ran} of {len(outcomes)} stages ran in {took:.1f} s; lock: {ws.lock_path}")
@@ -96,9 +133,12 @@ def run_command(
         ),
     ] = None,
     wait: Wait = False,
+    executor: Executor_ = None,
+    ray_address: RayAddress = None,
 ) -> None:
     """Run the stale stages in order; say for each why it runs or that it is up to date."""
-    _run(workspace, set(stage) if stage else None, force, wait=wait)
+    only = set(stage) if stage else None
+    _run(workspace, only, force, wait=wait, executor=executor, ray_address=ray_address)
 
 
 @app.command("prepare")
@@ -119,12 +159,14 @@ def train_command(
     skill: Annotated[str | None, typer.Option("--skill", help="Only this skill.")] = None,
     force: Force = False,
     wait: Wait = False,
+    executor: Executor_ = None,
+    ray_address: RayAddress = None,
 ) -> None:
-    """Train the workspace's skills (skills/<name>/), one after another."""
+    """Train the workspace's skills (skills/<name>/): one after another, or as Ray tasks at once."""
     if skill is not None:
-        _run(workspace, {f"train:{skill}"}, force, wait=wait)
+        _run(workspace, {f"train:{skill}"}, force, wait=wait, executor=executor, ray_address=ray_address)
     else:
-        _run(workspace, None, force, "train", wait=wait)
+        _run(workspace, None, force, "train", wait=wait, executor=executor, ray_address=ray_address)
 
 
 @app.command("demo")

@@ -1,0 +1,284 @@
+"""``--executor ray`` on a real Ray cluster that the tests start on 127.0.0.1 (2 CPUs) and stop.
+
+The door example (two skills, a few epochs, real training and reports) gives the same
+weights and report figures as the local executor; a worker killed while it trains is
+replaced and the run completes with intact, recorded outputs; a run without an address
+starts its own local instance and stops it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+from lieskill.cli import main
+from lieskill.pipeline import content_hash
+from lieskill.pipeline.examples import init_workspace
+
+ray = pytest.importorskip("ray", reason="the Ray executor needs `pip install 'lieskill[ray]'`")
+
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("ray")]
+
+
+def run_cli(args: list[object], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    """Run ``lieskill ARGS`` in this process; (exit code, stdout, stderr)."""
+    code = 0
+    try:
+        main([str(a) for a in args])
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _processes_in(temp_dir: str) -> list[Any]:
+    import psutil
+
+    found = []
+    for p in psutil.process_iter(["cmdline"]):
+        with_cmd = p.info.get("cmdline") or []
+        if any(temp_dir in a for a in with_cmd):
+            found.append(p)
+    return found
+
+
+@pytest.fixture(scope="module")
+def ray_head() -> Iterator[tuple[str, int]]:
+    """A Ray head node (2 CPUs) on 127.0.0.1, stopped after the module: (address, its pid)."""
+    temp_dir = tempfile.mkdtemp(prefix="lsray-", dir="/tmp")  # Ray's socket paths must stay short
+    port = _free_port()
+    ports = {
+        f"--{k}={_free_port()}"
+        for k in (
+            "ray-client-server-port",
+            "dashboard-agent-listen-port",
+            "dashboard-agent-grpc-port",
+            "metrics-export-port",
+            "runtime-env-agent-port",
+            "node-manager-port",
+            "object-manager-port",
+        )
+    }
+    cmd = [
+        str(Path(sys.executable).parent / "ray"),
+        "start",
+        "--head",
+        "--block",
+        "--node-ip-address=127.0.0.1",
+        f"--port={port}",
+        "--num-cpus=2",
+        "--include-dashboard=false",
+        "--disable-usage-stats",
+        f"--temp-dir={temp_dir}",
+        *sorted(ports),
+    ]
+    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
+    head = subprocess.Popen(
+        cmd, env=env, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    address = f"127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 120
+        while True:  # up once a driver can join
+            try:
+                ray.init(address=address, logging_level="ERROR")
+                assert ray.cluster_resources().get("CPU") == 2.0
+                ray.shutdown()
+                break
+            except (ConnectionError, RuntimeError):
+                if time.monotonic() > deadline or head.poll() is not None:
+                    raise
+                time.sleep(0.5)
+        yield address, head.pid
+    finally:
+        if ray.is_initialized():
+            ray.shutdown()
+        head.send_signal(signal.SIGTERM)  # `ray start --block` stops the node's processes
+        try:
+            head.wait(60)
+        except subprocess.TimeoutExpired:
+            os.killpg(head.pid, signal.SIGKILL)
+            head.wait(10)
+        deadline = time.monotonic() + 30
+        while _processes_in(temp_dir) and time.monotonic() < deadline:
+            time.sleep(0.5)
+        left = _processes_in(temp_dir)
+        for p in left:
+            p.kill()
+        shutil.rmtree(temp_dir, ignore_errors=True)
+        assert not left, f"Ray processes left behind: {left}"
+
+
+def _door(root: Path, epochs: int = 3, report: bool = True) -> Path:
+    init_workspace(root, "door", n_demos=3)
+    cfg = root / "lieskill.yaml"
+    data = yaml.safe_load(cfg.read_text())
+    for s in data["skills"]:
+        s["train"].update(epochs=epochs, max_seconds=600, threads=1)
+    data["report"] = {"enabled": report, "n_random": 16}
+    data["package"] = {"enabled": False}
+    cfg.write_text(yaml.safe_dump(data, sort_keys=False))
+    return root
+
+
+def _weights(root: Path) -> dict[str, str]:
+    return {p.parent.name: content_hash(p) for p in sorted((root / "skills").glob("*/model.safetensors"))}
+
+
+def _figures(root: Path, skill: str) -> Any:
+    """A report's metrics.json without its wall-clock fields and the workspace's path."""
+
+    def strip(node: Any) -> Any:
+        if isinstance(node, dict):
+            return {
+                k: strip(v)
+                for k, v in node.items()
+                if "seconds" not in k and k not in ("train_dir", "workspace")
+            }
+        if isinstance(node, list):
+            return [strip(v) for v in node]
+        return node
+
+    return strip(json.loads((root / "reports" / skill / "metrics.json").read_text()))
+
+
+def _lock_matches_files(root: Path) -> None:
+    lock = json.loads((root / "lieskill.lock").read_text())["stages"]
+    for rec in lock.values():
+        assert rec["outputs"] == {k: content_hash(root / k) for k in rec["outputs"]}
+
+
+def test_ray_run_equals_local_run(
+    ray_head: tuple[str, int],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    address, _ = ray_head
+    a, b = _door(tmp_path / "local"), _door(tmp_path / "ray")
+    code, out, err = run_cli(["run", a], capsys)
+    assert code == 0, err
+    code, out, err = run_cli(["run", b, "--executor", "ray", "--ray-address", address], capsys)
+    assert code == 0, err
+    assert f"ray: joined {address} (1 node(s), 2 CPUs)" in out
+    for name in ("train:approach", "train:grasp_twist_pull"):
+        assert f"  {name}: ran on " in out and "(1 CPU)" in out
+    assert "  report:approach: ran on " in out
+    assert _weights(a) == _weights(b) and len(_weights(a)) == 2
+    for skill in ("approach", "grasp_twist_pull"):
+        assert _figures(a, skill) == _figures(b, skill)
+    assert (b / "reports" / "task-open_door" / "index.html").is_file()
+    _lock_matches_files(b)
+    # up to date either way, and an up-to-date run joins no cluster
+    for extra in (["--executor", "ray", "--ray-address", address], []):
+        code, out, err = run_cli(["run", b, *extra], capsys)
+        assert code == 0, err
+        assert "0 of 8 stages ran" in out and "ray:" not in out
+
+
+def _kill_when_running(head_pid: int, title: str, killed: list[int], stop: threading.Event) -> None:
+    import psutil
+
+    while not stop.is_set():
+        for p in psutil.Process(head_pid).children(recursive=True):
+            try:
+                if p.cmdline()[:1] == [title]:
+                    p.send_signal(signal.SIGKILL)
+                    killed.append(p.pid)
+                    return
+            except psutil.Error:
+                continue
+        time.sleep(0.05)
+
+
+def test_killed_worker_is_replaced_and_the_run_completes(
+    ray_head: tuple[str, int],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    address, head_pid = ray_head
+    ws = _door(tmp_path / "ws", epochs=8, report=False)
+    killed: list[int] = []
+    stop = threading.Event()
+    killer = threading.Thread(
+        target=_kill_when_running, args=(head_pid, "ray::train:approach", killed, stop), daemon=True
+    )
+    killer.start()
+    try:
+        code, out, err = run_cli(["run", ws, "--executor", "ray", "--ray-address", address], capsys)
+    finally:
+        stop.set()
+        killer.join(10)
+    assert killed, "the worker running train:approach was never seen"
+    assert code == 0, err
+    assert "train:approach: its Ray worker was lost (" in out
+    assert "running it again (attempt 2 of 4)" in out
+    assert "  train:approach: ran on " in out and "(1 CPU, attempt 2)" in out
+    _lock_matches_files(ws)
+    summary = json.loads((ws / "skills" / "approach" / "train_summary.json").read_text())
+    assert summary["epochs_run"] == 8
+    assert not [p for p in (ws / "skills").iterdir() if p.name.startswith(".")]  # no temporaries left
+    code, out, err = run_cli(["run", ws, "--executor", "ray", "--ray-address", address], capsys)
+    assert code == 0 and "0 of 5 stages ran" in out, err
+
+
+def test_a_run_without_address_starts_and_stops_its_own_instance(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import psutil
+
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    ws = _door(tmp_path / "ws", epochs=1, report=False)
+    cfg = ws / "lieskill.yaml"
+    data = yaml.safe_load(cfg.read_text())
+    data["run"] = {"executor": "ray", "ray": {"num_cpus": 1}}
+    cfg.write_text(yaml.safe_dump(data, sort_keys=False))
+    code, out, err = run_cli(["train", ws, "--skill", "approach"], capsys)
+    assert code == 7 and "input segments/skills/approach does not exist" in err  # nothing started
+    code, out, err = run_cli(
+        ["run", ws, "--stage", "ingest", "--stage", "prepare", "--stage", "segment"], capsys
+    )
+    assert code == 0, err
+    code, out, err = run_cli(["train", ws, "--skill", "approach"], capsys)
+    assert code == 0, err
+    assert "ray: started a local Ray instance (1 CPUs)" in out
+    assert "  train:approach: ran on " in out
+    assert not ray.is_initialized()
+
+    def ray_children() -> list[str]:
+        found = []
+        for p in psutil.Process().children(recursive=True):
+            try:
+                if p.status() != psutil.STATUS_ZOMBIE and p.name() in ("raylet", "gcs_server"):
+                    found.append(p.name())
+            except psutil.Error:
+                continue
+        return found
+
+    deadline = time.monotonic() + 20  # the instance's processes exit a moment after ray.shutdown
+    while ray_children() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not ray_children()
