@@ -15,7 +15,7 @@ export LIESKILL_DATA ?= $(abspath $(CURDIR)/../shared/data)
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(PIP) install --disable-pip-version-check -q torch==2.13.0
-	$(PIP) install --disable-pip-version-check -q -e '.[dev,bench,ray]'
+	$(PIP) install --disable-pip-version-check -q -e '.[dev,bench,ray,sim]'
 	touch $(STAMP)
 
 install: $(STAMP)

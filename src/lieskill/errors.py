@@ -80,3 +80,12 @@ class WorkspaceBusyError(LieskillError):
     """Another lieskill process holds the workspace lock (exit 75, ``EX_TEMPFAIL``: try again later)."""
 
     exit_code = 75
+
+
+class SimError(LieskillError):
+    """A simulation cannot run (exit 9): no PyBullet, a motion out of reach, a scene that does not fit.
+
+    The message says what to change (install ``lieskill[sim]``, move the base, pick another scene).
+    """
+
+    exit_code = 9
