@@ -6,7 +6,7 @@ them here is what makes them part of the CLI.
 
 from __future__ import annotations
 
-from lieskill.cli import artifact, ingest, pipeline, report  # noqa: F401  (registers commands)
+from lieskill.cli import artifact, ingest, pipeline, report, sim  # noqa: F401  (registers commands)
 from lieskill.cli.app import app, main
 
 __all__ = ["app", "main"]

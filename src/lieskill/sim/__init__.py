@@ -18,6 +18,7 @@ from __future__ import annotations
 from lieskill.sim.bullet import INSTALL_HINT, available
 from lieskill.sim.control import ControllerGains, dls_step
 from lieskill.sim.options import Push, PushSpec, SimOptions
+from lieskill.sim.run import SimRun, simulate
 
 __all__ = [
     "INSTALL_HINT",
@@ -25,6 +26,8 @@ __all__ = [
     "Push",
     "PushSpec",
     "SimOptions",
+    "SimRun",
     "available",
     "dls_step",
+    "simulate",
 ]

@@ -44,8 +44,9 @@ def _quiet_stderr() -> Iterator[None]:
 
 
 def _import() -> ModuleType:
-    if "pybullet" in sys.modules:
-        return sys.modules["pybullet"]
+    mod = sys.modules.get("pybullet")
+    if mod is not None:
+        return mod
     with _quiet_stderr():
         return importlib.import_module("pybullet")
 
