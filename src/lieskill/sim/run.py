@@ -72,7 +72,7 @@ PERTURB_MARGIN = 0.25  # the perturbed posture ends this close to a joint limit 
 LATCH_TORQUE = 300.0
 HINGE_FRICTION = 0.5
 HANDLE_SPRING = 0.8
-FLOOR_Z = 0.0
+FLOOR_BELOW = 0.4  # the floor is at z = 0, or this far below the lowest commanded pose
 FEED_FORWARD = 1.0
 
 
@@ -386,10 +386,22 @@ def _frame(pb: ModuleType, client: int, cam: tuple[Any, Any], size: tuple[int, i
     return out
 
 
-def _perturb_posture(robot: Panda, q: Array, pose: Array) -> Array:
+def _touches(robot: Panda, bodies: list[int], within: float = 0.01) -> bool:
+    """Whether a link of the arm (not its base) is within ``within`` of one of ``bodies``."""
+    pb, c = robot.pb, robot.client
+    for body in bodies:
+        for pt in pb.getClosestPoints(robot.id, body, within, physicsClientId=c):
+            if pt[3] >= 0:
+                return True
+    return False
+
+
+def _perturb_posture(robot: Panda, q: Array, pose: Array, obstacles: list[int]) -> Array:
     """Move the arm along its self-motion (the same hand pose) until a joint is PERTURB_MARGIN from its limit.
 
-    Both ways along the self-motion are tried; the one that gets closer to a limit is kept.
+    Both ways along the self-motion are tried, stopping before a link would come within
+    1 cm of the scene (``obstacles``: the table, the door, the floor); the one that gets
+    closer to a limit is kept.
     """
     best, best_margin = q, float(robot.margin(q).min())
     for sign in (1.0, -1.0):
@@ -402,6 +414,8 @@ def _perturb_posture(robot: Panda, q: Array, pose: Array) -> Array:
             n = n if float(n @ prev) >= 0 else -n  # keep going the same way
             nxt, ep, er = robot.solve_ik(pose, cur + 0.05 * n, rest=cur + 0.05 * n, iterations=60)
             if ep > 1e-3 or er > 1e-2 or float(np.linalg.norm(nxt - cur)) < 1e-4:
+                break
+            if _touches(robot, obstacles):  # solve_ik left the arm at nxt
                 break
             prev, cur = n, nxt
         m = float(robot.margin(cur).min())
@@ -518,18 +532,19 @@ def simulate(policy: Skill | Task, options: SimOptions, progress: Progress | Non
         if scene == "table" and plane is None:
             raise SimError(f"{task.name}: --scene table needs a limit-cycle skill (a table under its cycle)")
         names: dict[int, str] = {}
-        names[add_floor(pb, client, FLOOR_Z)] = "floor"
+        floor_z = min(0.0, float(np.min(commanded[:, 2])) - FLOOR_BELOW)
+        names[add_floor(pb, client, floor_z)] = "floor"
         say("placing the arm's base")
         idx = np.linspace(0, len(commanded) - 1, 36).round().astype(int)
         path = np.concatenate([commanded[idx, :7], np.stack([s.target[:7] for s in skills])])
-        base = place_base(pb, client, first_target[:7], path, options.base)
+        base = place_base(pb, client, first_target[:7], path, options.base, floor_z)
         if not base.reachable:
             warnings.append(
                 "the given base does not reach every pose of the commanded motion within 2 mm / 0.02 rad"
             )
         robot = Panda(pb, client, base.position, base.yaw)
         names[robot.id] = "panda"
-        ped = add_pedestal(pb, client, base.position, FLOOR_Z)
+        ped = add_pedestal(pb, client, base.position, floor_z)
         if ped is not None:
             names[ped] = "pedestal"
         table = None
@@ -539,7 +554,7 @@ def simulate(policy: Skill | Task, options: SimOptions, progress: Progress | Non
             table = Table(plane.centre, plane.normal, plane.axes, size, table_clearance(plane, commanded))
             names[add_table(pb, client, table)] = "table"
         if door is not None:
-            door_id, door_text = add_door(pb, client, door, FLOOR_Z)
+            door_id, door_text = add_door(pb, client, door, floor_z)
             names[door_id] = "door"
             for j in (0, 1):
                 pb.setJointMotorControl2(door_id, j, pb.VELOCITY_CONTROL, force=0.0, physicsClientId=client)
@@ -555,7 +570,8 @@ def simulate(policy: Skill | Task, options: SimOptions, progress: Progress | Non
                 "give another --start or --base"
             )
         if options.perturb:
-            q0 = _perturb_posture(robot, q0, start_pose)
+            scenery = [b for b, what in names.items() if what in ("table", "door", "floor")]
+            q0 = _perturb_posture(robot, q0, start_pose, scenery)
         opening0 = float(np.clip(grip0[0], 0.0, Panda.MAX_OPENING)) if k_grip else Panda.MAX_OPENING / 2
         robot.reset(q0, opening0)
 

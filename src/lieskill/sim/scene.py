@@ -1,6 +1,7 @@
 """The scene around the arm: floor, pedestal, a table under a cycle, a door for a door task; base placement.
 
-The skill's frame is the simulator's world (z up). The arm's base is placed where the
+The skill's frame is the simulator's world (z up; the floor at z = 0, or 40 cm below the lowest
+commanded pose when that is lower). The arm's base is placed where the
 commanded motion is comfortably reachable: candidate bases at several distances and
 heights behind the target (facing it) are scored by solving inverse kinematics along the
 commanded path (every pose reached to 2 mm and 0.02 rad) and keeping the base whose
@@ -165,6 +166,7 @@ def place_base(
     target: Array,
     path: Array,
     given: tuple[float, float, float, float] | None = None,
+    floor_z: float = 0.0,
 ) -> BasePlacement:
     """Choose the arm's base: the given one, or the best of a search (module doc).
 
@@ -174,6 +176,7 @@ def place_base(
         target: the (first) target pose the arm faces.
         path: the commanded poses to reach (k × 7; a few dozen samples).
         given: ``(x, y, z, yaw)`` to use instead of searching.
+        floor_z: the floor's height: no base below it.
 
     Returns:
         The :class:`BasePlacement`.
@@ -200,7 +203,7 @@ def place_base(
                 for dz in HEIGHTS:
                     back = np.array([math.cos(yaw), math.sin(yaw), 0.0])
                     pos = target[:3] - dist * back + np.array([0.0, 0.0, dz])
-                    pos[2] = max(pos[2], 0.0)
+                    pos[2] = max(pos[2], floor_z)
                     robot.move_base(pos, yaw)
                     tried += 1
                     ok, margin = _score(robot, path)
