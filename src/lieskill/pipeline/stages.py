@@ -186,6 +186,7 @@ def run_report(
         provenance={"workspace": str(ws.root), "sources": sources},
         thresholds=Thresholds(**cfg.report.thresholds.model_dump()),
         velocity_limits=VelocityLimits(linear=lim.linear, angular=lim.angular, gripper=lim.gripper),
+        sim=cfg.report.sim,
     )
     verdict = rep.get("verdict", {})
     status = verdict.get("status") or ("PASS" if verdict.get("ok") else "FAIL")
@@ -242,6 +243,8 @@ def run_task_outputs(ws: Workspace, cfg: WorkspaceConfig, task: str, kind: str, 
             ws.reports / f"task-{task}",
             segments_dir=ws.segments,
             skills_data=data,
+            sim=_runtime_task(ws, cfg, task, data) if cfg.report.sim else None,
+            seed=cfg.report.seed,
         )
         echo(f"  report: task {task}: {page}")
     else:
@@ -255,6 +258,33 @@ def run_task_outputs(ws: Workspace, cfg: WorkspaceConfig, task: str, kind: str, 
             sign_key=ws.resolve(cfg.package.sign_key) if cfg.package.sign_key else None,
         )
         echo(f"  package: task {task}: {folder}")
+
+
+def _runtime_task(ws: Workspace, cfg: WorkspaceConfig, task: str, data: dict[str, Any]) -> Any:
+    """The task as its artifact will run it: the trained skills with their limits and tolerances."""
+    from lieskill.runtime import Skill, Task, VelocityLimits
+    from lieskill.stages.package import velocity_limits
+    from lieskill.stages.train import load_trained
+
+    t = next(t for t in cfg.tasks if t.name == task)
+    skills = []
+    for name in t.skills:
+        d = data[name]
+        _, model = load_trained(ws.skill(name))
+        model.eval()
+        lim = velocity_limits(d, cfg.package.velocity_limits.model_dump())
+        manifest = {"kind": "skill", "name": name, "group": d.group, "chart": d.chart}
+        skills.append(
+            Skill(
+                name,
+                manifest,
+                model,
+                d.target,
+                dtype=next(model.parameters()).dtype,
+                velocity_limits=VelocityLimits(linear=lim.linear, angular=lim.angular, gripper=lim.gripper),
+            )
+        )
+    return Task(task, skills, [cfg.package.tolerance(s) for s in t.skills])
 
 
 def _skill_seg_keys(cfg: WorkspaceConfig) -> dict[str, Any]:
@@ -387,6 +417,11 @@ def _task_stage(
     if kind == "report":
         ins = [ws.reports / s for s in skills]
         outs = [ws.reports / f"task-{task}"]
+        if cfg.report.sim:  # the simulated task runs the trained skills, switching at the tolerances
+            ins = ins + [ws.skill(s) for s in skills]
+            keys = keys | {
+                f"package.tolerance.{s}": cfg.package.tolerance(s) for s in skills
+            }
     else:
         ins = [ws.artifacts / s for s in skills]
         outs = [ws.artifacts / task, ws.artifacts / f"{task}.lieskill"]

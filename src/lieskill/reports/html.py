@@ -221,7 +221,9 @@ def _tolerances(report: dict[str, Any]) -> str:
     return f"<p id='tolerances' class='muted'>{_e(tol)}</p>"
 
 
-def skill_page(report: dict[str, Any], figures: Sequence[FigureRef], out: Path) -> Path:
+def skill_page(
+    report: dict[str, Any], figures: Sequence[FigureRef], out: Path, sections: Sequence[str] = ()
+) -> Path:
     """Write a skill's ``index.html``.
 
     Args:
@@ -229,6 +231,8 @@ def skill_page(report: dict[str, Any], figures: Sequence[FigureRef], out: Path) 
             checks, config, provenance).
         figures: the figures to embed, in order.
         out: the HTML file to write.
+        sections: more sections (HTML) after the two judgements, e.g. "On a simulated arm"
+            (:func:`lieskill.reports.sim_section.section_html`).
 
     Returns:
         ``out``.
@@ -253,6 +257,7 @@ def skill_page(report: dict[str, Any], figures: Sequence[FigureRef], out: Path) 
         parts.append("<p>No warnings.</p>")
     parts.append(_faithful_section(report))
     parts.append(_stable_section(report))
+    parts.extend(sections)
 
     parts.append("<h2>Headline metrics</h2>")
     mt = report["metrics"]
@@ -298,8 +303,14 @@ def skill_page(report: dict[str, Any], figures: Sequence[FigureRef], out: Path) 
     return out
 
 
-def task_page(task: str, skills: Sequence[SkillLink], out: Path, timeline: Path | None = None) -> Path:
-    """Write a task's index page linking its skills' reports (and the task timeline figure)."""
+def task_page(
+    task: str,
+    skills: Sequence[SkillLink],
+    out: Path,
+    timeline: Path | None = None,
+    sections: Sequence[str] = (),
+) -> Path:
+    """Write a task's index page linking its skills' reports (the task timeline figure, more ``sections``)."""
     ok = all(s.ok for s in skills)
     parts = [_head(f"lieskill task: {task}")]
     parts.append(f"<h1>Task <code>{_e(task)}</code></h1>")
@@ -321,6 +332,7 @@ def task_page(task: str, skills: Sequence[SkillLink], out: Path, timeline: Path 
         "<table><tr><th class='l'>skill</th><th class='l'>verdict</th><th>warnings</th>"
         f"<th class='l'>summary</th></tr>{rows}</table>"
     )
+    parts.extend(sections)
     if timeline is not None and timeline.exists():
         parts.append(
             f"<h2>Timeline</h2><figure><img src='{_data_uri(timeline)}' alt='task timeline'>"

@@ -16,6 +16,7 @@ import json
 import logging
 import math
 import os
+import shutil
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -493,8 +494,9 @@ def _write_files(
     verdict: Verdict,
     tmp: Path,
     say: Callable[[str], None],
+    sim: Callable[[Path], list[str]] | None = None,
 ) -> None:
-    """Figures, the rerun recording, ``metrics.json`` and ``index.html`` into ``tmp``."""
+    """Figures, the rerun recording, ``metrics.json``, ``index.html`` (and the simulated arm) into ``tmp``."""
     rows, summary = figs_in
     say(f"report {data.name}: figures")
     figs = _figures(ev, rows, summary, tmp)
@@ -509,6 +511,7 @@ def _write_files(
         rrd_ok = False
         verdict.warnings.append(f"Report: the rerun recording could not be written ({exc}).")
         log.warning("rerun recording failed: %s", exc)
+    sections = sim(tmp) if sim is not None else []
     doc["verdict"] = verdict.to_dict()
     doc["files"] = {
         "html": HTML_FILE,
@@ -516,11 +519,24 @@ def _write_files(
         "rerun": RRD_FILE if rrd_ok else None,
         "figures": [f.path.name for f in figs],
     }
+    if sim is not None:
+        doc["files"]["sim"] = "sim/sim.json"
     clean = _clean(doc)
     doc.clear()
     doc.update(clean)
     (tmp / METRICS_FILE).write_text(json.dumps(doc, indent=2, sort_keys=False, allow_nan=False))
-    skill_page(doc, figs, tmp / HTML_FILE)
+    skill_page(doc, figs, tmp / HTML_FILE, sections)
+
+
+def _sim_defaults(ev: Evaluation, checks: dict[str, Any], dt: float) -> dict[str, float]:
+    """The report's push and perturbation, for the simulated arm (:mod:`lieskill.reports.sim_section`)."""
+    extent = checks.get("pos_extent_m")
+    st = ev.settings
+    out = {"push_s": ev.push_step * dt, "perturb_rad": float(st["perturb_rot_rad"])}
+    if isinstance(extent, (int, float)) and extent > 0:
+        out["push_m"] = float(st["push_pos_frac"]) * float(extent)
+        out["perturb_m"] = float(st["perturb_pos_frac"]) * float(extent)
+    return out
 
 
 def report_skill(
@@ -536,6 +552,7 @@ def report_skill(
     provenance: dict[str, Any] | None = None,
     thresholds: Thresholds | None = None,
     velocity_limits: VelocityLimits | None = None,
+    sim: bool = False,
 ) -> dict[str, Any]:
     """Write one skill's report (``index.html``, PNGs, ``metrics.json``, ``rollouts.rrd``) atomically.
 
@@ -555,12 +572,15 @@ def report_skill(
             ``report.thresholds`` of ``lieskill.yaml``).
         velocity_limits: the command limits the artifact will record (the package stage's
             :func:`~lieskill.stages.package.velocity_limits`): the rollouts run with them.
+        sim: also execute the skill on the simulated arm (``report.sim``; needs
+            ``lieskill[sim]``): ``sim/`` and the "On a simulated arm" section.
 
     Returns:
         The content of ``metrics.json``.
 
     Raises:
         InputError: the trained run is missing or unreadable.
+        SimError: ``sim`` without PyBullet, or the arm cannot reach the skill's motion.
     """
     from lieskill.stages.train import load_trained
 
@@ -596,8 +616,27 @@ def report_skill(
         )
     prov = _provenance(train_dir, data, summary, data_now, provenance or {})
     doc = _report_doc(data, ev, verdict, (metrics, checks, spec_d, summary), split, prov)
+    sim_fn = None
+    if sim:
+        from lieskill.reports.sim_section import SIM_DIR, section_html, simulate_into
+        from lieskill.runtime import Skill
+
+        manifest = {"kind": "skill", "name": data.name, "group": data.group, "chart": data.chart}
+        dtype = next(model.parameters()).dtype
+        policy = Skill(
+            data.name, manifest, model, np.asarray(data.target), dtype=dtype, velocity_limits=velocity_limits
+        )
+        defaults = _sim_defaults(ev, checks, data.dt)
+
+        def sim_fn(tmp: Path) -> list[str]:
+            sim_dir = tmp / SIM_DIR
+            sim_doc = simulate_into(
+                policy, sim_dir, defaults, s.seed, lambda m: say(f"report {data.name}: {m}")
+            )
+            return [section_html(sim_doc, sim_dir)]
+
     with atomic_directory(out_dir) as tmp:
-        _write_files(ev, data, doc, (_loss_rows(train_dir), summary), verdict, tmp, say)
+        _write_files(ev, data, doc, (_loss_rows(train_dir), summary), verdict, tmp, say, sim_fn)
     say(f"report {data.name}: {verdict.status} -> {out_dir / HTML_FILE}")
     return doc
 
@@ -658,6 +697,8 @@ def report_task(
     *,
     segments_dir: Path | None = None,
     skills_data: dict[str, SkillData] | None = None,
+    sim: Any = None,
+    seed: int = 0,
 ) -> Path:
     """Write a task's ``index.html`` linking its skills' reports, with the task timeline.
 
@@ -667,9 +708,15 @@ def report_task(
         out_dir: the task's folder (``index.html`` and ``timeline.png`` go here).
         segments_dir: the segment stage's folder (``cuts.json``, ``proposals.yaml``) for the timeline.
         skills_data: the skills' data (segment bounds, gripper signal) for the timeline.
+        sim: a :class:`lieskill.runtime.Task` to execute on the simulated arm (``report.sim``):
+            ``sim/`` and the "On a simulated arm" section (a door task opens a generated door).
+        seed: the simulation's seed.
 
     Returns:
         The path of the task's ``index.html``.
+
+    Raises:
+        SimError: ``sim`` without PyBullet, or the arm cannot reach the task's motion.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -692,6 +739,35 @@ def report_task(
         )
         if rows:
             timeline = F.fig_task_timeline(task, rows, out_dir / "timeline.png")
+    from lieskill.reports.sim_section import SIM_DIR
+
+    sections: list[str] = []
+    if sim is not None:
+        from lieskill.reports.sim_section import section_html, simulate_into
+
+        first = next(iter(skill_reports.values()), None)
+        defaults = _report_sim_defaults(Path(first) / METRICS_FILE) if first is not None else {}
+        with atomic_directory(out_dir / SIM_DIR) as tmp:
+            sim_doc = simulate_into(sim, tmp, defaults, seed)
+        sections.append(section_html(sim_doc, out_dir / SIM_DIR))
+    elif (out_dir / SIM_DIR).is_dir():
+        shutil.rmtree(out_dir / SIM_DIR)  # a simulation of an earlier run: not of these skills
     with atomic_file(out_dir / HTML_FILE) as tmp:
-        task_page(task, links, tmp, timeline)
+        task_page(task, links, tmp, timeline, sections)
     return out_dir / HTML_FILE
+
+
+def _report_sim_defaults(metrics: Path) -> dict[str, float]:
+    """A written report's push and perturbation (its ``metrics.json``), for a task's simulated arm."""
+    try:
+        rep = json.loads(metrics.read_text())
+        st, ck = rep["settings"], rep["checks"]
+        extent, dt = float(ck["pos_extent_m"]), float(rep["provenance"]["dt"])
+        return {
+            "push_s": float(ck["push_step"]) * dt,
+            "push_m": float(st["push_pos_frac"]) * extent,
+            "perturb_m": float(st["perturb_pos_frac"]) * extent,
+            "perturb_rad": float(st["perturb_rot_rad"]),
+        }
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}

@@ -242,12 +242,15 @@ class ReportConfig(StrictModel):
         n_random: Random starts in the workspace for ``convergence_rate``.
         seed: Seed of every random draw of the evaluation.
         thresholds: When a fidelity figure is good, warns or fails (issue 12).
+        sim: Also execute each skill and each task on the simulated Franka Panda
+            (``lieskill[sim]``; issue 15): the report gains an "On a simulated arm" section.
     """
 
     enabled: bool = True
     n_random: int = Field(1000, ge=1, le=1_000_000)
     seed: int = Field(0, ge=0, le=MAX_SEED)
     thresholds: ReportThresholds = ReportThresholds()
+    sim: bool = False
 
 
 class VelocityLimitsConfig(StrictModel):
