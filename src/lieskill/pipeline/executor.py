@@ -48,7 +48,10 @@ __all__ = [
     "Job",
     "LocalExecutor",
     "RayExecutor",
+    "connect_ray",
+    "disconnect_ray",
     "make_executor",
+    "max_node_cpus",
     "ray_address",
     "require_ray",
 ]
@@ -85,6 +88,79 @@ def ray_address(cli: str | None, run: RunConfig) -> str | None:
         if value is not None and value.strip():
             return value.strip()
     return None
+
+
+def connect_ray(address: str | None, num_cpus: int | None, echo: Echo = print) -> bool:
+    """Join the Ray cluster at ``address``, or start a local instance; say which.
+
+    A program that already called ``ray.init`` keeps its session. A local instance
+    (``address`` ``None``) listens on 127.0.0.1 only and has no dashboard.
+
+    Args:
+        address: The cluster (:func:`ray_address`); ``None``: a local instance of ``num_cpus``.
+        num_cpus: CPUs of the local instance (``None``: every CPU of this machine).
+        echo: Where the one line (started / joined, with the CPUs) goes.
+
+    Returns:
+        Whether this call connected (then :func:`disconnect_ray` shuts down or leaves).
+
+    Raises:
+        PipelineError: The cluster cannot be joined or the instance cannot start.
+    """
+    import ray
+
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # nothing leaves this machine unasked
+    owns = False
+    if not ray.is_initialized():
+        kwargs: dict[str, Any] = {
+            "logging_level": logging.WARNING,
+            "log_to_driver": True,
+            "namespace": "lieskill",
+        }
+        if address is None:
+            kwargs |= {
+                "address": "local",
+                "num_cpus": num_cpus,
+                "include_dashboard": False,
+                "_node_ip_address": "127.0.0.1",
+            }
+        else:
+            kwargs["address"] = address
+        try:
+            ray.init(**kwargs)
+        except (ConnectionError, RuntimeError, ValueError, TimeoutError) as exc:
+            where = f"the Ray cluster at {address}" if address else "a local Ray instance"
+            raise PipelineError(
+                f"cannot start or join {where}: {_first_line(exc)}; check the address (--ray-address, "
+                "RAY_ADDRESS, run.ray.address) or start a cluster with `ray start --head`"
+            ) from None
+        owns = True
+    nodes = _alive_nodes()
+    total = sum(float(n.get("Resources", {}).get("CPU", 0.0)) for n in nodes)
+    if address is None and owns:
+        echo(f"ray: started a local Ray instance ({total:.0f} CPUs)")
+    else:
+        echo(f"ray: joined {address or 'the running Ray session'} ({len(nodes)} node(s), {total:.0f} CPUs)")
+    return owns
+
+
+def disconnect_ray(owns: bool) -> None:
+    """Undo :func:`connect_ray`: a local instance stops, a joined cluster keeps running."""
+    if owns:
+        import ray
+
+        ray.shutdown()
+
+
+def _alive_nodes() -> list[dict[str, Any]]:
+    import ray
+
+    return [n for n in ray.nodes() if n.get("Alive")]  # type: ignore[no-untyped-call]
+
+
+def max_node_cpus() -> float:
+    """The most CPUs one live node of the connected cluster has (what one task can declare)."""
+    return max((float(n.get("Resources", {}).get("CPU", 0.0)) for n in _alive_nodes()), default=0.0)
 
 
 class Job:
@@ -209,54 +285,16 @@ class RayExecutor(Executor):
 
         if self._started:
             return
-        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # nothing leaves this machine unasked
-        if ray.is_initialized():  # a program that already called ray.init: use its session
-            self._owns = False
-        else:
-            kwargs: dict[str, Any] = {
-                "logging_level": logging.WARNING,
-                "log_to_driver": True,
-                "namespace": "lieskill",
-            }
-            if self.address is None:
-                # the run's own instance listens on this machine only
-                kwargs |= {
-                    "address": "local",
-                    "num_cpus": self.num_cpus,
-                    "include_dashboard": False,
-                    "_node_ip_address": "127.0.0.1",
-                }
-            else:
-                kwargs["address"] = self.address
-            try:
-                ray.init(**kwargs)
-            except (ConnectionError, RuntimeError, ValueError, TimeoutError) as exc:
-                where = f"the Ray cluster at {self.address}" if self.address else "a local Ray instance"
-                first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-                raise PipelineError(
-                    f"cannot start or join {where}: {first}; check the address (--ray-address, "
-                    "RAY_ADDRESS, run.ray.address) or start a cluster with `ray start --head`"
-                ) from None
-            self._owns = True
+        self._owns = connect_ray(self.address, self.num_cpus, self.echo)
         self._started = True
-        nodes = [n for n in ray.nodes() if n.get("Alive")]  # type: ignore[no-untyped-call]
-        self._max_node_cpus = max((float(n.get("Resources", {}).get("CPU", 0.0)) for n in nodes), default=0.0)
-        total = sum(float(n.get("Resources", {}).get("CPU", 0.0)) for n in nodes)
-        if self.address is None and self._owns:
-            self.echo(f"ray: started a local Ray instance ({total:.0f} CPUs)")
-        else:
-            where = self.address or "the running Ray session"
-            self.echo(f"ray: joined {where} ({len(nodes)} node(s), {total:.0f} CPUs)")
+        self._max_node_cpus = max_node_cpus()
         self._fn = ray.remote(execute)
 
     def close(self) -> None:
         """Stop the local instance (a joined cluster keeps running); clean what lost workers left."""
         if not self._started:
             return
-        if self._owns:
-            import ray
-
-            ray.shutdown()
+        disconnect_ray(self._owns)
         self._started = False
         if self._lost_workers:
             from lieskill.pipeline.wslock import clean_workspace_temps
@@ -356,9 +394,7 @@ def _task_cause(exc: Any) -> BaseException:
     return cause
 
 
-def make_executor(
-    choice: str | None, address: str | None, run: RunConfig, echo: Echo = print
-) -> Executor:
+def make_executor(choice: str | None, address: str | None, run: RunConfig, echo: Echo = print) -> Executor:
     """The executor of a run: ``--executor`` (else ``run.executor``) with its address.
 
     Args:

@@ -31,7 +31,7 @@ from typing import Any, Literal
 from lieskill import __version__
 from lieskill.errors import PipelineError
 
-__all__ = ["RemoteResult", "RemoteWork", "execute"]
+__all__ = ["RemoteResult", "RemoteWork", "check_workspace", "execute"]
 
 WorkKind = Literal["train", "report"]
 
@@ -82,6 +82,35 @@ def _not_shared(root: Path, host: str, what: str) -> PipelineError:
     )
 
 
+def check_workspace(root: Path, inputs: dict[str, str], what: str, version: str) -> None:
+    """Refuse to work where the driver's workspace is not: another version, path or content.
+
+    Args:
+        root: The workspace's absolute path, as the driver sent it.
+        inputs: Relative input path → content hash, as the driver computed them.
+        what: What runs (``stage train:door``, ``sweep trial 3``), for messages.
+        version: The driver's lieskill version.
+
+    Raises:
+        PipelineError: Another lieskill version here, no workspace at ``root`` on this
+            node, or an input that hashes differently (no shared file system).
+    """
+    from lieskill.pipeline.cache import content_hash
+    from lieskill.pipeline.workspace import CONFIG_FILE
+
+    host = socket.gethostname()
+    if version != __version__:
+        raise PipelineError(
+            f"{what}: the Ray node {host} has lieskill {__version__}, the driver {version}; "
+            "install the same version on every node"
+        )
+    if not (root / CONFIG_FILE).is_file():
+        raise _not_shared(root, host, f"{what}: {root / CONFIG_FILE} does not exist")
+    for rel, digest in sorted(inputs.items()):
+        if content_hash(root / rel) != digest:
+            raise _not_shared(root, host, f"{what}: the input {rel} differs from the driver's")
+
+
 def execute(
     work: RemoteWork, root: str, inputs: dict[str, str], outputs: list[str], version: str
 ) -> RemoteResult:
@@ -111,19 +140,8 @@ def execute(
 
     host = socket.gethostname()
     name = f"{work.kind}:{work.skill}"
-    if version != __version__:
-        raise PipelineError(
-            f"stage {name}: the Ray node {host} has lieskill {__version__}, the driver {version}; "
-            "install the same version on every node"
-        )
     ws_root = Path(root)
-    if not (ws_root / CONFIG_FILE).is_file():
-        raise _not_shared(ws_root, host, f"stage {name}: {ws_root / CONFIG_FILE} does not exist")
-    for rel, digest in sorted(inputs.items()):
-        if content_hash(ws_root / rel) != digest:
-            raise _not_shared(
-                ws_root, host, f"stage {name}: the input {rel} differs from the driver's"
-            )
+    check_workspace(ws_root, inputs, f"stage {name}", version)
     cfg = parse_config(work.config, f"{ws_root / CONFIG_FILE} (as the driver read it)")
     ws = Workspace(ws_root)
     lines: list[str] = []
@@ -138,4 +156,3 @@ def execute(
     took = time.perf_counter() - t0
     outs = {rel: content_hash(ws_root / rel) for rel in outputs}
     return RemoteResult(tuple(lines), host, took, outs)
-
