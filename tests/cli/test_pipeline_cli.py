@@ -68,6 +68,21 @@ def test_bad_executor_options_are_one_line(door_ws: Path, capsys: pytest.Capture
     assert not (door_ws / "lieskill.lock").exists()
 
 
+def test_sweep_refuses_an_unnamed_or_unknown_skill(
+    door_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    grid = tmp_path / "sweep.yaml"
+    grid.write_text("params:\n  train.lr: [0.001]\n")
+    code, _, err = _cli(["sweep", str(door_ws), "--grid", str(grid)], capsys)
+    assert code == 2 and "skill: the workspace has 2 skills (approach, grasp_twist_pull); name one" in err
+    code, _, err = _cli(["sweep", str(door_ws), "--grid", str(grid), "--skill", "door"], capsys)
+    assert code == 2 and "--skill: 'door' is no skill of the workspace" in err
+    grid.write_text("skill: approach\nparams:\n  train.lr: [7.0]\n")
+    code, _, err = _cli(["sweep", str(door_ws), "--grid", str(grid)], capsys)
+    assert code == 2 and "trial 0 (train.lr=7)" in err and len(err.strip().splitlines()) == 1
+    assert not (door_ws / "sweeps").exists() and not (door_ws / "lieskill.lock").exists()
+
+
 def test_stage_commands_with_cache(door_ws: Path, capsys: pytest.CaptureFixture[str]) -> None:
     code, _, err = _cli(["segment", str(door_ws)], capsys)
     assert code == 7 and "input prepared does not exist" in err

@@ -3,7 +3,8 @@
 The door example (two skills, a few epochs, real training and reports) gives the same
 weights and report figures as the local executor; a worker killed while it trains is
 replaced and the run completes with intact, recorded outputs; a run without an address
-starts its own local instance and stops it.
+starts its own local instance and stops it; a sweep of four trials (Ray Tune) writes its
+table, plot and suggestion and leaves ``lieskill.yaml`` alone.
 """
 
 from __future__ import annotations
@@ -282,3 +283,43 @@ def test_a_run_without_address_starts_and_stops_its_own_instance(
     while ray_children() and time.monotonic() < deadline:
         time.sleep(0.2)
     assert not ray_children()
+
+
+def test_sweep_of_four_trials(
+    ray_head: tuple[str, int],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setenv("RAY_ADDRESS", ray_head[0])  # joined through the environment
+    ws = _door(tmp_path / "ws", epochs=2)
+    grid = tmp_path / "sweep.yaml"
+    grid.write_text(
+        yaml.safe_dump({"skill": "approach", "params": {"train.lr": [0.003, 0.01], "train.seed": [0, 1]}})
+    )
+    before = (ws / "lieskill.yaml").read_bytes()
+    code, out, err = run_cli(["sweep", ws, "--grid", grid], capsys)
+    assert code == 0, err
+    assert f"ray: joined {ray_head[0]}" in out
+    assert "sweep: 4 trials of skill approach (grid), 1 CPU(s) each" in out
+    head = next(line for line in out.splitlines() if "worst_fidelity_ratio" in line)
+    assert head.split() == ["trial", "train.lr", "train.seed", "status", "stable", "worst_fidelity_ratio"]
+    out_dir = ws / "sweeps" / "approach"
+    rows = (out_dir / "trials.csv").read_text().splitlines()
+    assert len(rows) == 5 and [r.split(",")[:3] for r in rows[1:]] == [
+        ["0", "0.003", "0"],
+        ["1", "0.003", "1"],
+        ["2", "0.01", "0"],
+        ["3", "0.01", "1"],
+    ]
+    for k in range(4):
+        assert (out_dir / f"trial-{k:03d}" / "skill" / "model.safetensors").is_file()
+        assert (out_dir / f"trial-{k:03d}" / "report" / "metrics.json").is_file()
+    assert (out_dir / "trials.png").is_file() and not (out_dir / ".tune").exists()
+    assert (ws / "lieskill.yaml").read_bytes() == before  # never applied
+    assert not (ws / "skills" / "approach").exists()
+    if "sweep: suggestion (trial " in out:
+        frag = yaml.safe_load((out_dir / "suggestion.yaml").read_text())
+        assert frag["skills"][0]["name"] == "approach" and set(frag["skills"][0]["train"]) == {"lr", "seed"}
+    else:
+        assert "no stable trial finished: no suggestion" in out

@@ -1,4 +1,4 @@
-"""`lieskill` commands of the pipeline area: init, schema, run, prepare, segment, train, demo.
+"""`lieskill` commands of the pipeline area: init, schema, run, prepare, segment, train, sweep, demo.
 
 ``run`` and ``train`` take ``--executor local|ray`` and ``--ray-address``
 (:mod:`lieskill.pipeline.executor`).
@@ -167,6 +167,84 @@ def train_command(
         _run(workspace, {f"train:{skill}"}, force, wait=wait, executor=executor, ray_address=ray_address)
     else:
         _run(workspace, None, force, "train", wait=wait, executor=executor, ray_address=ray_address)
+
+
+@app.command("sweep")
+def sweep_command(
+    workspace: Workspace_ = Path("."),
+    grid: Annotated[
+        Path,
+        typer.Option(
+            "--grid",
+            help="The sweep file: skill, search (grid|random), samples, seed, metric and params "
+            "(model.*/train.* key → list of values or {uniform|loguniform|randint: [low, high]}).",
+        ),
+    ] = Path("sweep.yaml"),
+    skill: Annotated[
+        str | None, typer.Option("--skill", help="The skill swept (else the file's skill).")
+    ] = None,
+    ray_address: RayAddress = None,
+    wait: Wait = False,
+) -> None:
+    """Train and report one skill under many configurations (Ray Tune); table, plot, a suggestion.
+
+    Writes sweeps/<skill>/ (trials.csv, trials.png, trial-NNN/, suggestion.yaml); lieskill.yaml
+    is never changed.
+    """
+    from lieskill.pipeline import Workspace
+    from lieskill.pipeline.wslock import workspace_lock
+
+    ws = Workspace.open(workspace)
+    with workspace_lock(ws.root, wait=wait, command=command_line(), echo=_echo):
+        _sweep_locked(ws.root, grid, skill, ray_address)
+
+
+def _sweep_locked(root: Path, grid: Path, skill: str | None, ray_address: str | None) -> None:
+    from lieskill.pipeline import Workspace, build_stages, run_stages
+    from lieskill.pipeline.executor import ray_address as resolve_address
+    from lieskill.pipeline.executor import require_ray
+    from lieskill.pipeline.sweep import format_table, plan_trials, run_sweep
+    from lieskill.schemas.sweep import load_sweep
+
+    ws = Workspace.open(root)
+    cfg = ws.config()
+    sweep = load_sweep(grid)
+    names = [s.name for s in cfg.skills]
+    name = skill or sweep.skill or (names[0] if len(names) == 1 else None)
+    if name is None:
+        raise ConfigError(
+            f"{grid}: skill: the workspace has {len(names)} skills ({', '.join(names)}); name one"
+        )
+    if name not in names:
+        src = "--skill" if skill else f"{grid}: skill"
+        raise ConfigError(f"{src}: {name!r} is no skill of the workspace (its skills: {', '.join(names)})")
+    require_ray("lieskill sweep")
+    trials = plan_trials(sweep, cfg, name, str(grid))  # every trial valid before anything runs
+    stages = build_stages(ws, cfg, _echo)
+    by_name = {s.name: s for s in stages}
+    need: set[str] = set()
+    todo = list(by_name[f"train:{name}"].deps)
+    while todo:  # the stages the skill's training reads, transitively
+        dep = todo.pop()
+        if dep not in need:
+            need.add(dep)
+            todo.extend(by_name[dep].deps)
+    run_stages(stages, ws.lock_path, _echo, only=need)
+    res = run_sweep(ws, cfg, sweep, name, str(grid), _echo, resolve_address(ray_address, cfg.run), trials)
+    for line in format_table(res.rows, sweep.metric, res.best):
+        _echo(line)
+    failed = sum(bool(r.error) for r in res.rows)
+    _echo(
+        f"sweep: {len(res.rows)} trials in {res.seconds:.1f} s ({failed} failed); "
+        f"table {res.out_dir / 'trials.csv'}, plot {res.out_dir / 'trials.png'}"
+    )
+    if res.best is None:
+        _echo("sweep: no stable trial finished: no suggestion (lieskill.yaml unchanged)")
+    else:
+        _echo(
+            f"sweep: suggestion (trial {res.best}, not applied; lieskill.yaml unchanged): "
+            f"{res.out_dir / 'suggestion.yaml'}"
+        )
 
 
 @app.command("demo")
