@@ -263,6 +263,7 @@ def test_a_run_without_address_starts_and_stops_its_own_instance(
         ["run", ws, "--stage", "ingest", "--stage", "prepare", "--stage", "segment"], capsys
     )
     assert code == 0, err
+    before = {p.pid for p in psutil.Process().children(recursive=True)}  # e.g. the module's head node
     code, out, err = run_cli(["train", ws, "--skill", "approach"], capsys)
     assert code == 0, err
     assert "ray: started a local Ray instance (1 CPUs)" in out
@@ -272,6 +273,8 @@ def test_a_run_without_address_starts_and_stops_its_own_instance(
     def ray_children() -> list[str]:
         found = []
         for p in psutil.Process().children(recursive=True):
+            if p.pid in before:
+                continue
             try:
                 if p.status() != psutil.STATUS_ZOMBIE and p.name() in ("raylet", "gcs_server"):
                     found.append(p.name())
