@@ -152,3 +152,40 @@ def test_table_plot_and_suggestion_files(door_ws: Path, tmp_path: Path) -> None:
     sk["train"]["lr"] = 0.2
     sk["model"]["flow"]["hidden"] = [16]
     assert parse_config(cfg).skill("approach").train.lr == 0.2
+
+
+def test_a_trial_that_fails_is_a_row_with_its_error(
+    door_ws: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    tune = pytest.importorskip("ray.tune")
+    from lieskill import __version__
+    from lieskill.pipeline.sweep import _rows_from, _trial_task
+
+    reported: list[dict[str, object]] = []
+    monkeypatch.setattr(tune, "report", reported.append)
+    cfg = Workspace.open(door_ws).config()
+    trials = plan_trials(_sweep(params={"train.lr": [0.01]}), cfg, "approach", "s")
+    # the driver's hash of the skill's data is not what this node sees: refused, reported, not raised
+    _trial_task(
+        {"trial": 0},
+        root=str(door_ws),
+        skill="approach",
+        trials=[{"index": 0, "config": trials[0].config}],
+        data_hash="0" * 64,
+        out_root=str(tmp_path),
+        version=__version__,
+    )
+    assert len(reported) == 1 and reported[0]["trial"] == 0
+    assert "sweep trial 0: the input segments/skills/approach differs from the driver's" in str(
+        reported[0]["error"]
+    )
+
+    class _Result:
+        def __init__(self, metrics: dict[str, object], error: BaseException | None = None) -> None:
+            self.metrics, self.config, self.error = metrics, {"trial": metrics.get("trial", 1)}, error
+
+    two = plan_trials(_sweep(params={"train.lr": [0.01, 0.02, 0.03]}), cfg, "approach", "s")
+    rows = _rows_from([_Result(reported[0]), _Result({}, RuntimeError("worker died\nmore"))], two)
+    assert rows[0].error.startswith("sweep trial 0: ") and not rows[0].metrics
+    assert rows[1].error == "Ray: worker died"
+    assert rows[2].error == "no result (the trial did not run)"

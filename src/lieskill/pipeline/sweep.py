@@ -387,7 +387,8 @@ def _rows_from(grid: Any, trials: Sequence[Trial]) -> list[TrialRow]:
             err = str(res.error).strip().splitlines()
             by_index[k] = TrialRow(trials[k], {}, f"Ray: {err[0][:300] if err else type(res.error).__name__}")
             continue
-        by_index[k] = TrialRow(trials[k], metrics, str(metrics.get("error") or ""))
+        error = str(metrics.get("error") or "")
+        by_index[k] = TrialRow(trials[k], {} if error else metrics, error)
     return [by_index.get(t.index, TrialRow(t, {}, "no result (the trial did not run)")) for t in trials]
 
 
