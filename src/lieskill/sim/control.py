@@ -65,9 +65,9 @@ class ControllerGains:
     limit_gain: float = 4.0
     limit_margin: float = 0.03
     velocity_fraction: float = 0.9
-    velocity_gain: float = 60.0
-    stiffness: float = 400.0
-    windup: float = 0.05
+    velocity_gain: float = 90.0
+    stiffness: float = 2000.0
+    windup: float = 0.01
 
 
 class ControlCommand(NamedTuple):

@@ -365,7 +365,7 @@ def _camera(
     span = float(np.linalg.norm(focus - base.position))
     view = pb.computeViewMatrixFromYawPitchRoll(
         cameraTargetPosition=centre.tolist(),
-        distance=1.2 + 1.3 * span,
+        distance=0.7 + 1.0 * span,
         yaw=math.degrees(base.yaw) + 60.0,
         pitch=-25.0,
         roll=0.0,
