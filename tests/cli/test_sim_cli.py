@@ -41,3 +41,16 @@ def test_the_package_imports_without_pybullet() -> None:
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr
+
+
+def test_demo_sim_without_pybullet_fails_before_any_work(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def missing() -> None:
+        raise ImportError("No module named 'pybullet'")
+
+    monkeypatch.setattr(B, "_import", missing)
+    ws = tmp_path / "ws"
+    code, _, err = run_cli(["demo", "--example", "swipe", "--sim", "--out", ws], capsys)
+    assert code == 9 and err.strip() == f"lieskill: error: {B.INSTALL_HINT}"
+    assert not ws.exists()

@@ -262,6 +262,10 @@ def demo_command(
         int | None,
         typer.Option("--random-starts", min=1, help="Random starts of the report's stability check."),
     ] = None,
+    sim: Annotated[
+        bool,
+        typer.Option("--sim", help="Reports also run the skills on a simulated Panda (report.sim)."),
+    ] = False,
     wait: Wait = False,
 ) -> None:
     """Init + generate the example's demos + run every stage, with progress output."""
@@ -272,6 +276,10 @@ def demo_command(
         raise ConfigError(f"--example: got {example!r}; allowed: {list(EXAMPLE_NAMES)}")
     from lieskill.pipeline.wslock import workspace_lock
 
+    if sim:
+        from lieskill.sim.bullet import bullet
+
+        bullet()  # without PyBullet: one line saying how to install it, before any training
     root = out or Path(f"lieskill-{example}")
     t0 = time.perf_counter()
     _make_root(root)
@@ -279,10 +287,14 @@ def demo_command(
         if not (root / CONFIG_FILE).exists():
             _echo(f"demo: generating the {example} example in {root / 'sources'} ...")
             cfg = example_config(example, budget, epochs, random_starts)
+            if sim:
+                cfg = cfg.model_copy(update={"report": cfg.report.model_copy(update={"sim": True})})
             init_workspace(root, example, demos, config=cfg)
             _echo(f"demo: wrote {root / CONFIG_FILE} ({time.perf_counter() - t0:.1f} s)")
         else:
             _echo(f"demo: reusing the workspace {root}")
+            if sim:
+                _echo("demo: --sim applies to a new workspace; here set report.sim: true in lieskill.yaml")
         _run_locked(root, None, False, None)
     _echo(f"demo: done in {time.perf_counter() - t0:.1f} s; skills in {root / 'skills'}")
 
