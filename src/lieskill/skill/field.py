@@ -50,6 +50,7 @@ class FieldSpec:
         prim_hidden / prim_activation: β (and γ) net; ``omega_hidden``: ω net (cycles).
         eps: β's floor for the tanh primitive.
         plane: the cycle plane (limit cycles only), :meth:`CyclePlane.to_dict` form.
+        rate: the primitive's time unit (1/s), see :class:`~lieskill.skill.primitives.Primitive`.
     """
 
     layout: list[list[Any]]
@@ -66,6 +67,7 @@ class FieldSpec:
     omega_hidden: list[int] = field(default_factory=lambda: [200, 200])
     eps: float = 0.05
     plane: dict[str, Any] | None = None
+    rate: float = 1.0
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form (for manifests and config files)."""
@@ -108,9 +110,9 @@ class StableVectorField(nn.Module):
     def _make_primitive(self, spec: FieldSpec) -> Primitive:
         m = self.layout.dim
         if spec.primitive == "linear":
-            return LinearPrimitive()
+            return LinearPrimitive(spec.rate)
         if spec.primitive == "tanh":
-            return TanhPrimitive(m, spec.prim_hidden, spec.prim_activation, spec.eps)
+            return TanhPrimitive(m, spec.prim_hidden, spec.prim_activation, spec.eps, spec.rate)
         if spec.primitive == "limit_cycle":
             if spec.plane is None:
                 raise ModelError(
@@ -122,6 +124,7 @@ class StableVectorField(nn.Module):
                 spec.prim_hidden,
                 spec.omega_hidden,
                 spec.prim_activation,
+                spec.rate,
             )
         raise ModelError(f"unknown primitive {spec.primitive!r}; choose one of {list(PRIMITIVES)}")
 

@@ -432,7 +432,9 @@ def pack(cf: CompiledField) -> tuple[NDArray[np.int32], NDArray[np.float64]]:
         reals.append(cf.origin.double().numpy().ravel())
     if box is not None:
         reals.append(np.array([*box.center, *box.half_width], dtype=np.float64))
-    reals += [cf.scale.double().numpy().ravel(), cf.inv_scale.double().numpy().ravel()]
+    # the primitive's constant rate commutes with J⁻¹: it is folded into the output scale
+    rate = float(getattr(prim, "rate", 1.0))
+    reals += [(cf.scale.double() * rate).numpy().ravel(), cf.inv_scale.double().numpy().ravel()]
     eps = float(getattr(prim, "eps", 0.0))
     direction = float(getattr(prim, "direction", 1))
     reals.append(np.array([eps, direction]))

@@ -39,10 +39,23 @@ __all__ = [
 
 
 class Primitive(nn.Module):
-    """Base of the latent primitives: ``forward(z) -> ż`` for z (N, m)."""
+    """Base of the latent primitives: ``forward(z) -> ż`` for z (N, m).
+
+    Every primitive's speeds are multiplied by a fixed ``rate`` (1/s, > 0): the time
+    unit of the data (the inverse of the demos' duration, or 2π over their period for
+    cycles), so that the speed networks' bounded range e^{±3} sits around the
+    demonstrated time scale whatever it is. A positive constant factor changes no
+    trajectory's path or stability, only its timing.
+    """
 
     kind: str = "base"
     is_cycle: bool = False
+    rate: float = 1.0
+
+    def _set_rate(self, rate: float) -> None:
+        if not rate > 0 or rate == float("inf"):
+            raise ModelError(f"primitive rate must be a positive finite number (1/s), got {rate}")
+        self.rate = float(rate)
 
     def forward(self, z: Tensor) -> Tensor:
         """The latent velocity ż = g(z)."""
@@ -54,9 +67,13 @@ class LinearPrimitive(Primitive):
 
     kind = "linear"
 
+    def __init__(self, rate: float = 1.0) -> None:
+        super().__init__()
+        self._set_rate(rate)
+
     def forward(self, z: Tensor) -> Tensor:
-        """g(z) = −z."""
-        return -z
+        """g(z) = −rate·z."""
+        return -self.rate * z
 
 
 class TanhPrimitive(Primitive):
@@ -66,21 +83,27 @@ class TanhPrimitive(Primitive):
         dim: latent dimension m.
         hidden: β-net hidden widths (thesis: 2×100).
         activation: β-net activation.
-        eps: the floor ε > 0 of β, so that no region crawls.
+        eps: the floor ε > 0 of β, so that no region crawls (in units of ``rate``).
+        rate: the time unit (1/s): ż = −rate·β ⊙ tanh(z).
     """
 
     kind = "tanh"
 
-    def __init__(self, dim: int, hidden: Sequence[int], activation: str, eps: float = 0.05) -> None:
+    def __init__(
+        self, dim: int, hidden: Sequence[int], activation: str, eps: float = 0.05, rate: float = 1.0
+    ) -> None:
         super().__init__()
         if eps <= 0:
             raise ModelError(f"tanh primitive needs eps > 0 (no spurious equilibria), got {eps}")
         self.beta_net = MLP(dim, dim, hidden, activation)
         self.eps = float(eps)
+        self._set_rate(rate)
 
     def forward(self, z: Tensor) -> Tensor:
-        """ż = −(exp(nn(z)) + ε) ⊙ tanh(z)."""
+        """ż = −rate·(exp(nn(z)) + ε) ⊙ tanh(z)."""
         beta = torch.exp(self.beta_net(z)) + self.eps
+        if self.rate != 1.0:
+            beta = beta * self.rate
         return -beta * torch.tanh(z)
 
 
@@ -162,6 +185,7 @@ class LimitCyclePrimitive(Primitive):
         hidden_beta: β/γ-net widths (thesis: 2×100).
         hidden_omega: ω-net widths (thesis: 2×200).
         activation: speed-net activation.
+        rate: the time unit (1/s) of every speed (ω, β, γ): ż = rate·A⁻¹ g(A z).
     """
 
     kind = "limit_cycle"
@@ -176,8 +200,10 @@ class LimitCyclePrimitive(Primitive):
         hidden_beta: Sequence[int],
         hidden_omega: Sequence[int],
         activation: str,
+        rate: float = 1.0,
     ) -> None:
         super().__init__()
+        self._set_rate(rate)
         pos = layout.first("pos")
         if pos is None or pos.size < 2:
             raise ModelError("a limit cycle needs a position block of at least 2 dims")
@@ -214,6 +240,8 @@ class LimitCyclePrimitive(Primitive):
         gv = radial * v + s * omega * u
         rest = -gamma * torch.tanh(w[:, 2:])
         gw = torch.cat([gu[:, None], gv[:, None], rest], -1)
+        if self.rate != 1.0:
+            gw = gw * self.rate
         return gw @ self.A_inv.t()
 
     def orbital_distance(self, z: Tensor) -> Tensor:
