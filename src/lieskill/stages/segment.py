@@ -10,7 +10,8 @@ segments 0, 1, …; skill ``s`` takes segment ``s.segment`` of every demo that h
 Target x_H (``skills[].target``): ``end_mean`` is the Karcher mean on the
 skill's group of the segments' last poses; ``cycle_mean`` (limit cycles) the
 Karcher mean of the last ``tail_fraction`` of every segment — the samples on
-the cycle, whose mean position is the cycle's centre; ``given`` is fixed.
+the cycle — with its position moved to the centre of the demonstrated loops (inside
+every loop, see :func:`~lieskill.skill.cycles.loop_centre_3d`); ``given`` is fixed.
 
 Training pairs: the filtered poses are re-expressed in the skill's chart at x_H,
 ŷ = Log_{x_H}(x) (``group.log_at``), and the chart-independent body twists of
@@ -40,6 +41,7 @@ from numpy.typing import NDArray
 from lieskill.errors import ConfigError, DataError, InputError
 from lieskill.lie import LieGroup, group_from_spec, quat_rotate
 from lieskill.schemas.config import SegmentConfig, SkillConfig, WorkspaceConfig
+from lieskill.skill.cycles import loop_centre_3d
 from lieskill.stages.prepare import PreparedDemo, PreparedSet
 from lieskill.stages.segment_proposals import (
     Conflict,
@@ -261,8 +263,32 @@ def _target(skill: SkillConfig, group: LieGroup, pieces: list[tuple[PreparedDemo
             rows.append(_group_state(group, d.poses[lo:b], d.gripper[lo:b]))
         x = torch.cat(rows)
         step = max(1, x.shape[0] // 5000)
-        x = x[::step]
+        mean = group.karcher_mean(x[::step].unsqueeze(0), iters=100)[0]
+        return _centre_in_loops(group, mean, rows)
     return group.karcher_mean(x.unsqueeze(0), iters=100)[0]
+
+
+def _centre_in_loops(group: LieGroup, mean: torch.Tensor, rows: list[torch.Tensor]) -> torch.Tensor:
+    """``cycle_mean``'s target: the Karcher mean with its position moved to the loops' centre.
+
+    The latent cycle circles the target, and the flow maps a loop's inside onto the
+    inside of its image, so the target must lie inside every demonstrated loop: the
+    samples' mean does not (it leans towards where the demonstrator slowed down, and
+    lies outside a bent loop). :func:`~lieskill.skill.cycles.loop_centre_3d` picks the
+    loops' area centroid, or the deepest point inside all of them.
+    """
+    if group.name == "so3":
+        return mean
+    paths = [r[:, :3].double().numpy() for r in rows if r.shape[0] >= 3]
+    if not paths:
+        return mean
+    try:
+        centre, _ = loop_centre_3d(paths)
+    except ValueError:
+        return mean
+    out = mean.clone()
+    out[:3] = torch.from_numpy(centre).to(out.dtype)
+    return out
 
 
 def _skill_data(
