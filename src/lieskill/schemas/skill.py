@@ -100,7 +100,10 @@ class PrimitiveConfig(StrictModel):
     hidden: list[Width] = _widths([100, 100], "β (and γ) net widths")
     omega_hidden: list[Width] = _widths([200, 200], "ω net widths")
     activation: Activation = "relu"
-    eps: float = Field(0.05, gt=0.0, description="floor ε of β")
+    eps: float = Field(0.05, gt=0.0, description="floor ε of β (in units of 1/model.time_scale)")
+    speed_bound: float = Field(
+        3.0, gt=0.0, le=6.0, description="speed nets' output bound b: speeds within e^±b time units"
+    )
     plane: Literal["fit"] | PlaneConfig = "fit"
     plane_fit_tail: float = Field(
         0.5,
@@ -120,6 +123,13 @@ class ModelConfig(StrictModel):
     )
     gripper_scale: Positive | Literal["auto"] = Field(
         "auto", description="gripper unit of the normalised chart, > 0; auto: from the demos"
+    )
+    time_scale: Positive | Literal["auto"] = Field(
+        "auto",
+        description=(
+            "time unit of the primitive's speeds (s), > 0; auto: from the demos (their median duration "
+            "for point attractors, period / 2π for limit cycles); ε is in units of 1/time_scale"
+        ),
     )
     constraint: ConstraintConfig = ConstraintConfig()
     flow: FlowConfig = FlowConfig()
@@ -170,4 +180,27 @@ class TrainConfig(StrictModel):
         ge=1,
         le=1 << 30,
         description="validation samples (evenly spread over the validation demos); None: all",
+    )
+    trajectory_weight: float = Field(
+        1.0,
+        ge=0.0,
+        le=1e3,
+        description=(
+            "weight of the trajectory term (the field's predicted demo windows against the demos, "
+            "next to the velocity regression); 0: velocity regression only (thesis Algorithm 1)"
+        ),
+    )
+    trajectory_horizon: float = Field(
+        0.2,
+        gt=0.0,
+        le=2.0,
+        description="trajectory windows' horizon, as a share of the skill's time scale (duration or period)",
+    )
+    trajectory_targets: int = Field(8, ge=1, le=64, description="demo samples matched per trajectory window")
+    trajectory_mode: Literal["horizon", "to_end"] = Field(
+        "horizon",
+        description=(
+            "horizon: targets up to trajectory_horizon ahead; to_end: targets spread over the rest "
+            "of each demo (arrival included)"
+        ),
     )

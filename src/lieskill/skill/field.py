@@ -51,6 +51,7 @@ class FieldSpec:
         eps: β's floor for the tanh primitive.
         plane: the cycle plane (limit cycles only), :meth:`CyclePlane.to_dict` form.
         rate: the primitive's time unit (1/s), see :class:`~lieskill.skill.primitives.Primitive`.
+        speed_bound: the primitive's speed networks' output bound (speeds within rate·e^{±bound}).
     """
 
     layout: list[list[Any]]
@@ -68,6 +69,7 @@ class FieldSpec:
     eps: float = 0.05
     plane: dict[str, Any] | None = None
     rate: float = 1.0
+    speed_bound: float = 3.0
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form (for manifests and config files)."""
@@ -112,7 +114,9 @@ class StableVectorField(nn.Module):
         if spec.primitive == "linear":
             return LinearPrimitive(spec.rate)
         if spec.primitive == "tanh":
-            return TanhPrimitive(m, spec.prim_hidden, spec.prim_activation, spec.eps, spec.rate)
+            return TanhPrimitive(
+                m, spec.prim_hidden, spec.prim_activation, spec.eps, spec.rate, spec.speed_bound
+            )
         if spec.primitive == "limit_cycle":
             if spec.plane is None:
                 raise ModelError(
@@ -125,6 +129,7 @@ class StableVectorField(nn.Module):
                 spec.omega_hidden,
                 spec.prim_activation,
                 spec.rate,
+                spec.speed_bound,
             )
         raise ModelError(f"unknown primitive {spec.primitive!r}; choose one of {list(PRIMITIVES)}")
 

@@ -12,8 +12,8 @@
   there (the printed eq. 4.9 has sign errors and is discontinuous at the origin).
   s = ±1 is the demonstrations' direction of travel.
 
-All speed networks have outputs squashed to [−3, 3], so speeds stay within
-[e^{−3}, e^{3}] (+ε): bounded, so fixed-step rollouts stay stable.
+All speed networks have outputs squashed to [−b, b] (``speed_bound`` b, default 3), so
+speeds stay within rate·[e^{−b}, e^{b}] (+ε): bounded, so fixed-step rollouts stay stable.
 """
 
 from __future__ import annotations
@@ -36,6 +36,12 @@ __all__ = [
     "TanhPrimitive",
     "fit_cycle_plane",
 ]
+
+
+def _bound(b: float) -> float:
+    if not 0 < b <= 10:
+        raise ModelError(f"primitive speed_bound must be in (0, 10] (speeds within e^±bound), got {b}")
+    return float(b)
 
 
 class Primitive(nn.Module):
@@ -85,17 +91,24 @@ class TanhPrimitive(Primitive):
         activation: β-net activation.
         eps: the floor ε > 0 of β, so that no region crawls (in units of ``rate``).
         rate: the time unit (1/s): ż = −rate·β ⊙ tanh(z).
+        speed_bound: b, the β-net's output bound: β ∈ [e^{−b}, e^{b}] + ε.
     """
 
     kind = "tanh"
 
     def __init__(
-        self, dim: int, hidden: Sequence[int], activation: str, eps: float = 0.05, rate: float = 1.0
+        self,
+        dim: int,
+        hidden: Sequence[int],
+        activation: str,
+        eps: float = 0.05,
+        rate: float = 1.0,
+        speed_bound: float = 3.0,
     ) -> None:
         super().__init__()
         if eps <= 0:
             raise ModelError(f"tanh primitive needs eps > 0 (no spurious equilibria), got {eps}")
-        self.beta_net = MLP(dim, dim, hidden, activation)
+        self.beta_net = MLP(dim, dim, hidden, activation, bound=_bound(speed_bound))
         self.eps = float(eps)
         self._set_rate(rate)
 
@@ -186,6 +199,7 @@ class LimitCyclePrimitive(Primitive):
         hidden_omega: ω-net widths (thesis: 2×200).
         activation: speed-net activation.
         rate: the time unit (1/s) of every speed (ω, β, γ): ż = rate·A⁻¹ g(A z).
+        speed_bound: b, the speed nets' output bound: e^{β}, e^{γ}, e^{ω} ∈ [e^{−b}, e^{b}].
     """
 
     kind = "limit_cycle"
@@ -201,6 +215,7 @@ class LimitCyclePrimitive(Primitive):
         hidden_omega: Sequence[int],
         activation: str,
         rate: float = 1.0,
+        speed_bound: float = 3.0,
     ) -> None:
         super().__init__()
         self._set_rate(rate)
@@ -223,8 +238,9 @@ class LimitCyclePrimitive(Primitive):
         self.register_buffer("A", A.to(torch.get_default_dtype()))
         self.register_buffer("A_inv", torch.linalg.inv(A).to(torch.get_default_dtype()))
         self.direction = int(plane.direction)
-        self.beta_net = MLP(m, 1 + (m - 2), hidden_beta, activation)  # β and γ (thesis: one net)
-        self.omega_net = MLP(m, 1, hidden_omega, activation)
+        b = _bound(speed_bound)
+        self.beta_net = MLP(m, 1 + (m - 2), hidden_beta, activation, bound=b)  # β and γ (thesis: one net)
+        self.omega_net = MLP(m, 1, hidden_omega, activation, bound=b)
 
     def forward(self, z: Tensor) -> Tensor:
         """ż = A⁻¹ g(A z) with g of DESIGN §4."""

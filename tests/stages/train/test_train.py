@@ -32,6 +32,8 @@ def _metrics(path: Path) -> list[dict[str, float]]:
 def test_training_reduces_validation_loss_and_writes_outputs(
     tmp_path: Path, r2_data: SkillData, tiny_model: ModelConfig, tiny_train: TrainConfig
 ) -> None:
+    # the velocity regression alone, so that the saved validation loss can be recomputed below
+    tiny_train = tiny_train.model_copy(update={"trajectory_weight": 0.0})
     out = tmp_path / "skill"
     with Progress(console=Console(file=open(tmp_path / "p.txt", "w"), force_terminal=False)) as p:
         res = train_skill(r2_data, tiny_model, tiny_train, out, progress=p)
@@ -68,7 +70,7 @@ def test_training_reduces_validation_loss_and_writes_outputs(
 
 def test_best_checkpoint_not_last(tmp_path: Path, r2_data: SkillData, tiny_model: ModelConfig) -> None:
     """With a huge learning rate the loss jumps around; the saved model is the best epoch's."""
-    cfg = TrainConfig(epochs=6, batch_size=32, lr=0.3, patience=50, threads=1)
+    cfg = TrainConfig(epochs=6, batch_size=32, lr=0.3, patience=50, threads=1, trajectory_weight=0.0)
     out = tmp_path / "s"
     train_skill(r2_data, tiny_model, cfg, out)
     m = _metrics(out)
@@ -256,3 +258,24 @@ def test_cosine_schedule_trains_deterministically_and_resumes(
     res2 = train_skill(r2_data, tiny_model, cfg.model_copy(update={"epochs": 12}), out)
     assert res2.summary["resumed_from_epoch"] is None
 
+
+
+def test_trajectory_objective_saves_its_best_validation_epoch(
+    tmp_path: Path, r2_data: SkillData, tiny_model: ModelConfig, tiny_train: TrainConfig
+) -> None:
+    from lieskill.stages.train.loop import _objectives, _val_limit
+
+    assert tiny_train.trajectory_weight > 0  # the default objective has the trajectory term
+    out = tmp_path / "t"
+    res = train_skill(r2_data, tiny_model, tiny_train, out)
+    m = _metrics(out)
+    best = min(m, key=lambda r: r["val_loss"])
+    assert res.summary["best_epoch"] == best["epoch"]
+    assert min(r["val_loss"] for r in m) < res.summary["initial_val_loss"]
+    spec, net = load_trained(out)
+    tr, val, _ = split_demos(r2_data, tiny_train)
+    tr_idx = np.flatnonzero(np.isin(r2_data.demo_index, tr))
+    val_idx = np.flatnonzero(np.isin(r2_data.demo_index, val))
+    _, obj_val = _objectives(net, r2_data, spec, tiny_train, tr_idx, val_idx)
+    assert obj_val.windows is not None
+    assert obj_val.evaluate(net, _val_limit(obj_val, tiny_train)) == pytest.approx(best["val_loss"], rel=1e-4)

@@ -45,6 +45,7 @@ from lieskill.schemas.skill import ModelConfig, TrainConfig
 from lieskill.skill import FieldSpec, StableVectorField
 from lieskill.stages.skilldata import SkillData
 from lieskill.stages.train.checkpoint import TrainState, load_checkpoint, save_checkpoint
+from lieskill.stages.train.objective import Objective
 from lieskill.stages.train.spec import build_field_spec_with_warnings
 
 __all__ = [
@@ -64,7 +65,6 @@ SPEC_FILE = "field_spec.json"
 METRICS_FILE = "metrics.jsonl"
 SUMMARY_FILE = "train_summary.json"
 CHECKPOINT_DIR = "checkpoint"
-_EVAL_CHUNK = 4096
 
 # The run key covers every TrainConfig key but checkpoint_every (when to save, not what is
 # trained). The stop keys (epochs, patience, max_seconds, min_delta) are in it: a checkpoint
@@ -176,31 +176,46 @@ def _select(data: SkillData, demos: list[int]) -> NDArray[np.int64]:
     return np.flatnonzero(mask).astype(np.int64)
 
 
-def _spread(idx: NDArray[np.int64], limit: int | None) -> NDArray[np.int64]:
-    if limit is None or len(idx) <= limit:
-        return idx
-    pick = np.linspace(0, len(idx) - 1, limit).round().astype(np.int64)
-    return idx[np.unique(pick)]
+def _objectives(
+    net: StableVectorField,
+    data: SkillData,
+    spec: FieldSpec,
+    train: TrainConfig,
+    tr_idx: NDArray[np.int64],
+    val_idx: NDArray[np.int64],
+) -> tuple[Objective, Objective]:
+    """The training and validation objectives (the validation one over all validation samples)."""
+    states = torch.as_tensor(data.states, dtype=torch.float32)
+    vels = torch.as_tensor(data.velocities, dtype=torch.float32)
+    unit = 1.0 / spec.rate
+    horizon = train.trajectory_horizon * (2 * math.pi * unit if spec.primitive == "limit_cycle" else unit)
+
+    def make(idx: NDArray[np.int64]) -> Objective:
+        return Objective(
+            net,
+            states,
+            vels,
+            idx,
+            data.demo_index,
+            float(data.dt),
+            train.trajectory_weight,
+            horizon,
+            train.trajectory_targets,
+            train.batch_size,
+            train.trajectory_mode,
+            spec.rate,
+        )
+
+    return make(tr_idx), make(val_idx)
 
 
-def _loss(
-    model: StableVectorField, y: torch.Tensor, target: torch.Tensor, inv_scale: torch.Tensor
-) -> torch.Tensor:
-    """Mean ‖(ẏ̂ − svf(ŷ)) / scale‖² (Algorithm 1 in normalised coordinates)."""
-    err = (target - model(y)) * inv_scale
-    out: torch.Tensor = (err * err).sum(-1).mean()
-    return out
-
-
-def _evaluate(
-    model: StableVectorField, y: torch.Tensor, target: torch.Tensor, inv_scale: torch.Tensor
-) -> float:
-    total = 0.0
-    with torch.no_grad():
-        for s in range(0, y.shape[0], _EVAL_CHUNK):
-            yb, tb = y[s : s + _EVAL_CHUNK], target[s : s + _EVAL_CHUNK]
-            total += float(_loss(model, yb, tb, inv_scale)) * yb.shape[0]
-    return total / y.shape[0]
+def _val_limit(obj: Objective, train: TrainConfig) -> int | None:
+    """Validation items: ``val_samples`` samples, or windows of about as many evaluations."""
+    if train.val_samples is None:
+        return None
+    if obj.windows is None:
+        return train.val_samples
+    return max(1, train.val_samples // (1 + train.trajectory_targets))
 
 
 def scheduled_lr(train: TrainConfig, epoch: int, seconds: float) -> float:
@@ -299,7 +314,7 @@ def train_skill(
         log.warning(msg)
     key = run_key(data, model, train)
     tr_idx = _select(data, tr_demos)
-    val_idx = _spread(_select(data, val_demos), train.val_samples)
+    val_idx = _select(data, val_demos)
     ck_dir = out_dir / CHECKPOINT_DIR
 
     with _torch_settings(train.threads):
@@ -312,17 +327,13 @@ def train_skill(
         if state is None:
             state = TrainState(best_weights=_clone_weights(net))
 
-        states = torch.as_tensor(data.states, dtype=torch.float32)
-        vels = torch.as_tensor(data.velocities, dtype=torch.float32)
-        inv_scale = 1.0 / torch.tensor(spec.scale, dtype=torch.float32)
-        y_tr, v_tr = states[torch.from_numpy(tr_idx)], vels[torch.from_numpy(tr_idx)]
-        y_val, v_val = states[torch.from_numpy(val_idx)], vels[torch.from_numpy(val_idx)]
-        n_tr = y_tr.shape[0]
-        per_epoch = n_tr if train.epoch_samples is None else min(n_tr, train.epoch_samples)
-        n_batches = max(1, math.ceil(per_epoch / train.batch_size))
+        obj_tr, obj_val = _objectives(net, data, spec, train, tr_idx, val_idx)
+        n_tr = len(tr_idx)
+        per_epoch = obj_tr.epoch_items(train.epoch_samples)
+        n_batches = max(1, math.ceil(per_epoch / obj_tr.batch))
         if resumed_from is None:
             net.eval()
-            state.initial_val = _evaluate(net, y_val, v_val, inv_scale)
+            state.initial_val = obj_val.evaluate(net, _val_limit(obj_val, train))
 
         task: TaskID | None = None
         if progress is not None:
@@ -337,11 +348,9 @@ def train_skill(
             for group in opt.param_groups:
                 group["lr"] = lr
             net.train()
-            perm = torch.randperm(n_tr, generator=gen)[:per_epoch]
             tot = 0.0
-            for b in range(n_batches):
-                sel = perm[b * train.batch_size : (b + 1) * train.batch_size]
-                loss = _loss(net, y_tr[sel], v_tr[sel], inv_scale)
+            for sel in obj_tr.batches(gen, per_epoch):
+                loss = obj_tr.loss(net, sel)
                 if not torch.isfinite(loss):
                     raise TrainingError(
                         f"skill {data.name!r}: the training loss became {float(loss)} "
@@ -356,7 +365,7 @@ def train_skill(
                     progress.advance(task, 1.0 / n_batches)
             net.eval()
             train_loss = tot / per_epoch
-            val_loss = _evaluate(net, y_val, v_val, inv_scale)
+            val_loss = obj_val.evaluate(net, _val_limit(obj_val, train))
             if not math.isfinite(val_loss):
                 raise TrainingError(
                     f"skill {data.name!r}: the validation loss became {val_loss} "
@@ -411,7 +420,7 @@ def train_skill(
         "n_val_demos": len(val_demos),
         "val_is_train": tr_demos == val_demos,
         "n_train_samples": int(n_tr),
-        "n_val_samples": len(val_idx),
+        "n_val_samples": len(val_idx) if train.val_samples is None else min(len(val_idx), train.val_samples),
         "samples_per_epoch": int(per_epoch),
         "param_count": int(sum(p.numel() for p in net.parameters())),
         "seed": train.seed,

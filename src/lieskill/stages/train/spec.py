@@ -35,6 +35,7 @@ from lieskill.errors import ConfigError, ModelError, TrainingError
 from lieskill.lie import LieGroup, group_from_spec
 from lieskill.schemas.skill import ModelConfig, PlaneConfig
 from lieskill.skill import ChartLayout, CyclePlane, FieldSpec, fit_cycle_plane, layout_for_group
+from lieskill.skill.cycles import loop_period
 from lieskill.stages.skilldata import SkillData
 
 __all__ = ["build_field_spec", "check_data", "resolve_group"]
@@ -198,6 +199,43 @@ def fit_plane(data: SkillData, layout: ChartLayout, scale: list[float], tail: fl
         ) from exc
 
 
+def _plane_coords(
+    data: SkillData, layout: ChartLayout, scale: list[float], cp: CyclePlane, tail: float
+) -> list[NDArray[np.float64]]:
+    """Each demo's last ``tail`` share in the cycle plane's (u, v) coordinates about the target."""
+    pos = layout.first("pos")
+    assert pos is not None
+    s = np.asarray(scale[pos.slice], dtype=np.float64)
+    axes = np.asarray(cp.axes, dtype=np.float64)[:2, : pos.size]
+    out = []
+    for sl in data.demo_slices():
+        if len(sl) < 3:
+            continue
+        tail_idx = sl[math.floor(len(sl) * (1.0 - tail)) :]
+        p = data.states[tail_idx, pos.slice] / s
+        out.append(p[:, : axes.shape[1]] @ axes.T)
+    return out
+
+
+def time_scale(data: SkillData, model: ModelConfig, plane_loops: list[NDArray[np.float64]] | None) -> float:
+    """The primitive's time unit (s): ``model.time_scale``, or from the demos.
+
+    Point attractors: the demos' median duration. Limit cycles: the demos' median
+    period (time per turn about the target in the cycle plane, :func:`loop_period`)
+    over 2π, so that the untrained angular speed is one turn per demonstrated period;
+    the median duration over 2π when no demo turns half a revolution.
+    """
+    if model.time_scale != "auto":
+        return float(model.time_scale)
+    lengths = [len(sl) for sl in data.demo_slices() if len(sl)]
+    duration = max(float(np.median(lengths)) * data.dt, data.dt) if lengths else 1.0
+    if plane_loops is None:
+        return duration
+    periods = [p for p in (loop_period(lp, (0.0, 0.0), data.dt) for lp in plane_loops) if p is not None]
+    period = float(np.median(periods)) if periods else duration
+    return period / (2 * math.pi)
+
+
 def build_field_spec_with_warnings(
     data: SkillData, model: ModelConfig
 ) -> tuple[FieldSpec, list[str]]:
@@ -235,6 +273,9 @@ def build_field_spec_with_warnings(
                     "is centred at the target, so place the target at the cycle centre"
                 )
         plane = cp.to_dict()
+        tscale = time_scale(data, model, _plane_coords(data, layout, scale, cp, prim.plane_fit_tail))
+    else:
+        tscale = time_scale(data, model, None)
     spec = FieldSpec(
         layout=layout.to_list(),
         scale=scale,
@@ -249,6 +290,8 @@ def build_field_spec_with_warnings(
         omega_hidden=list(prim.omega_hidden),
         eps=prim.eps,
         plane=plane,
+        rate=1.0 / tscale,
+        speed_bound=prim.speed_bound,
     )
     return spec, warnings
 
