@@ -1,4 +1,4 @@
-"""Pouring benchmark (issue 6): real human SE(3) demonstrations, lieskill on SE3 (decoupled chart).
+"""Pouring benchmark: real human SE(3) demonstrations, lieskill's default configuration on SE3.
 
 Data: ``pouring/Pouring.npy`` in the data folder (``--data``, else ``$LIESKILL_DATA``, else
 ``../shared/data`` next to the repository; never copied into the repository): 63 demos of
@@ -19,7 +19,14 @@ loss is the training demos' loss). Group Euler rollouts x ← x·exp(Δt·ξ(x))
   (DTW of the position paths / demo length), ``rmse_pos_m``, ``final_pos_err_m`` and
   ``final_rot_err_rad`` (last rollout sample vs the demo's last sample);
 - ``end_pos_err_m`` / ``end_rot_err_rad``: distance to the goal after 1500 steps (median
-  and max over all 163 starts); ``train_s``: training wall time.
+  and max over all 163 starts); ``train_s``: training wall time;
+- DESIGN's fidelity on the held-out demos (``reports.fidelity.judge_paths``): ``spread`` (each
+  held-out demo's DTW per sample to its nearest other held-out demo, median), ``ratio`` (the
+  rollouts' median DTW per sample over it) and the report's ``status``, for positions and for
+  rotations (rotation vectors of the chart at the goal, rad).
+
+The model is ``ModelConfig(group="se3", primitive=...)`` and the training ``TrainConfig()``
+with the protocol's ``val_fraction = 0`` and one thread: nothing set for this data set.
 
     .venv/bin/python bench/pouring.py [--data DIR] [--quick] [--primitive tanh|linear]
 """
@@ -49,10 +56,11 @@ from _common import (
     write_results,
 )
 from lieskill.lie import SE3
+from lieskill.reports.fidelity import judge_paths
 from lieskill.reports.metrics import dtw_distance, quat_angle
 from lieskill.reports.metrics import final_pos_err as final_error
 from lieskill.reports.metrics import rmse_pos as rmse
-from lieskill.schemas.skill import FlowConfig, ModelConfig, PrimitiveConfig, TrainConfig
+from lieskill.schemas.skill import ModelConfig, PrimitiveConfig, TrainConfig
 from lieskill.stages.skilldata import SkillData
 
 DT = 0.01
@@ -62,43 +70,22 @@ N_RANDOM = 100
 SIGMA_POS = 0.03
 SIGMA_ROT = 0.15
 SG_WINDOW, SG_ORDER = 25, 3
-FULL_SECONDS = 300.0
 QUICK_SECONDS = 60.0
 PRIMITIVE = "tanh"
-EPS = 0.5  # β floor (1/s): the demos end slowly short of the goal; the floor sets the final approach
-LENGTH_SCALE = 0.15  # m
-LR_SCHEDULE = "constant"
 GROUP = SE3(chart="decoupled")
 
 
-def model_config(primitive: str = PRIMITIVE, eps: float = EPS) -> ModelConfig:
-    """The model (the LASA flow, on SE3); ``eps``: the tanh primitive's β floor (1/s)."""
-    return ModelConfig(
-        group="se3",
-        chart="decoupled",
-        length_scale=LENGTH_SCALE,
-        flow=FlowConfig(hidden=[128, 128], activation="relu", steps=10, kappa=0.95),
-        primitive=PrimitiveConfig(kind=primitive, eps=eps),
-    )
+def model_config(primitive: str = PRIMITIVE) -> ModelConfig:
+    """The default model on SE3 with the given primitive kind (the user's only choices)."""
+    return ModelConfig(group="se3", primitive=PrimitiveConfig(kind=primitive))  # type: ignore[arg-type]
 
 
-def train_config(
-    max_seconds: float, lr_schedule: str = LR_SCHEDULE
-) -> TrainConfig:
-    """Training: the 42 training demos, validation = training demos (held-out demos stay unseen)."""
-    return TrainConfig.model_validate(
-        {
-            "epochs": 100_000,
-            "batch_size": 256,
-            "lr": 3e-3,  # calibrated: 45 s at 3e-3 reached val loss 2.5 vs 3.3 at 1e-3 (initial 6.1)
-            "lr_schedule": lr_schedule,
-            "val_fraction": 0.0,
-            "patience": 40,
-            "max_seconds": max_seconds,
-            "val_samples": 2048,
-            "threads": 1,
-        }
-    )
+def train_config(max_seconds: float | None = None) -> TrainConfig:
+    """The default training; the protocol validates on the training demos (held-out ones stay unseen)."""
+    cfg: dict[str, Any] = {"val_fraction": 0.0, "threads": 1}
+    if max_seconds is not None:
+        cfg["max_seconds"] = max_seconds
+    return TrainConfig.model_validate(cfg)
 
 
 def data_file(arg: Path | None) -> Path:
@@ -185,7 +172,7 @@ def evaluate(
     starts = torch.as_tensor(np.stack([d[0] for d in demos]))
     rnd = random_starts(starts, n_random)
     x0 = torch.cat([starts, rnd])
-    keep = max(len(demos[i]) for i in ho)
+    keep = 3 * max(len(demos[i]) for i in ho)  # past the demos: a late arrival is measured
     t0 = time.perf_counter()
     rec, hit, end_err = rollout_group(fast, GROUP, goal, x0, DT, steps, keep=keep, tol=SUCCESS_TOL)
     held: list[dict[str, float]] = []
@@ -201,6 +188,7 @@ def evaluate(
                 "final_rot_err_rad": float(quat_angle(r[-1, 3:], d[-1, 3:])),
             }
         )
+    fid = _fidelity(demos, rec, ho, goal)
     nd = len(demos)
     row: dict[str, Any] = {
         "primitive": model.primitive.kind,
@@ -210,6 +198,12 @@ def evaluate(
     }
     for k in held[0]:
         row[k] = float(np.mean([h[k] for h in held]))
+    for part in ("pos", "rot"):
+        d = fid[part].get("dtw")
+        assert d is not None
+        row[f"spread_{part}"] = float(d.reference)
+        row[f"ratio_{part}"] = float(d.ratio)
+        row[f"status_{part}"] = fid[part].status
     row["end_log_err_median"] = float(np.median(end_err))
     row["end_log_err_max"] = float(np.max(end_err))
     row["train_s"] = wall
@@ -219,6 +213,7 @@ def evaluate(
     row["stop"] = summary["stop_reason"]
     return {
         "summary": row,
+        "fidelity": {k: v.to_dict() for k, v in fid.items()},
         "held_out": [{"demo": i, **h} for i, h in zip(ho, held, strict=True)],
         "n_train_demos": len(tr),
         "n_held_out_demos": len(ho),
@@ -229,11 +224,27 @@ def evaluate(
     }
 
 
+def _fidelity(
+    demos: list[np.ndarray], rec: np.ndarray, ho: list[int], goal: torch.Tensor
+) -> dict[str, Any]:
+    """DESIGN's fidelity of the held-out rollouts: positions (m) and rotations (rad) in the goal's chart."""
+    Yd = [GROUP.log_at(torch.as_tensor(demos[i]), goal).numpy() for i in ho]
+    Yr = [GROUP.log_at(torch.as_tensor(rec[:, i]), goal).numpy() for i in ho]
+    return {
+        "pos": judge_paths([y[:, :3] for y in Yd], [y[:, :3] for y in Yr], dt=DT, unit="m"),
+        "rot": judge_paths([y[:, 3:] for y in Yd], [y[:, 3:] for y in Yr], dt=DT, unit="rad", duration=False),
+    }
+
+
 COLS = (
     "primitive",
     "success_demo_starts",
     "success_random_starts",
     "dtw_pos_m",
+    "spread_pos",
+    "ratio_pos",
+    "status_pos",
+    "ratio_rot",
     "final_pos_err_m",
     "final_rot_err_rad",
     "end_log_err_median",
@@ -258,12 +269,17 @@ def markdown(payload: dict[str, Any]) -> str:
             f"({f['activation']}), K = {f['steps']}, κ = {f['kappa']}, constraint "
             f"`{payload['model']['constraint']['kind']}`, primitive `{s['primitive']}`"
             + (f" (ε = {payload['model']['primitive']['eps']})" if s["primitive"] == "tanh" else "")
-            + f". Training: Adamax lr {t['lr']} ({t['lr_schedule']}), "
-            f"batch {t['batch_size']}, ≤ {t['max_seconds']:.0f} s, {t['threads']} thread(s).",
+            + f", time scale `{payload['model']['time_scale']}` (the default configuration). Training: "
+            f"Adamax lr {t['lr']}, batch {t['batch_size']}, trajectory term {t['trajectory_weight']}, "
+            f"≤ {t['epochs']} epochs, patience {t['patience']}, time cap {t['max_seconds']} s, "
+            f"{t['threads']} thread(s).",
             f"Success: ‖log(x_H⁻¹·x)‖ < {SUCCESS_TOL} within {SUCCESS_STEPS} steps of {DT} s, from the "
             f"63 demo starts and {N_RANDOM} random starts (σ_p {SIGMA_POS} m, σ_r {SIGMA_ROT} rad "
             "around demo starts). "
-            "DTW (positions, / length), final errors: held-out demos. `end_log_err_median`: "
+            "DTW (positions, / length), final errors: held-out demos; `spread_pos`: the held-out demos' "
+            "own DTW per sample to their nearest other held-out demo (median), `ratio_pos` / `ratio_rot`: "
+            "the rollouts' median DTW per sample over that spread (positions / rotations). "
+            "`end_log_err_median`: "
             f"‖log(x_H⁻¹·x)‖ after {SUCCESS_STEPS} steps, median over all starts.",
             markdown_table([s], COLS),
         ]
@@ -277,9 +293,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--quick", action="store_true", help="shorter training")
     ap.add_argument("--primitive", choices=("tanh", "linear"), default=PRIMITIVE)
-    ap.add_argument("--max-seconds", type=float, default=None)
-    ap.add_argument("--eps", type=float, default=EPS, help=f"β floor of the tanh primitive (default {EPS})")
-    ap.add_argument("--lr-schedule", choices=("constant", "cosine"), default=LR_SCHEDULE)
+    ap.add_argument("--max-seconds", type=float, default=None, help="cap the training time (s)")
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results")
     a = ap.parse_args(argv)
     path = data_file(a.data)
@@ -290,10 +304,12 @@ def main(argv: list[str] | None = None) -> int:
         )
         return 0
     demos = load_pouring(path)
-    budget = a.max_seconds or (QUICK_SECONDS if a.quick else FULL_SECONDS)
-    model = model_config(a.primitive, a.eps)
-    train = train_config(budget, a.lr_schedule)
-    print(f"pouring: {len(demos)} demos from {path}, ≤ {budget:.0f} s training", flush=True)
+    cap = a.max_seconds if a.max_seconds is not None else (QUICK_SECONDS if a.quick else None)
+    model = model_config(a.primitive)
+    train = train_config(cap)
+    budget = train.max_seconds
+    limit = f"≤ {budget:.0f} s training" if budget else "no time cap"
+    print(f"pouring: {len(demos)} demos from {path}, default configuration, {limit}", flush=True)
     machine = machine_info()
     t0 = time.perf_counter()
     result = evaluate(demos, model, train)

@@ -58,31 +58,51 @@ def test_metrics_match_brute_force() -> None:
     assert float(_metrics.quat_angle(q, -q)) == pytest.approx(0.0, abs=1e-7)
 
 
-def test_lasa_main_on_fake_shapes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("group", ["r2", "so3"])
+def test_lasa_main_on_fake_shapes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, group: str) -> None:
     shapes = {"FakeA": fake_shape(0), "FakeB": fake_shape(1)}
     monkeypatch.setattr(lasa, "load_lasa", lambda names: shapes)
-    monkeypatch.setattr(
-        lasa,
-        "MODEL",
-        ModelConfig(group="r2", flow=TINY_FLOW, primitive=PrimitiveConfig(kind="tanh", hidden=[8])),
-    )
+    tiny = ModelConfig(group=group, flow=TINY_FLOW, primitive=PrimitiveConfig(kind="tanh", hidden=[8]))
+    monkeypatch.setattr(lasa, "model_config", lambda g: tiny)
     monkeypatch.setattr(lasa, "STABLE_STEPS", 300)
-    argv = ["--quick", "--max-seconds", "1", "--out", str(tmp_path)]
-    assert lasa.main([*argv, "--eps", "0.7", "--length-scale", "25", "--lr-schedule", "cosine"]) == 0
-    payload = json.loads((tmp_path / "lasa_quick.json").read_text())
-    assert payload["quick"] is True
-    assert payload["model"]["primitive"]["eps"] == 0.7 and payload["model"]["length_scale"] == 25.0
-    assert payload["model"]["flow"]["hidden"] == [16, 16]  # the rest of the (patched) model is kept
-    assert payload["train"]["lr_schedule"] == "cosine"
+    argv = ["--quick", "--max-seconds", "1", "--out", str(tmp_path), "--group", group]
+    assert lasa.main(argv) == 0
+    stem = "lasa_quick" if group == "r2" else "lasa_so3_quick"
+    payload = json.loads((tmp_path / f"{stem}.json").read_text())
+    assert payload["quick"] is True and payload["group"] == group
+    assert payload["train"]["max_seconds"] == 1.0 and payload["train"]["val_fraction"] == 0.0
     assert {"platform", "cpu_count", "torch", "loadavg", "uptime"} <= set(payload["machine"])
     assert [r["shape"] for r in payload["shapes"]] == ["FakeA", "FakeB"]
-    for r in [*payload["shapes"], payload["mean"]]:
-        for k in ("rmse_mm", "dtwd_mm", "frechet_mm", "final_err_mm", "stable", "train_s"):
+    for r in [*payload["shapes"], *payload["mean"]]:
+        for k in ("rmse", "dtwd", "frechet", "final", "spread", "ratio", "stable", "train_s"):
             assert np.isfinite(r[k]), (r["shape"], k)
         assert 0.0 <= r["stable"] <= 1.0
+    for r in payload["shapes"]:
+        assert r["status"] in ("good", "warn", "fail")
+        assert r["spread"] > 0 and r["ratio"] == pytest.approx(
+            next(f["ratio"] for f in r["fidelity"]["figures"] if f["name"] == "dtw")
+        )
     assert len(payload["shapes"][0]["per_demo"]) == 3
-    md = (tmp_path / "lasa_quick.md").read_text()
+    md = (tmp_path / f"{stem}.md").read_text()
     assert "| FakeA |" in md and "| mean |" in md
+
+
+def test_lasa_so3_map_is_a_curved_image_of_the_plane() -> None:
+    shape = fake_shape(0)
+    data = lasa.shape_skilldata("F", shape, "so3")
+    assert data.group == "so3" and data.states.shape[1] == 3
+    goal = lasa.so3_target()
+    np.testing.assert_allclose(data.target, goal.numpy())
+    # the demos end at the goal: the chart is ~0 there
+    ends = np.stack([data.states[sl[-1]] for sl in data.demo_slices()])
+    assert np.linalg.norm(ends, axis=1).max() < 0.05
+    # largest angle from the goal is about SO3_MAX_ANGLE, and the chart is not the plane's linear image
+    d = shape["demos"][0]
+    y = data.states[data.demo_slices()[0]]
+    k = lasa.so3_gain(shape)
+    lin = np.concatenate([k * (d["pos"] - lasa._goal(shape)), np.zeros((len(y), 1))], 1)
+    assert np.abs(y).max() == pytest.approx(np.abs(lin).max(), rel=0.3)
+    assert np.abs(y[:, 2]).max() > 1e-3  # curvature leaks into the third axis
 
 
 def test_lasa_grid_covers_enlarged_box() -> None:
@@ -154,8 +174,13 @@ def test_pouring_evaluate_on_fake_data(tmp_path: Path) -> None:
         "final_rot_err_rad",
         "end_log_err_median",
         "train_s",
+        "spread_pos",
+        "ratio_pos",
+        "ratio_rot",
     ):
         assert np.isfinite(s[k]), k
+    assert s["status_pos"] in ("good", "warn", "fail")
+    assert {f["name"] for f in res["fidelity"]["pos"]["figures"]} >= {"dtw", "frechet", "end", "duration"}
     assert 0.0 <= s["success_demo_starts"] <= 1.0
     assert len(res["hit_step_demo_starts"]) == 6 and len(res["hit_step_random_starts"]) == 5
     md = pouring.markdown(
