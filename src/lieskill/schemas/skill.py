@@ -170,10 +170,14 @@ class TrainConfig(StrictModel):
         1e-3, ge=0.0, lt=1.0, description="relative validation improvement that resets the patience"
     )
     epoch_samples: int | None = Field(
-        None,
+        16384,
         ge=1,
         le=1 << 30,
-        description="training samples drawn (without replacement) per epoch; None: all",
+        description=(
+            "field evaluations per epoch (samples, or windows × their samples): a subset of a large data "
+            "set, several shuffled passes over a small one, so an epoch is the same work whatever the "
+            "data; None: every sample once"
+        ),
     )
     val_samples: int | None = Field(
         8192,

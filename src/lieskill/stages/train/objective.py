@@ -262,22 +262,26 @@ class Objective:
         return int(self.windows.start.shape[0]) if self.windows is not None else int(self.samples.shape[0])
 
     def epoch_items(self, samples: int | None = None) -> int:
-        """Items per epoch: ``samples`` (default: every sample) field evaluations' worth.
+        """Items per epoch: ``samples`` (default: the set's size) field evaluations' worth.
 
         A window evaluates the field at 1 + H samples, so an epoch of windows draws
         ``samples / (1 + H)`` random windows: an epoch costs about the same whatever the objective.
         """
-        n = int(self.samples.shape[0]) if samples is None else min(samples, int(self.samples.shape[0]))
+        n = int(self.samples.shape[0]) if samples is None else samples
         if self.windows is None:
             return n
         per = 1 + int(self.windows.targets.shape[1])
-        return max(1, min(self.size, math.ceil(n / per)))
+        return max(1, math.ceil(n / per))
 
     def batches(self, gen: torch.Generator, limit: int | None = None) -> list[Tensor]:
-        """One epoch's shuffled batches (item indices), at most ``limit`` items."""
-        perm = torch.randperm(self.size, generator=gen)
-        if limit is not None:
-            perm = perm[:limit]
+        """One epoch's shuffled batches (item indices): ``limit`` items (default: each item once).
+
+        More items than the set has take several shuffled passes (small data sets get as
+        many optimiser steps per epoch as large ones).
+        """
+        n = self.size if limit is None else limit
+        perms = [torch.randperm(self.size, generator=gen) for _ in range(max(1, math.ceil(n / self.size)))]
+        perm = torch.cat(perms)[:n] if len(perms) > 1 else perms[0][:n]
         return [perm[i : i + self.batch] for i in range(0, perm.shape[0], self.batch)]
 
     def loss(self, model: StableVectorField, sel: Tensor) -> Tensor:

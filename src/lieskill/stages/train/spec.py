@@ -217,20 +217,41 @@ def _plane_coords(
     return out
 
 
-def time_scale(data: SkillData, model: ModelConfig, plane_loops: list[NDArray[np.float64]] | None) -> float:
+def time_scale(
+    data: SkillData,
+    model: ModelConfig,
+    scale: list[float],
+    plane_loops: list[NDArray[np.float64]] | None,
+) -> float:
     """The primitive's time unit (s): ``model.time_scale``, or from the demos.
 
-    Point attractors: the demos' median duration. Limit cycles: the demos' median
-    period (time per turn about the target in the cycle plane, :func:`loop_period`)
-    over 2π, so that the untrained angular speed is one turn per demonstrated period;
-    the median duration over 2π when no demo turns half a revolution.
+    Point attractors: the inverse of the rate at which the demos close in on the
+    target, the median over the samples of ``‖û̇‖ / ‖tanh(û)‖`` (normalised chart
+    coordinates, samples within 5 % of a length scale of the target left out): the
+    untrained tanh primitive, ż = −rate·tanh(z) with β ≈ 1, then moves at the demos' own
+    pace, and the speed networks' range e^{±b} is centred on it. (The demos' duration is
+    not that unit: humans close in 2–8× faster than one over the duration.) The median
+    duration when no sample qualifies. Limit cycles: the demos' median period (time per
+    turn about the target in the cycle plane, :func:`loop_period`) over 2π, so that the
+    untrained angular speed is one turn per demonstrated period; the median duration
+    over 2π when no demo turns half a revolution.
     """
     if model.time_scale != "auto":
         return float(model.time_scale)
     lengths = [len(sl) for sl in data.demo_slices() if len(sl)]
     duration = max(float(np.median(lengths)) * data.dt, data.dt) if lengths else 1.0
     if plane_loops is None:
-        return duration
+        s = np.asarray(scale, dtype=np.float64)
+        u = data.states / s
+        near = np.linalg.norm(u, axis=1)
+        keep = near > 0.05
+        if not keep.any():
+            return duration
+        speed = np.linalg.norm(data.velocities[keep] / s, axis=1)
+        rate = float(np.median(speed / np.linalg.norm(np.tanh(u[keep]), axis=1)))
+        if not math.isfinite(rate) or rate <= 0:
+            return duration
+        return 1.0 / rate
     periods = [p for p in (loop_period(lp, (0.0, 0.0), data.dt) for lp in plane_loops) if p is not None]
     period = float(np.median(periods)) if periods else duration
     return period / (2 * math.pi)
@@ -273,9 +294,9 @@ def build_field_spec_with_warnings(
                     "is centred at the target, so place the target at the cycle centre"
                 )
         plane = cp.to_dict()
-        tscale = time_scale(data, model, _plane_coords(data, layout, scale, cp, prim.plane_fit_tail))
+        tscale = time_scale(data, model, scale, _plane_coords(data, layout, scale, cp, prim.plane_fit_tail))
     else:
-        tscale = time_scale(data, model, None)
+        tscale = time_scale(data, model, scale, None)
     spec = FieldSpec(
         layout=layout.to_list(),
         scale=scale,
