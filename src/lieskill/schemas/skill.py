@@ -78,9 +78,9 @@ class ConstraintConfig(StrictModel):
 class FlowConfig(StrictModel):
     """The diffeomorphism f_θ (thesis eq. 3.14): K Euler steps of α ⊙ ψ_θ."""
 
-    hidden: list[Width] = _widths([256, 256], "ψ widths (thesis 512, 512)")
+    hidden: list[Width] = _widths([128, 128], "ψ widths (thesis 512, 512)")
     activation: Activation = "relu"
-    steps: int = Field(5, ge=1, le=50, description="Euler steps K")
+    steps: int = Field(10, ge=1, le=50, description="Euler steps K")
     kappa: float = Field(0.95, gt=0.0, lt=1.0, description="per-step contraction bound h·Lip < 1")
 
 
@@ -97,10 +97,10 @@ class PrimitiveConfig(StrictModel):
     """The latent primitive g (DESIGN §4)."""
 
     kind: Literal["linear", "tanh", "limit_cycle"] = "tanh"
-    hidden: list[Width] = _widths([100, 100], "β (and γ) net widths")
-    omega_hidden: list[Width] = _widths([200, 200], "ω net widths")
+    hidden: list[Width] = _widths([64, 64], "β (and γ) net widths (thesis 100, 100)")
+    omega_hidden: list[Width] = _widths([64, 64], "ω net widths (thesis 200, 200)")
     activation: Activation = "relu"
-    eps: float = Field(0.05, gt=0.0, description="floor ε of β (in units of 1/model.time_scale)")
+    eps: float = Field(0.25, gt=0.0, description="floor ε of β (in units of 1/model.time_scale)")
     speed_bound: float = Field(
         3.0, gt=0.0, le=6.0, description="speed nets' output bound b: speeds within e^±b time units"
     )
@@ -139,9 +139,9 @@ class ModelConfig(StrictModel):
 class TrainConfig(StrictModel):
     """Training (thesis Algorithm 1): Adamax on ‖ẋ − svf(x)‖², best-on-validation checkpoint."""
 
-    epochs: int = Field(200, ge=1, le=1_000_000)
+    epochs: int = Field(150, ge=1, le=1_000_000, description="epochs at most (epoch_samples each)")
     batch_size: int = Field(512, ge=1, le=1 << 20)
-    lr: float = Field(1e-4, gt=0.0, le=1.0, description="Adamax learning rate (thesis 1e-4)")
+    lr: float = Field(2e-3, gt=0.0, le=1.0, description="Adamax learning rate (thesis 1e-4)")
     lr_schedule: Literal["constant", "cosine"] = Field(
         "constant",
         description=(
@@ -156,16 +156,27 @@ class TrainConfig(StrictModel):
     weight_decay: float = Field(1e-5, ge=0.0, le=1.0)
     val_fraction: float = Field(1 / 3, ge=0.0, lt=1.0, description="share of demos for validation")
     patience: int = Field(
-        50, ge=1, le=1_000_000, description="epochs without validation improvement before stopping"
+        15, ge=1, le=1_000_000, description="epochs without validation improvement before stopping"
     )
     seed: int = Field(0, ge=0, le=MAX_SEED)
     checkpoint_every: int = Field(
         5, ge=1, le=1_000_000, description="epochs between resumable checkpoints"
     )
     max_seconds: float | None = Field(
-        None, gt=0.0, le=30 * 86400.0, description="wall-clock budget (at most 30 days)"
+        1800.0,
+        gt=0.0,
+        le=30 * 86400.0,
+        description="a cap on the training wall time (s; None: none); training normally stops on the plateau",
     )
-    threads: int = Field(2, ge=1, le=MAX_THREADS, description="torch CPU threads")
+    threads: int = Field(
+        1,
+        ge=1,
+        le=MAX_THREADS,
+        description=(
+            "torch CPU threads (1: the model's products are small; a second thread only waits, and on a "
+            "busy machine it made an epoch up to 9× slower)"
+        ),
+    )
     min_delta: float = Field(
         1e-3, ge=0.0, lt=1.0, description="relative validation improvement that resets the patience"
     )
