@@ -25,6 +25,7 @@ __all__ = [
     "ModelConfig",
     "PlaneConfig",
     "PrimitiveConfig",
+    "TrainCandidate",
     "TrainConfig",
 ]
 
@@ -136,6 +137,16 @@ class ModelConfig(StrictModel):
     primitive: PrimitiveConfig = PrimitiveConfig()
 
 
+class TrainCandidate(StrictModel):
+    """A candidate of model selection: overrides of the training configuration (unset: as the base)."""
+
+    trajectory_weight: float | None = Field(None, ge=0.0, le=1e3)
+    trajectory_mode: Literal["horizon", "to_end"] | None = None
+    trajectory_horizon: float | None = Field(None, gt=0.0, le=2.0)
+    seed: int | None = Field(None, ge=0, le=MAX_SEED)
+    lr: float | None = Field(None, gt=0.0, le=1.0)
+
+
 class TrainConfig(StrictModel):
     """Training (thesis Algorithm 1): Adamax on ‖ẋ − svf(x)‖², best-on-validation checkpoint."""
 
@@ -217,5 +228,13 @@ class TrainConfig(StrictModel):
         description=(
             "horizon: targets up to trajectory_horizon ahead; to_end: targets spread over the rest "
             "of each demo (arrival included)"
+        ),
+    )
+    candidates: list[TrainCandidate] = Field(
+        default_factory=list,
+        max_length=16,
+        description=(
+            "model selection: also train these variants of this configuration and keep the one whose "
+            "rollouts from the validation demos' starts are most faithful (DTW against the demos' spread)"
         ),
     )

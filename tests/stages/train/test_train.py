@@ -279,3 +279,30 @@ def test_trajectory_objective_saves_its_best_validation_epoch(
     _, obj_val = _objectives(net, r2_data, spec, tiny_train, tr_idx, val_idx)
     assert obj_val.windows is not None
     assert obj_val.evaluate(net, _val_limit(obj_val, tiny_train)) == pytest.approx(best["val_loss"], rel=1e-4)
+
+
+def test_model_selection_keeps_the_most_faithful_candidate(
+    tmp_path: Path, r2_data: SkillData, tiny_model: ModelConfig, tiny_train: TrainConfig
+) -> None:
+    from lieskill.schemas.skill import TrainCandidate
+    from lieskill.stages.train.select import SELECTION_FILE, fidelity_score
+
+    cfg = tiny_train.model_copy(
+        update={"candidates": [TrainCandidate(trajectory_weight=0.0), TrainCandidate(seed=3, lr=1e-6)]}
+    )
+    out = tmp_path / "sel"
+    res = train_skill(r2_data, tiny_model, cfg, out)
+    sel = json.loads((out / SELECTION_FILE).read_text())
+    scores = [c["score"] for c in sel["candidates"]]
+    assert len(scores) == 3 and sel["selected"] == int(np.argmin(scores))
+    assert sel["candidates"][1]["overrides"] == {"trajectory_weight": 0.0}
+    assert res.summary["selected_candidate"] == sel["selected"]
+    # a learning rate of 1e-6 barely moves the weights: it is never the most faithful
+    assert sel["selected"] != 2
+    summary = json.loads((out / "train_summary.json").read_text())
+    assert summary["selected_candidate"] == sel["selected"] and len(summary["candidates"]) == 3
+    # the saved model is the selected candidate's: its score recomputes
+    _, net = load_trained(out)
+    _, val, _ = split_demos(r2_data, cfg)
+    assert fidelity_score(net, r2_data, val)[0] == pytest.approx(scores[sel["selected"]], rel=1e-5)
+    assert not list(tmp_path.glob(".sel.candidate-*"))  # candidates' folders removed

@@ -26,6 +26,7 @@ import hashlib
 import json
 import logging
 import math
+import shutil
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -38,7 +39,7 @@ from numpy.typing import NDArray
 from rich.progress import Progress, TaskID
 from safetensors.torch import load_file, save
 
-from lieskill import __version__
+from lieskill import __version__, atomic
 from lieskill.atomic import atomic_directory
 from lieskill.errors import ArtifactError, TrainingError
 from lieskill.schemas.skill import ModelConfig, TrainConfig
@@ -46,6 +47,7 @@ from lieskill.skill import FieldSpec, StableVectorField
 from lieskill.stages.skilldata import SkillData
 from lieskill.stages.train.checkpoint import TrainState, load_checkpoint, save_checkpoint
 from lieskill.stages.train.objective import Objective
+from lieskill.stages.train.select import CandidateScore, fidelity_score, replace_dir, write_selection
 from lieskill.stages.train.spec import build_field_spec_with_warnings
 
 __all__ = [
@@ -267,6 +269,61 @@ def _write_outputs(
 
 
 def train_skill(
+    data: SkillData,
+    model: ModelConfig,
+    train: TrainConfig,
+    out_dir: Path,
+    progress: Progress | None = None,
+    callback: Callable[[EpochMetrics], None] | None = None,
+    resume: bool = True,
+) -> TrainResult:
+    """Train one skill (:func:`_train_one`), or select among ``train.candidates``.
+
+    Without candidates this is :func:`_train_one`. With them, the base configuration
+    and every candidate (its overrides applied) are trained, each into its own
+    resumable folder ``.NAME.candidate-K`` next to ``out_dir``; each is scored by its
+    validation-demo fidelity (:func:`~lieskill.stages.train.select.fidelity_score`),
+    the best one's outputs become ``out_dir`` (atomically), with ``selection.json``
+    listing every candidate, and the candidates' folders are removed.
+
+    Args: as :func:`_train_one`.
+
+    Returns:
+        The selected candidate's :class:`TrainResult` (at ``out_dir``).
+    """
+    if not train.candidates:
+        return _train_one(data, model, train, out_dir, progress, callback, resume)
+    base = train.model_copy(update={"candidates": []})
+    configs = [base] + [
+        base.model_copy(update=c.model_dump(exclude_none=True)) for c in train.candidates
+    ]
+    _, val, _ = split_demos(data, base)
+    scores: list[CandidateScore] = []
+    works = [out_dir.with_name(f".{out_dir.name}.candidate-{k}") for k in range(len(configs))]
+    results: list[TrainResult] = []
+    for k, (cfg, work) in enumerate(zip(configs, works, strict=True)):
+        res = _train_one(data, model, cfg, work, progress, callback, resume)
+        _, net = load_trained(work)
+        score, ratios = fidelity_score(net, data, val)
+        over = {} if k == 0 else train.candidates[k - 1].model_dump(exclude_none=True)
+        scores.append(
+            CandidateScore(k, over, score, ratios, res.summary["train_seconds"], res.summary["best_val_loss"])
+        )
+        results.append(res)
+        log.info("skill %r candidate %d %s: score %.4g %s", data.name, k, over, score, ratios)
+    best = min(range(len(scores)), key=lambda i: (scores[i].score, i))
+    chosen = results[best]
+    summary = {**chosen.summary, "selected_candidate": best, "candidates": [vars(c) for c in scores]}
+    work = works[best]
+    atomic.write_text(work / SUMMARY_FILE, json.dumps(summary, indent=2, sort_keys=True, default=str))
+    write_selection(work, scores, best)
+    replace_dir(work, out_dir)
+    for w in works:
+        shutil.rmtree(w, ignore_errors=True)
+    return TrainResult(out_dir=out_dir, spec=chosen.spec, summary=summary, warnings=chosen.warnings)
+
+
+def _train_one(
     data: SkillData,
     model: ModelConfig,
     train: TrainConfig,

@@ -1,0 +1,135 @@
+"""Model selection: train a few candidate configurations and keep the most faithful one.
+
+With ``train.candidates`` (overrides of the training configuration: the objective's
+weights, its mode, a seed, a learning rate) the train stage trains the base
+configuration and every candidate, scores each by its *validation-demo fidelity* —
+DESIGN "Fidelity": the DTW per sample of the rollout from each validation demo's start,
+sampled at the demo's own time steps, over the validation demos' own spread (each
+demo's DTW per sample to its nearest other demo, the median) — and keeps the one with
+the lowest score. The score is the sum over the chart's blocks (positions, rotations,
+gripper) of the median ratio, so a candidate that reproduces positions but not
+orientations does not win. ``selection.json`` in the skill's folder records every
+candidate's configuration, score, figures and training time; the summary names the
+selected one.
+
+Rollouts integrate the control law on the group, ``x ← x·exp(Δt·ξ(x))`` (thesis
+eq. 3.20), batched through :class:`~lieskill.skill.fast.CompiledField`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from lieskill import atomic
+from lieskill.lie import group_from_spec
+from lieskill.reports.fidelity import nearest_other, pairwise_path_distances, rollout_distances
+from lieskill.skill import StableVectorField
+from lieskill.skill.fast import CompiledField
+from lieskill.stages.skilldata import SkillData
+
+__all__ = ["SELECTION_FILE", "CandidateScore", "fidelity_score", "rollouts_from_starts"]
+
+SELECTION_FILE = "selection.json"
+F64 = NDArray[np.float64]
+
+
+@dataclass
+class CandidateScore:
+    """One candidate's validation fidelity.
+
+    Attributes:
+        index: 0 for the base configuration, k for ``train.candidates[k − 1]``.
+        overrides: the candidate's overrides of the training configuration.
+        score: the sum over blocks of the median DTW-per-sample ratio (lower is better).
+        ratios: per block, the median ratio of the rollouts' DTW to the demos' spread.
+        train_seconds: the candidate's training time.
+        best_val_loss: its best validation loss (of its own objective).
+    """
+
+    index: int
+    overrides: dict[str, Any]
+    score: float
+    ratios: dict[str, float] = field(default_factory=dict)
+    train_seconds: float = 0.0
+    best_val_loss: float = math.nan
+
+
+def _group(data: SkillData) -> Any:
+    if data.group.lower().startswith("se3"):
+        return group_from_spec(data.group, chart=data.chart)
+    return group_from_spec(data.group)
+
+
+def rollouts_from_starts(net: StableVectorField, data: SkillData, demos: list[int]) -> list[F64]:
+    """Chart-coordinate rollouts from the first state of each demo, for its own length (float64)."""
+    G = _group(data)
+    target = torch.as_tensor(np.asarray(data.target), dtype=torch.float64)
+    slices = [data.demo_slices()[i] for i in demos]
+    y0 = torch.as_tensor(np.stack([data.states[sl[0]] for sl in slices]), dtype=torch.float64)
+    steps = max(len(sl) for sl in slices) - 1
+    cf = CompiledField(net, torch.float64)
+    x = G.exp_at(y0, target)
+    out = [y0.numpy()]
+    dt = float(data.dt)
+    with torch.no_grad():
+        for _ in range(steps):
+            y = G.log_at(x, target)
+            yd = torch.nan_to_num(cf(y).to(torch.float64), nan=0.0, posinf=0.0, neginf=0.0)
+            x = G.compose(x, G.exp(dt * G.chart_to_body(y, yd)))
+            out.append(G.log_at(x, target).numpy())
+    traj = np.stack(out)  # (steps + 1, B, m)
+    return [traj[: len(sl), k] for k, sl in enumerate(slices)]
+
+
+def fidelity_score(
+    net: StableVectorField, data: SkillData, demos: list[int]
+) -> tuple[float, dict[str, float]]:
+    """The selection score of a trained field on the demos ``demos`` (see the module docstring).
+
+    Fewer than two demos have no spread: the ratio is then the DTW over 5 % of the
+    block's extent (the report's fallback).
+    """
+    rolls = rollouts_from_starts(net, data, demos)
+    demo_y = [np.asarray(data.states[data.demo_slices()[i]], dtype=np.float64) for i in demos]
+    ratios: dict[str, float] = {}
+    for b in net.layout.blocks:
+        d = [y[:, b.slice] for y in demo_y]
+        r = [y[:, b.slice] for y in rolls]
+        dist = rollout_distances(d, r, "dtw")
+        if len(d) >= 2:
+            spread = nearest_other(pairwise_path_distances(d, "dtw"))
+            ref = float(np.median(spread))
+        else:
+            ref = 0.0
+        if not ref > 0:
+            allp = np.concatenate(d)
+            ref = 0.05 * max(float(np.max(np.ptp(allp, axis=0))), 1e-9)
+        key = b.kind if b.kind not in ratios else f"{b.kind}{b.start}"
+        ratios[key] = float(np.median(dist)) / ref
+    score = float(sum(ratios.values()))
+    return (score if math.isfinite(score) else math.inf), ratios
+
+
+def write_selection(out_dir: Path, scores: list[CandidateScore], chosen: int) -> None:
+    """``selection.json``: every candidate and the chosen one."""
+    payload = {"selected": chosen, "candidates": [vars(s) for s in scores]}
+    atomic.write_text(out_dir / SELECTION_FILE, json.dumps(payload, indent=2, sort_keys=True, default=str))
+
+
+def replace_dir(src: Path, dst: Path) -> None:
+    """Put a candidate's finished output folder at ``dst`` in one step (copy, then atomic swap)."""
+    with atomic.atomic_directory(dst) as tmp:
+        for p in src.iterdir():
+            if p.is_dir():
+                shutil.copytree(p, tmp / p.name)
+            else:
+                shutil.copy2(p, tmp / p.name)
