@@ -101,7 +101,7 @@ class PrimitiveConfig(StrictModel):
     hidden: list[Width] = _widths([64, 64], "β (and γ) net widths (thesis 100, 100)")
     omega_hidden: list[Width] = _widths([64, 64], "ω net widths (thesis 200, 200)")
     activation: Activation = "relu"
-    eps: float = Field(0.25, gt=0.0, description="floor ε of β (in units of 1/model.time_scale)")
+    eps: float = Field(0.5, gt=0.0, description="floor ε of β (in units of 1/model.time_scale)")
     speed_bound: float = Field(
         3.0, gt=0.0, le=6.0, description="speed nets' output bound b: speeds within e^±b time units"
     )
@@ -151,8 +151,8 @@ class TrainConfig(StrictModel):
     """Training (thesis Algorithm 1): Adamax on ‖ẋ − svf(x)‖², best-on-validation checkpoint."""
 
     epochs: int = Field(150, ge=1, le=1_000_000, description="epochs at most (epoch_samples each)")
-    batch_size: int = Field(512, ge=1, le=1 << 20)
-    lr: float = Field(2e-3, gt=0.0, le=1.0, description="Adamax learning rate (thesis 1e-4)")
+    batch_size: int = Field(256, ge=1, le=1 << 20)
+    lr: float = Field(1e-3, gt=0.0, le=1.0, description="Adamax learning rate (thesis 1e-4)")
     lr_schedule: Literal["constant", "cosine"] = Field(
         "constant",
         description=(
@@ -208,7 +208,7 @@ class TrainConfig(StrictModel):
         description="validation samples (evenly spread over the validation demos); None: all",
     )
     trajectory_weight: float = Field(
-        1.0,
+        0.0,
         ge=0.0,
         le=1e3,
         description=(
@@ -231,7 +231,7 @@ class TrainConfig(StrictModel):
         ),
     )
     candidates: list[TrainCandidate] = Field(
-        default_factory=list,
+        default_factory=lambda: [TrainCandidate(trajectory_weight=1.0, trajectory_mode="to_end")],
         max_length=16,
         description=(
             "model selection: also train these variants of this configuration and keep the one whose "
