@@ -36,6 +36,12 @@ from lieskill.skill.primitives import Primitive
 
 __all__ = ["Objective", "Windows", "build_windows", "demo_time_scale", "latent_flow", "window_losses"]
 
+MAX_LATENT_STEP = 0.25
+"""Largest latent RK4 step (time units) of the trajectory term, below :data:`MAX_SUBSTEPS`."""
+MAX_SUBSTEPS = 4
+"""RK4 sub-steps per target interval at most: the latent integration costs ≤ 4·4·H primitive
+evaluations per window (with 16 a trajectory epoch cost 7× a velocity epoch, 2× with 4)."""
+
 
 def demo_time_scale(lengths: list[int], dt: float) -> float:
     """The median demo duration (s): the time unit of the data-derived choices."""
@@ -218,7 +224,7 @@ class Objective:
         batch_size: field evaluations per batch.
         mode: the windows' targets (:func:`build_windows`).
         rate: the skill's time unit (1/s): ``to_end`` weights, and the latent RK4 step
-            (at most 0.1 time units per step).
+            (at most :data:`MAX_LATENT_STEP` time units, :data:`MAX_SUBSTEPS` per interval).
     """
 
     def __init__(
@@ -252,7 +258,7 @@ class Objective:
             tau = self.windows.tau
             prev = torch.cat([torch.zeros_like(tau[:, :1]), tau[:, :-1]], 1)
             inc = float((tau - prev).max()) if tau.numel() else 0.0
-            self.substeps = min(16, max(1, math.ceil(inc * rate / 0.1)))
+            self.substeps = min(MAX_SUBSTEPS, max(1, math.ceil(inc * rate / MAX_LATENT_STEP)))
         else:
             self.batch = batch_size
 
