@@ -1,10 +1,10 @@
 """Configurations of the embedded examples and ``init``/``demo`` helpers.
 
-Example settings are scaled so that ``lieskill demo`` trains on 2 CPU cores in
-well under 10 minutes: ψ 2×64 with K = 5 Euler steps, β/ω/γ nets 2×32, Adamax
-lr 3e-3 (the thesis' 1e-4 is for 40 000 epochs), batch 1024, a per-skill
-wall-clock budget (``train.max_seconds``) and early stopping (``patience``);
-every 2nd (swipe: 3rd) sample is used for training.
+The examples use the product's default configuration: each skill names its data
+(source topics, segment, stride), its group and its primitive kind, nothing else
+(``lieskill schema`` lists the defaults). Only the wall-clock budget per trained
+model (``train.max_seconds``, :data:`EXAMPLE_BUDGET_S`) is set, so that
+``lieskill demo`` ends in minutes on 2 CPU cores; ``--budget`` / ``--epochs`` change it.
 """
 
 from __future__ import annotations
@@ -17,36 +17,22 @@ from lieskill.errors import ConfigError, InputError
 from lieskill.pipeline.workspace import CONFIG_FILE
 from lieskill.schemas.config import WorkspaceConfig, dump_config, parse_config
 
-__all__ = ["EXAMPLE_NAMES", "example_config", "generate_example", "init_workspace"]
+__all__ = ["EXAMPLE_BUDGET_S", "EXAMPLE_NAMES", "example_config", "generate_example", "init_workspace"]
 
 EXAMPLE_NAMES = ("swipe", "door")
+EXAMPLE_BUDGET_S = 150.0
+"""Training seconds per model (each model-selection candidate) of the examples."""
 
 
 def _model(primitive: str, group: str) -> dict[str, Any]:
-    prim: dict[str, Any] = {"kind": primitive, "hidden": [32, 32], "omega_hidden": [32, 32]}
-    if primitive == "tanh":
-        # a speed floor for the final approach: the demos end slowly, and with the default
-        # ε = 0.05 a well-trained β(0) makes some starts take longer than the report's horizon
-        # (the pouring benchmark's diagnosis, bench/results/README.md)
-        prim["eps"] = 0.5
-    return {
-        "group": group,
-        "chart": "decoupled",
-        "flow": {"hidden": [64, 64], "steps": 5},
-        "primitive": prim,
-    }
+    return {"group": group, "primitive": {"kind": primitive}}
 
 
-def _train(max_seconds: float, epochs: int) -> dict[str, Any]:
-    return {
-        "epochs": epochs,
-        "batch_size": 1024,
-        "lr": 3e-3,
-        "patience": 30,
-        "max_seconds": max_seconds,
-        "threads": 2,
-        "seed": 0,
-    }
+def _train(max_seconds: float | None, epochs: int | None) -> dict[str, Any]:
+    out: dict[str, Any] = {"seed": 0, "max_seconds": max_seconds or EXAMPLE_BUDGET_S}
+    if epochs is not None:
+        out["epochs"] = epochs
+    return out
 
 
 def example_config(
@@ -78,7 +64,7 @@ def example_config(
                     "target": {"kind": "cycle_mean", "tail_fraction": 0.5},
                     "stride": 3,
                     "model": _model("limit_cycle", "se3"),
-                    "train": _train(budget_s or 400.0, epochs or 400),
+                    "train": _train(budget_s, epochs),
                 }
             ],
         }
@@ -99,14 +85,14 @@ def example_config(
                     "segment": 0,
                     "stride": 2,
                     "model": _model("tanh", "se3xr"),
-                    "train": _train(budget_s or 180.0, epochs or 400),
+                    "train": _train(budget_s, epochs),
                 },
                 {
                     "name": "grasp_twist_pull",
                     "segment": 1,
                     "stride": 2,
                     "model": _model("tanh", "se3xr"),
-                    "train": _train(budget_s or 180.0, epochs or 400),
+                    "train": _train(budget_s, epochs),
                 },
             ],
             "tasks": [{"name": "open_door", "skills": ["approach", "grasp_twist_pull"]}],
