@@ -130,6 +130,9 @@ def _deadline(seconds: int) -> Iterator[None]:
         ("hidden", [16.5, 16], "integers"),
         ("layout", [["pos", 10**6]], "dims"),
         ("scale", [1.0], "scale"),
+        ("rate", 0.0, "rate"),
+        ("rate", -3.0, "rate"),
+        ("speed_bound", "big", "speed_bound"),
     ],
 )
 def test_network_sizes_are_bounded_before_anything_is_built(

@@ -185,6 +185,9 @@ def check_field_spec(spec: Any, where: Path | str) -> None:
     for key in ("kappa", "lipschitz_share", "eps"):
         if key in spec and not _number(spec[key]):
             raise _refuse(where, f"network.field_spec.{key}", spec[key], "is not a finite number")
+    for key in ("rate", "speed_bound"):
+        if key in spec and not (_number(spec[key]) and spec[key] > 0):
+            raise _refuse(where, f"network.field_spec.{key}", spec[key], "is not a positive finite number")
     for key in ("activation", "primitive", "prim_activation"):
         if key in spec and not isinstance(spec[key], str):
             raise _refuse(where, f"network.field_spec.{key}", spec[key], "is not a name")
