@@ -54,7 +54,10 @@ def train_tiny(data: SkillData, out: Path, epochs: int = 3) -> Path:
         flow=FlowConfig(hidden=[16, 16], steps=2),
         primitive=PrimitiveConfig(kind="tanh", hidden=[8]),
     )
-    train = TrainConfig(epochs=epochs, batch_size=64, lr=1e-2, patience=50, checkpoint_every=5, threads=1)
+    train = TrainConfig(
+        epochs=epochs, batch_size=64, lr=1e-2, patience=50, checkpoint_every=5, threads=1,
+        epoch_samples=None, candidates=[],
+    )
     train_skill(data, model, train, out)
     return out
 
@@ -87,7 +90,10 @@ def train_tiny_cycle(data: SkillData, out: Path, epochs: int = 3) -> Path:
         flow=FlowConfig(hidden=[16, 16], steps=2),
         primitive=PrimitiveConfig(kind="limit_cycle", hidden=[8], omega_hidden=[8]),
     )
-    train = TrainConfig(epochs=epochs, batch_size=64, lr=1e-2, patience=50, checkpoint_every=5, threads=1)
+    train = TrainConfig(
+        epochs=epochs, batch_size=64, lr=1e-2, patience=50, checkpoint_every=5, threads=1,
+        epoch_samples=None, candidates=[],
+    )
     train_skill(data, model, train, out)
     return out
 
@@ -134,6 +140,9 @@ def train_group(data: SkillData, kind: str, out: Path, epochs: int = 2) -> Path:
         flow=FlowConfig(hidden=[8, 8], steps=2),
         primitive=PrimitiveConfig(kind=kind, hidden=[8], omega_hidden=[8]),  # type: ignore[arg-type]
     )
-    train = TrainConfig(epochs=epochs, batch_size=64, lr=1e-2, patience=50, checkpoint_every=5, threads=1)
+    train = TrainConfig(
+        epochs=epochs, batch_size=64, lr=1e-2, patience=50, checkpoint_every=5, threads=1,
+        epoch_samples=None, candidates=[],
+    )
     train_skill(data, model, train, out)
     return out

@@ -67,7 +67,9 @@ def tiny_configs(group: str = "se3", primitive: str = "tanh") -> tuple[ModelConf
         flow=FlowConfig(hidden=[16, 16], steps=2),
         primitive=PrimitiveConfig(kind=primitive, hidden=[8]),  # type: ignore[arg-type]
     )
-    train = TrainConfig(epochs=3, batch_size=64, lr=1e-2, threads=1, checkpoint_every=10)
+    train = TrainConfig(
+        epochs=3, batch_size=64, lr=1e-2, threads=1, checkpoint_every=10, epoch_samples=None, candidates=[]
+    )
     return model, train
 
 

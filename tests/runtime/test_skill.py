@@ -10,7 +10,7 @@ import torch
 
 from lieskill.errors import ModelError
 from lieskill.lie import group_from_spec, quat_to_matrix
-from lieskill.runtime import Skill, Task, load_skill, load_task, operator_frame
+from lieskill.runtime import Skill, Task, VelocityLimits, load_skill, load_task, operator_frame
 from lieskill.skill import GroupField
 from lieskill.stages.train import load_trained
 
@@ -36,13 +36,14 @@ def test_velocity_matches_trained_model(skill_artifact: Path, which: str) -> Non
     path = skill_artifact if which == "folder" else skill_artifact.with_name("reach.lieskill")
     x = _starts(64)
     ref64 = _reference(skill_artifact, torch.float64).twist(torch.from_numpy(x)).detach().numpy()
-    sk64 = load_skill(path, dtype=torch.float64)
+    # the field itself (the limits' scaling has its own tests in test_inputs.py)
+    sk64 = load_skill(path, dtype=torch.float64).with_velocity_limits(VelocityLimits())
     v = sk64.velocity(x)
     assert v.twist.shape == (64, 6) and v.gripper.shape == (64, 0)
     np.testing.assert_allclose(v.twist, ref64, rtol=0, atol=1e-6)
     # the float32 control path agrees with the float32 module
     ref32 = _reference(skill_artifact, torch.float32).twist(torch.from_numpy(x).float()).detach().numpy()
-    v32 = load_skill(path).velocity(x).twist
+    v32 = load_skill(path).with_velocity_limits(VelocityLimits()).velocity(x).twist
     np.testing.assert_allclose(v32, ref32, rtol=0, atol=1e-5 * max(1.0, float(np.abs(ref32).max())))
 
 
@@ -61,7 +62,7 @@ def test_single_and_batched_shapes(skill_artifact: Path) -> None:
 
 
 def test_step_is_the_group_euler_step(skill_artifact: Path) -> None:
-    sk = load_skill(skill_artifact, dtype=torch.float64)
+    sk = load_skill(skill_artifact, dtype=torch.float64).with_velocity_limits(VelocityLimits())
     gf = _reference(skill_artifact, torch.float64)
     x = _starts(8, seed=3)
     np.testing.assert_allclose(

@@ -26,5 +26,6 @@ def tiny_model() -> ModelConfig:
 @pytest.fixture
 def tiny_train() -> TrainConfig:
     return TrainConfig(
-        epochs=6, batch_size=32, lr=3e-2, patience=50, checkpoint_every=2, threads=1, epoch_samples=None
+        epochs=6, batch_size=32, lr=3e-2, patience=50, checkpoint_every=2, threads=1, epoch_samples=None,
+        candidates=[],
     )

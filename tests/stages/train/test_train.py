@@ -21,6 +21,11 @@ from lieskill.stages.train import build_field_spec, load_trained, split_demos, t
 from lieskill.stages.train.loop import MODEL_FILE, scheduled_lr
 
 
+def _cfg(**kw: object) -> TrainConfig:
+    """A TrainConfig for tiny tests: one pass over the data per epoch, no model selection."""
+    return TrainConfig(**{"epoch_samples": None, "candidates": [], **kw})  # type: ignore[arg-type]
+
+
 def _sha(path: Path) -> str:
     return hashlib.sha256((path / MODEL_FILE).read_bytes()).hexdigest()
 
@@ -70,7 +75,7 @@ def test_training_reduces_validation_loss_and_writes_outputs(
 
 def test_best_checkpoint_not_last(tmp_path: Path, r2_data: SkillData, tiny_model: ModelConfig) -> None:
     """With a huge learning rate the loss jumps around; the saved model is the best epoch's."""
-    cfg = TrainConfig(epochs=6, batch_size=32, lr=0.3, patience=50, threads=1, trajectory_weight=0.0)
+    cfg = _cfg(epochs=6, batch_size=32, lr=0.3, patience=50, threads=1, trajectory_weight=0.0)
     out = tmp_path / "s"
     train_skill(r2_data, tiny_model, cfg, out)
     m = _metrics(out)
@@ -127,13 +132,13 @@ def test_resume_after_interruption_gives_identical_weights(
 
 def test_few_demos_validate_on_train_with_warning(tmp_path: Path, tiny_model: ModelConfig) -> None:
     data = r2_skill(n_demos=2)
-    cfg = TrainConfig(epochs=1, batch_size=64, threads=1)
+    cfg = _cfg(epochs=1, batch_size=64, threads=1)
     res = train_skill(data, tiny_model, cfg, tmp_path / "s")
     assert res.summary["val_is_train"] and any("2 demonstration" in w for w in res.warnings)
 
 
 def test_plateau_stops(tmp_path: Path, r2_data: SkillData, tiny_model: ModelConfig) -> None:
-    cfg = TrainConfig(epochs=50, batch_size=64, lr=1e-9, patience=2, min_delta=0.5, threads=1)
+    cfg = _cfg(epochs=50, batch_size=64, lr=1e-9, patience=2, min_delta=0.5, threads=1)
     res = train_skill(r2_data, tiny_model, cfg, tmp_path / "s")
     assert (
         res.summary["stop_reason"] == "plateau" and res.summary["epochs_run"] == 3
@@ -222,9 +227,9 @@ def test_resume_after_sigkill(
 
 
 def test_scheduled_lr_cosine_over_epochs_and_wall_time() -> None:
-    const = TrainConfig(epochs=10, lr=1e-3)
+    const = _cfg(epochs=10, lr=1e-3)
     assert scheduled_lr(const, 7, 100.0) == 1e-3
-    cos = TrainConfig(epochs=10, lr=1e-3, lr_schedule="cosine", lr_final_factor=0.1)
+    cos = _cfg(epochs=10, lr=1e-3, lr_schedule="cosine", lr_final_factor=0.1)
     rates = [scheduled_lr(cos, e, 0.0) for e in range(11)]
     assert rates[0] == pytest.approx(1e-3) and rates[10] == pytest.approx(1e-4)
     assert rates[5] == pytest.approx(0.55e-3)
@@ -265,7 +270,7 @@ def test_trajectory_objective_saves_its_best_validation_epoch(
 ) -> None:
     from lieskill.stages.train.loop import _objectives, _val_limit
 
-    assert tiny_train.trajectory_weight > 0  # the default objective has the trajectory term
+    tiny_train = tiny_train.model_copy(update={"trajectory_weight": 1.0})
     out = tmp_path / "t"
     res = train_skill(r2_data, tiny_model, tiny_train, out)
     m = _metrics(out)
