@@ -57,3 +57,36 @@ def test_a_cycle_centre_outside_the_demonstrated_loop_fails_with_its_reason(tmp_
     assert any(
         "cycle centre inside the demonstrated loop" in f and "target inside" in f for f in v["failures"]
     )
+
+
+def test_cycle_rollouts_step_at_a_controllers_period(tmp_path: Path) -> None:
+    """A fixed-step orbit lies O(Δt) off the cycle: the report steps limit cycles at ≤ 10 ms."""
+    import numpy as np
+    import torch
+
+    from lieskill.reports.runner import Runner
+    from lieskill.runtime.skill import VelocityLimits
+    from lieskill.stages.train import load_trained
+
+    torch.set_num_threads(1)
+    data = r2_cycle_skill()
+    _, model = load_trained(train_tiny_cycle(data, tmp_path / "train"))
+    model = model.double()
+    args = (data.name, data.group, data.chart, np.asarray(data.target), model, 4096, VelocityLimits())
+    coarse, fine = Runner(*args), Runner(*args, max_step=0.01)
+    x0 = data.states[[0, 50, 200]] + 0.05
+    # one report step of the demos' 50 ms is five runtime steps of 10 ms
+    sub = x0
+    for _ in range(5):
+        sub = coarse.step(sub, 0.01)
+    np.testing.assert_allclose(fine.step(x0, 0.05), sub, atol=1e-12)
+    # on the cycle the sub-stepped orbit is closer to it than the 50 ms one
+    prim = model.primitive
+
+    def orbit(run: Runner) -> float:
+        x = run.converge(x0, 0.05, 400)
+        with torch.no_grad():
+            return float(prim.orbital_distance(torch.as_tensor(run.latent(x))).max())
+
+    assert orbit(fine) < 0.5 * orbit(coarse)
+    assert EvalSettings().cycle_step_s == 0.01

@@ -84,6 +84,12 @@ class EvalSettings:
         cycle_periods: limit cycles: rollouts from the demo starts run this many demo
             periods past the demo (plus 1.5 for the recurrence window), where the cycle
             figures are measured.
+        cycle_step_s: limit cycles: the longest control step (s) of every rollout; a
+            longer sample period is stepped in equal sub-steps. A fixed-step orbit lies
+            O(Δt) off the cycle (the swipe example: 0.07 latent units at the demos' 30 ms,
+            0.02 at 10 ms, 0.006 at 3 ms; ``tol_cycle`` is 0.05), so a sample period
+            coarser than a controller's would fail converged starts; 10 ms is a 100 Hz
+            controller. Point attractors need none: the target is a fixed point of every step.
     """
 
     n_random: int = 1000
@@ -105,6 +111,7 @@ class EvalSettings:
     chunk: int = 4096
     rollout_factor: float = 2.0
     cycle_periods: float = 5.0
+    cycle_step_s: float = 0.01
 
 
 @dataclass
@@ -588,9 +595,12 @@ def evaluate_skill(
     s = settings or EvalSettings()
     th = thresholds or FI.Thresholds()
     say = progress or (lambda _msg: None)
-    run = Runner(data.name, data.group, data.chart, np.asarray(data.target), model, s.chunk, limits)
-    names, pos, rot = _dim_names(model)
     cycle, dt = _is_cycle(model), float(data.dt)
+    run = Runner(
+        data.name, data.group, data.chart, np.asarray(data.target), model, s.chunk, limits,
+        max_step=s.cycle_step_s if cycle else None,
+    )
+    names, pos, rot = _dim_names(model)
     d = _demos(run, data, split)
     say("rollouts from the demo starts")
     steps = _rollout_steps(run, d, s, dt, cycle, pos)

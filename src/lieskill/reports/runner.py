@@ -12,6 +12,7 @@ and its compiled field.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -41,6 +42,8 @@ class Runner:
         chunk: batch size of field evaluations on grids.
         limits: the command limits the artifact will record (``None``: the runtime's
             default for a manifest without limits).
+        max_step: the longest step (s): a longer ``dt`` is taken as equal sub-steps of
+            ``Skill.step`` (``None``: one step of ``dt``).
     """
 
     def __init__(
@@ -52,8 +55,10 @@ class Runner:
         model: StableVectorField,
         chunk: int = 4096,
         limits: VelocityLimits | None = None,
+        max_step: float | None = None,
     ) -> None:
         self.model = model
+        self.max_step = max_step
         self.dtype = next(model.parameters()).dtype
         manifest = {"kind": "skill", "name": name, "group": group, "chart": chart}
         tgt = np.asarray(target, dtype=np.float64)
@@ -127,15 +132,21 @@ class Runner:
         ok = np.flatnonzero(np.isfinite(x).all(axis=1))
         if not len(ok):
             return out
+        n = 1 if self.max_step is None else max(1, math.ceil(dt / self.max_step - 1e-9))
         try:
-            out[ok] = self.skill.step(x[ok], dt)
+            out[ok] = self._steps(x[ok], dt, n)
         except ModelError:
             for i in ok:
                 try:
-                    out[i] = self.skill.step(x[i : i + 1], dt)[0]
+                    out[i] = self._steps(x[i : i + 1], dt, n)[0]
                 except ModelError:
                     self.refused += 1
         return out
+
+    def _steps(self, x: F64, dt: float, n: int) -> F64:
+        for _ in range(n):
+            x = self.skill.step(x, dt / n)
+        return x
 
     def rollout(
         self, x0: F64, dt: float, steps: int, disturbance: Callable[[int, F64], F64] | None = None
