@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 import yaml
 from cli_helpers import run_cli as _cli
+from cli_helpers import small_examples
 
 from lieskill.pipeline.examples import init_workspace
 
@@ -115,7 +116,10 @@ def _weights(root: Path) -> dict[str, str]:
 
 @pytest.mark.slow
 @pytest.mark.skipif(not HAS_TRAIN, reason="lieskill.stages.train has not landed yet")
-def test_demo_end_to_end_cached_and_deterministic(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_demo_end_to_end_cached_and_deterministic(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    small_examples(monkeypatch, epoch_samples=1024)  # model selection kept: two models per skill
     args = ["demo", "--example", "door", "--demos", "3", "--epochs", "3", "--budget", "30"]
     args += ["--random-starts", "20"]
     code, out, err = _cli([*args, "--out", str(tmp_path / "a")], capsys)
@@ -123,6 +127,8 @@ def test_demo_end_to_end_cached_and_deterministic(tmp_path: Path, capsys: pytest
     assert "train:approach: running (never run)" in out and "demo: done" in out
     for name in ("approach", "grasp_twist_pull"):
         assert (tmp_path / "a" / "skills" / name / "model.safetensors").is_file()
+        sel = json.loads((tmp_path / "a" / "skills" / name / "selection.json").read_text())
+        assert len(sel["candidates"]) == 2 and sel["selected"] in (0, 1)
         assert (tmp_path / "a" / "reports" / name / "index.html").is_file()
         assert (tmp_path / "a" / "artifacts" / f"{name}.lieskill").is_file()
     assert (tmp_path / "a" / "reports" / "task-open_door" / "index.html").is_file()
@@ -142,6 +148,7 @@ def test_killed_training_resumes(
     train = importlib.import_module("lieskill.stages.train")
     real = train.train_skill
     args = ["demo", "--example", "door", "--demos", "3", "--epochs", "6", "--out", str(tmp_path)]
+    small_examples(monkeypatch, epoch_samples=1024, candidates=[])
 
     def killed(*a: object, **kw: object) -> object:
         def cb(m: dict[str, float]) -> None:

@@ -53,7 +53,7 @@ def test_changed_train_key_reruns_only_that_skill(door_ws: Path, fake_train: lis
     lines: list[str] = []
     out = _run(door_ws, lines)
     assert [n for n, o in out.items() if o.ran] == ["train:approach"]
-    assert "config key skills.approach.train.lr changed (0.003 → 0.01)" in out["train:approach"].reasons
+    assert "config key skills.approach.train.lr changed (0.001 → 0.01)" in out["train:approach"].reasons
     assert any(
         line.startswith("train:approach: running (config key skills.approach.train.lr") for line in lines
     )

@@ -19,6 +19,7 @@ from lieskill.schemas.skill import ModelConfig, PrimitiveConfig, TrainConfig
 from lieskill.stages.skilldata import SkillData
 from lieskill.stages.train import build_field_spec, load_trained, split_demos, train_skill
 from lieskill.stages.train.loop import MODEL_FILE, scheduled_lr
+from lieskill.stages.train.spec import AUTO_POSITION_FRACTION
 
 
 def _cfg(**kw: object) -> TrainConfig:
@@ -148,7 +149,9 @@ def test_plateau_stops(tmp_path: Path, r2_data: SkillData, tiny_model: ModelConf
 def test_field_spec_scale_and_plane(r2_data: SkillData) -> None:
     spec = build_field_spec(r2_data, ModelConfig(group="r2"))
     d = np.abs(r2_data.states).sum(1)
-    assert spec.scale == [pytest.approx(float(np.percentile(d, 90)))] * 2
+    # auto: a quarter of the 90th percentile of the samples' L1 distance to the target
+    assert AUTO_POSITION_FRACTION == 0.25
+    assert spec.scale == [pytest.approx(0.25 * float(np.percentile(d, 90)))] * 2
     assert spec.layout == [["pos", 2]]
     fixed = build_field_spec(r2_data, ModelConfig(group="r2", length_scale=0.5))
     assert fixed.scale == [0.5, 0.5]
