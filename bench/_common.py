@@ -195,7 +195,8 @@ def machine_markdown(m: dict[str, Any]) -> str:
     return "\n".join(
         [
             f"- platform: `{m.get('platform')}`, Python {m.get('python')}, torch {m.get('torch')}",
-            f"- CPUs: {m.get('cpu_count')} (torch threads {m.get('torch_threads')}); load average at start "
+            f"- CPUs: {m.get('cpu_count')} (torch's default threads {m.get('torch_threads')}; "
+            f"training uses its own `threads`); load average at start "
             f"{m.get('loadavg')} (`{m.get('uptime')}`) — the machine is shared with other jobs",
             f"- date: {m.get('date_utc')}, commit `{m.get('git_commit')}`",
         ]

@@ -77,6 +77,14 @@ Shape = dict[str, Any]
 """{"dt": float, "demos": [{"pos": (T, 2), "vel": (T, 2), "dt": float}, ...]} in mm, mm/s, s."""
 
 
+def _candidates(t: dict[str, Any]) -> str:
+    """The model-selection candidates of a training config, in words."""
+    cands = t.get("candidates") or []
+    if not cands:
+        return "no other candidate"
+    return "; ".join(", ".join(f"{k} {v}" for k, v in c.items() if v is not None) for c in cands)
+
+
 def model_config(group: str) -> ModelConfig:
     """The default model for the group (the user's only choices: group and primitive kind)."""
     return ModelConfig(group=group)  # type: ignore[arg-type]
@@ -350,8 +358,9 @@ def markdown(payload: dict[str, Any]) -> str:
             f"`{payload['model']['constraint']['kind']}` constraint, `{p['kind']}` primitive (ε = {p['eps']} "
             f"time units), length and time scales `{payload['model']['length_scale']}` / "
             f"`{payload['model']['time_scale']}`; training: Adamax lr {t['lr']}, batch {t['batch_size']}, "
-            f"trajectory term weight {t['trajectory_weight']} (horizon {t['trajectory_horizon']}), "
-            f"≤ {t['epochs']} epochs, plateau patience {t['patience']}, time cap {t['max_seconds']} s, "
+            f"model selection between the velocity regression (trajectory weight {t['trajectory_weight']}) "
+            f"and {_candidates(t)}, ≤ {t['epochs']} epochs of {t['epoch_samples']} field evaluations, "
+            f"plateau patience {t['patience']}, time cap {t['max_seconds']} s per model, "
             f"{t['threads']} thread(s) per process. Protocol: {payload['protocol']['train_demos']}. "
             f"Total {payload['total_seconds']:.0f} s.",
             f"Errors in {unit}, averaged over the 7 demos (`rmse`, `dtwd`, `frechet`, `final`, as "

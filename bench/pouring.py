@@ -270,8 +270,10 @@ def markdown(payload: dict[str, Any]) -> str:
             f"`{payload['model']['constraint']['kind']}`, primitive `{s['primitive']}`"
             + (f" (ε = {payload['model']['primitive']['eps']})" if s["primitive"] == "tanh" else "")
             + f", time scale `{payload['model']['time_scale']}` (the default configuration). Training: "
-            f"Adamax lr {t['lr']}, batch {t['batch_size']}, trajectory term {t['trajectory_weight']}, "
-            f"≤ {t['epochs']} epochs, patience {t['patience']}, time cap {t['max_seconds']} s, "
+            f"Adamax lr {t['lr']}, batch {t['batch_size']}, model selection between the velocity "
+            f"regression and {len(t.get('candidates') or [])} candidate(s) "
+            f"({t.get('candidates')}), ≤ {t['epochs']} epochs, patience {t['patience']}, "
+            f"time cap {t['max_seconds']} s per model, "
             f"{t['threads']} thread(s).",
             f"Success: ‖log(x_H⁻¹·x)‖ < {SUCCESS_TOL} within {SUCCESS_STEPS} steps of {DT} s, from the "
             f"63 demo starts and {N_RANDOM} random starts (σ_p {SIGMA_POS} m, σ_r {SIGMA_ROT} rad "
