@@ -89,3 +89,9 @@ class SimError(LieskillError):
     """
 
     exit_code = 9
+
+
+class RosError(LieskillError):
+    """ROS 1 is not installed for this Python, or no ROS master answers (exit 9)."""
+
+    exit_code = 9

@@ -6,7 +6,14 @@ them here is what makes them part of the CLI.
 
 from __future__ import annotations
 
-from lieskill.cli import artifact, ingest, pipeline, report, sim  # noqa: F401  (registers commands)
+from lieskill.cli import (  # noqa: F401  (registers commands)
+    artifact,
+    ingest,
+    pipeline,
+    report,
+    ros,
+    sim,
+)
 from lieskill.cli.app import app, main
 
 __all__ = ["app", "main"]
