@@ -9,7 +9,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import ros_skills  # noqa: E402
+import ros_skills
 
 
 @pytest.fixture(scope="session")

@@ -34,9 +34,11 @@ def run(
 ) -> tuple[float, list]:
     """Close the loop at 1/DT Hz for ``seconds``; returns (time, the commands sent)."""
     now, sent = t0, []
-    for _ in range(int(round(seconds / DT))):
+    for _ in range(round(seconds / DT)):
         now += DT
-        d = ctl.update(Measurement(arm.advance(now), now, arm.gripper.copy() if arm.gripper.size else None), now)
+        d = ctl.update(
+            Measurement(arm.advance(now), now, arm.gripper.copy() if arm.gripper.size else None), now
+        )
         if d.command is not None:
             c = d.command
             sent.append(c)
@@ -95,7 +97,9 @@ def test_fake_arm_follows_twists_waypoints_and_pushes() -> None:
 
 
 # ---------------------------------------------------------------------- closed loops
-def test_point_skill_converges_then_a_moved_target_moves_it_and_a_push_is_recovered(point_artifact: Path) -> None:
+def test_point_skill_converges_then_a_moved_target_moves_it_and_a_push_is_recovered(
+    point_artifact: Path,
+) -> None:
     skill = load_skill(point_artifact)
     ctl = Controller(skill, ControlSettings(rate=1 / DT))
     arm = FakeArm(START)
@@ -211,7 +215,13 @@ def _running(point_artifact: Path, **kw: object) -> tuple[Controller, FakeArm, f
 def test_a_stale_pose_stops_with_its_reason(point_artifact: Path) -> None:
     ctl, arm, now = _running(point_artifact, tf_timeout=0.1)
     d = ctl.update(Measurement(arm.pose, now - 0.25), now + 0.01)
-    assert d.stop and d.command is None and ctl.state == "error" and "stale" in ctl.reason and "0.26" in ctl.reason
+    assert (
+        d.stop
+        and d.command is None
+        and ctl.state == "error"
+        and "stale" in ctl.reason
+        and "0.26" in ctl.reason
+    )
     assert ctl.update(Measurement(arm.pose, now + 0.02), now + 0.02) == (None, False)  # stays stopped
     assert ctl.start(now + 0.03)[0]  # until started again
 
@@ -257,3 +267,16 @@ def test_the_node_refuses_what_it_cannot_drive(point_artifact: Path, tmp_path: P
     ctl = Controller(load_skill(point_artifact), ControlSettings())
     with pytest.raises(ModelError, match="not a pose"):
         ctl.set_target([0.1, 0.2, np.nan, 0, 0, 0, 1])
+
+
+def test_the_fast_distance_is_the_runtimes(task_artifact: Path, point_artifact: Path) -> None:
+    rng = np.random.default_rng(1)
+    for prog in (load(task_artifact), load_skill(point_artifact)):
+        ctl = Controller(prog, ControlSettings())
+        ctl.set_target([0.3, 0.1, 0.2, *_quat_z(0.7)])
+        for i, sk in enumerate(ctl.skills):
+            for _ in range(20):
+                q = rng.normal(size=4)
+                x = np.concatenate([sk.target[:3] + rng.normal(scale=0.2, size=3), q / np.linalg.norm(q)])
+                x = sk.state(x, None if not sk.gripper_dims else [rng.uniform(0, 0.1)])
+                assert ctl.skill_distance(i, x) == pytest.approx(float(sk.distance(x)), rel=1e-5, abs=1e-6)

@@ -38,6 +38,7 @@ from numpy.typing import ArrayLike
 from lieskill.errors import ConfigError, ModelError
 from lieskill.ros import geometry as G
 from lieskill.runtime import Skill, Task, VelocityLimits, operator_frame
+from lieskill.runtime.fastchart import DecoupledChart
 
 __all__ = ["ACTIVE", "STATES", "Command", "ControlSettings", "Controller", "Decision", "Measurement"]
 
@@ -206,7 +207,7 @@ class Controller:
         self._gripper_start = start
         self.period = 1.0 / settings.rate
         self.horizon = settings.horizon if settings.horizon is not None else self.period
-        self._task = Task(self.name, list(self._trained), self._tolerances)
+        self._set_skills(list(self._trained))
         self.target_source = "trained"
         self._target_key: Array | None = None
         self.state = "idle"
@@ -226,6 +227,24 @@ class Controller:
         self._x: Array | None = None
 
     # ------------------------------------------------------------------ program
+    def _set_skills(self, skills: list[Skill]) -> None:
+        self._task = Task(self.name, skills, self._tolerances)
+        # the runtime's NumPy chart (what Skill.velocity uses) for the distances of decoupled-chart
+        # skills: 0.02 ms instead of Skill.distance's 0.8 ms through torch, the same number
+        self._charts = [
+            DecoupledChart(sk.target) if str(sk.manifest.get("chart", "decoupled")) == "decoupled" else None
+            for sk in skills
+        ]
+
+    def skill_distance(self, index: int, x: ArrayLike) -> float:
+        """‖Log_{x_H}(x)‖ of skill ``index`` (:meth:`lieskill.runtime.Skill.distance`, in float64)."""
+        xs = np.asarray(x, dtype=np.float64).reshape(-1)
+        ch = self._charts[index]
+        if ch is None:
+            return float(self._task.skills[index].distance(xs))
+        y, _ = ch.chart1(xs.tolist())
+        return math.sqrt(sum(v * v for v in y))
+
     @property
     def skills(self) -> list[Skill]:
         """The skills as executed now (retargeted)."""
@@ -271,7 +290,7 @@ class Controller:
             skills = list(self._trained)
             self.target_source = "trained"
             p = None
-        self._task = Task(self.name, skills, self._tolerances)
+        self._set_skills(skills)
         self._target_key = p
         self.changed = True
         return True
@@ -369,10 +388,14 @@ class Controller:
             )
         x = np.concatenate([pose, g])
         try:
-            active = int(self._task.advance(x, self.active))
+            active, n = self.active, len(self._task.skills)
+            # the runtime's switching rule (Task.advance: on when ‖Log‖ ≤ the switch tolerance),
+            # asked when the active skill may have arrived (it switches on nothing else)
+            if active < n - 1 and self.skill_distance(active, x) <= 1.001 * self._tolerances[active] + 1e-9:
+                active = int(self._task.advance(x, active))
             skill = self._task.skills[active]
             vel = skill.velocity(x)
-            dist = float(skill.distance(x))
+            dist = self.skill_distance(active, x)
         except ModelError as exc:
             return self._stop("error", f"the skill refused the pose: {exc}", now)
         # Skill.converged's rule (‖Log‖ ≤ tolerance, never for a limit cycle) on the distance at hand
@@ -492,6 +515,8 @@ class Controller:
         if self._last is not None:
             dp, da = G.pose_distance(self._last.pose, tgt[:7])
             out["position_error_m"], out["angle_error_rad"] = dp, da
+        if self.gripper_dims and self._x is not None:
+            out["gripper"] = [float(v) for v in self._x[7:]]
         cd = self.cycle_distance()
         if cd is not None and math.isfinite(cd):
             out["cycle_distance"] = cd
