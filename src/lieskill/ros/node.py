@@ -46,7 +46,7 @@ __all__ = ["LatencyStats", "SkillNode", "serve_ros"]
 
 
 class LatencyStats:
-    """The last ``n`` control-loop latencies (pose lookup → command published), in ms."""
+    """The last ``n`` durations in ms: the loop's (pose lookup → command published), the pose's age."""
 
     def __init__(self, n: int = 2000) -> None:
         self._v: deque[float] = deque(maxlen=n)
@@ -135,6 +135,7 @@ class SkillNode:
         self.base, self.ee = p["base_frame"], p["ee_frame"]
         self.lock = threading.Lock()
         self.latency = LatencyStats()
+        self.pose_age = LatencyStats()
         self.overruns = 0
         self._last_status = 0.0
         self._gripper: np.ndarray | None = None
@@ -275,6 +276,7 @@ class SkillNode:
             "pose_source": self.p["pose_topic"] or "tf",
             "target_frame": self.p["target_frame"],
             "latency_ms": self.latency.summary(),
+            "pose_age_ms": self.pose_age.summary(),
             "overruns": self.overruns,
         }
         st = _clean(self.ctl.status(now, extra))
@@ -331,6 +333,7 @@ class SkillNode:
                 if dec is not None and dec.command is not None:
                     self._publish(dec.command, now)
                     self.latency.add(time.perf_counter() - t0)
+                    self.pose_age.add(now - dec.command.stamp)
                 elif dec is not None and dec.stop:
                     self._publish_stop(now)
                     rospy.logwarn(
