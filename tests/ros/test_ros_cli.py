@@ -8,6 +8,7 @@ import re
 import subprocess
 import sys
 from pathlib import Path
+from xml.etree import ElementTree
 
 import pytest
 
@@ -70,6 +71,9 @@ def test_package_path_is_a_ros_package_with_executable_nodes(capsys: pytest.Capt
         assert os.access(PACKAGE_PATH / "nodes" / node, os.X_OK), node
     launch = (PACKAGE_PATH / "launch" / "fake_robot_demo.launch").read_text()
     assert 'type="serve"' in launch and 'type="fake_robot"' in launch
+    # rospack and roslaunch parse them as XML (a "--" in a comment made rospack refuse the package)
+    for xml in (PACKAGE_PATH / "package.xml", *sorted((PACKAGE_PATH / "launch").glob("*.launch"))):
+        ElementTree.parse(xml)
 
 
 def test_lieskill_imports_without_ros_and_the_layering_holds() -> None:

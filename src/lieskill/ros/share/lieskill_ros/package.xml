@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <!-- The ROS package of lieskill's nodes, for roslaunch (no build step: the nodes are lieskill's CLI).
-     Put its parent folder on ROS_PACKAGE_PATH:
-       export ROS_PACKAGE_PATH=$(dirname "$(lieskill serve --package-path)"):$ROS_PACKAGE_PATH -->
+     Put its parent folder on ROS_PACKAGE_PATH: `lieskill serve` with its package-path option prints
+     this folder (README, "Running on a ROS robot"). No double hyphen in here: XML comments forbid it. -->
 <package format="2">
   <name>lieskill_ros</name>
   <version>0.1.0</version>
