@@ -40,6 +40,7 @@ from lieskill.ros import geometry as G
 from lieskill.ros.controller import Command, Controller, ControlSettings, Measurement
 from lieskill.ros.params import SERVE_PARAMS, read_params
 from lieskill.ros.rosimport import import_ros, require_master
+from lieskill.ros.signals import StopSignals
 from lieskill.runtime import Skill, Task, VelocityLimits, load
 
 __all__ = ["LatencyStats", "SkillNode", "serve_ros"]
@@ -140,6 +141,8 @@ class SkillNode:
         self._last_status = 0.0
         self._gripper: np.ndarray | None = None
         self._pose_msg: Any = None
+        self._autostart = bool(p["autostart"])
+        self._waiting = ""
 
         self.tf_buffer = ros.tf2_ros.Buffer(cache_time=rospy.Duration(10.0))
         self.tf_listener = ros.tf2_ros.TransformListener(self.tf_buffer)
@@ -167,8 +170,8 @@ class SkillNode:
             self.ctl.kind, self.ctl.name, self.base, self.ee, p["rate"], p["command"],
             p["target_frame"] or "trained", rospy.resolve_name("~start"),
         )  # fmt: skip
-        if p["autostart"]:
-            self._srv_start(None)
+        if self._autostart:
+            self._try_autostart()
 
     # ------------------------------------------------------------------ inputs
     def _on_gripper(self, msg: Any) -> None:
@@ -287,6 +290,7 @@ class SkillNode:
     # ------------------------------------------------------------------ services
     def _srv_start(self, req: Any) -> Any:
         with self.lock:
+            self._autostart = False  # started by hand (or by autostart): autostart is done
             meas, missing = self._measure()
             now = self.rospy.get_time()
             ok, message = self.ctl.start(now)
@@ -311,19 +315,45 @@ class SkillNode:
         msg = "aborted: zero command sent" if was else f"nothing to abort (state {state})"
         return self.msg.TriggerResponse(success=True, message=msg)
 
-    def _on_shutdown(self) -> None:
+    def _try_autostart(self) -> None:
+        """``autostart``: start once the end-effector pose is fresh (the robot may start later)."""
+        with self.lock:
+            meas, missing = self._measure()
+            now = self.rospy.get_time()
+            if meas is not None and not G.is_valid_pose(meas.pose):
+                missing = "the end-effector pose is not finite or has a zero quaternion"
+            elif meas is not None and now - meas.stamp > self.p["tf_timeout"]:
+                age, limit = now - meas.stamp, self.p["tf_timeout"]
+                missing = f"the end-effector pose is {age:.3f} s old (tf_timeout {limit:g} s)"
+            if meas is None or missing:
+                if missing != self._waiting:
+                    self._waiting = missing
+                    self.rospy.loginfo("lieskill: autostart waits for the end-effector pose: %s", missing)
+                return
+        res = self._srv_start(None)
+        self.rospy.loginfo("lieskill: autostart: %s", res.message)
+
+    def shutdown(self, reason: str) -> None:
+        """Stop the skill (a zero twist, ``~status`` ``aborted`` with ``reason``)."""
         with self.lock:
             now = self.rospy.get_time()
-            if self.ctl.abort(now, "the node is shutting down"):
+            if self.ctl.abort(now, reason):
                 self._publish_stop(now)
             with contextlib.suppress(Exception):  # the publisher may be closed already
                 self._publish_status(now)
+
+    def _on_shutdown(self) -> None:
+        # rospy's shutdown from another thread (``rosnode kill``: the XML-RPC thread); signals
+        # never run this (StopSignals): the main thread, which holds the lock, is not interrupted
+        self.shutdown("the node is shutting down")
 
     # ------------------------------------------------------------------ loop
     def cycle(self) -> None:
         """One control period: measure, decide, publish; then the target and the status."""
         rospy = self.rospy
         t0 = time.perf_counter()
+        if self._autostart and not self.ctl.moving:
+            self._try_autostart()
         moving = self.ctl.moving
         with self.lock:  # measured under the lock: a service holding it cannot age the pose unseen
             meas, missing = self._measure() if moving else (None, "")
@@ -352,11 +382,14 @@ class SkillNode:
         if time.perf_counter() - t0 > 1.0 / self.p["rate"]:
             self.overruns += 1
 
-    def spin(self) -> None:
-        """Run the control loop until ROS shuts down."""
+    def spin(self, stop: StopSignals | None = None) -> None:
+        """Run the control loop until ROS shuts down or ``stop`` is requested (then stop the skill)."""
         rospy = self.rospy
         rate = rospy.Rate(self.p["rate"])
         while not rospy.is_shutdown():
+            if stop is not None and stop.requested:
+                self.shutdown(f"the node is shutting down ({stop.name})")
+                break
             self.cycle()
             try:
                 rate.sleep()
@@ -381,10 +414,20 @@ def serve_ros(artifact: str | None, ros_args: Sequence[str], name: str = "lieski
     """
     ros = import_ros()
     require_master(ros)
-    ros.rospy.init_node(name, argv=[name, *ros_args])
+    # rospy's signal handler would run the shutdown hook in the main thread, which may hold the
+    # node's lock: the node handles SIGINT/SIGTERM itself (lieskill.ros.signals)
+    stop = StopSignals().install()
     try:
-        node = SkillNode(artifact)
-    except LieskillError:
-        ros.rospy.signal_shutdown("bad configuration")
-        raise
-    node.spin()
+        ros.rospy.init_node(name, argv=[name, *ros_args], disable_signals=True)
+        try:
+            node = SkillNode(artifact)
+        except LieskillError:
+            ros.rospy.signal_shutdown("bad configuration")
+            raise
+        if stop.requested:  # a signal while the artifact loaded
+            ros.rospy.signal_shutdown(stop.name)
+            return
+        node.spin(stop)
+        ros.rospy.signal_shutdown(stop.name or "the control loop ended")
+    finally:
+        stop.restore()
