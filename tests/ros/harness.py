@@ -2,8 +2,11 @@
 
 Every process is started in its own session (process group) and ended by its group id
 in :meth:`RosGraph.close` — SIGINT first (ROS shuts down cleanly), SIGKILL after a
-grace period — whatever the test did. Logs go to the test's folder; ROS_HOME too, so
-nothing is written to ``~/.ros``.
+grace period — whatever the test did. Every process also carries the graph's mark in
+its environment (``LIESKILL_ROS_GRAPH``), inherited by what it starts, so that
+:meth:`RosGraph.leftovers` finds survivors in any session (roslaunch starts each node
+in a session of its own). Logs go to the test's folder; ROS_HOME too, so nothing is
+written to ``~/.ros``.
 
 The nodes run in the ROS Python (``ros_python()``): a virtualenv of Debian's
 ``/usr/bin/python3`` with ``--system-site-packages`` (``make ros``), with this
@@ -19,6 +22,7 @@ import signal
 import socket
 import subprocess
 import time
+import uuid
 import xmlrpc.client
 from collections.abc import Callable
 from pathlib import Path
@@ -131,6 +135,8 @@ class RosGraph:
             "ROS_HOME": str(tmp / "ros_home"),
             "ROS_LOG_DIR": str(tmp / "ros_home" / "log"),
             "PYTHONUNBUFFERED": "1",
+            "PYTHONFAULTHANDLER": "1",  # a hung node dumps its threads' stacks on SIGABRT
+            "LIESKILL_ROS_GRAPH": uuid.uuid4().hex,
         }
         self.procs: dict[str, subprocess.Popen[str]] = {}
 
@@ -190,7 +196,7 @@ class RosGraph:
         """Send ``sig`` to a process (by its id)."""
         os.kill(self.procs[name].pid, sig)
 
-    def stop(self, name: str, grace: float = 10.0) -> None:
+    def stop(self, name: str, grace: float = 20.0) -> None:
         """End one process's group: SIGINT, then SIGKILL after ``grace`` seconds."""
         proc = self.procs.get(name)
         if proc is None:
@@ -224,15 +230,43 @@ class RosGraph:
             self.stop(name)
         self.stop("roscore")
 
-    def leftovers(self) -> list[int]:
-        """Process ids of this graph's process groups still alive (must be empty after close)."""
+    def marked(self) -> list[int]:
+        """Ids of the live processes carrying this graph's mark (whatever session they are in)."""
+        mark = f"LIESKILL_ROS_GRAPH={self.env['LIESKILL_ROS_GRAPH']}".encode()
         out = []
-        for proc in self.procs.values():
+        for d in Path("/proc").iterdir():
+            if not d.name.isdigit():
+                continue
+            try:
+                env = (d / "environ").read_bytes()
+                state = (d / "stat").read_text().rsplit(")", 1)[1].split()[0]
+            except OSError:  # gone meanwhile, or not ours to read
+                continue
+            if mark in env.split(b"\0") and state != "Z":
+                out.append(int(d.name))
+        return sorted(out)
+
+    def leftovers(self) -> list[str]:
+        """This graph's processes still alive (must be empty after close): groups, and marked processes."""
+        out = []
+        for name, proc in self.procs.items():
             try:
                 os.killpg(proc.pid, 0)  # the group id is the leader's pid (start_new_session)
-                out.append(proc.pid)
+                out.append(f"{name} (group {proc.pid})")
             except ProcessLookupError:
                 pass
             except PermissionError:
-                out.append(proc.pid)
+                out.append(f"{name} (group {proc.pid})")
+        for pid in self.marked():
+            try:
+                cmd = (Path("/proc") / str(pid) / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            except OSError:
+                continue
+            out.append(f"{pid}: {cmd.strip()[:200]}")
         return out
+
+    def kill_marked(self) -> None:
+        """SIGKILL the marked survivors, by their ids (after :meth:`leftovers` reported them)."""
+        for pid in self.marked():
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
