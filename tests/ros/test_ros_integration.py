@@ -270,11 +270,13 @@ def test_task_switches_its_skills_by_waypoints_and_drives_the_gripper(
 ) -> None:
     g = graph
     task = load(task_artifact)
-    pr = _bring_up(g, task_artifact, [0.6, -0.1, 0.4, 0.0, 0.0, 0.0, 1.0], "_command:=pose", gripper="[0.0]")
+    # the end-effector pose from a PoseStamped topic (the fake robot's ee_pose), not TF
+    args = ("_command:=pose", "_pose_topic:=/ee_pose")
+    pr = _bring_up(g, task_artifact, [0.6, -0.1, 0.4, 0.0, 0.0, 0.0, 1.0], *args, gripper="[0.0]")
     t = pr("now")["now"]
     _start(pr)
     st = _status(pr, lambda s: s["state"] == "converged", 120.0, "the task's end")
-    assert st["skill"] == "pull" and st["switches"] == 1
+    assert st["skill"] == "pull" and st["switches"] == 1 and st["pose_source"] == "/ee_pose"
     seen = pr("statuses", since=t)["statuses"]
     assert next(s["skill"] for s in seen if s["state"] == "running") == "approach"
     assert max(s["gripper"][0] for s in seen if "gripper" in s) > 0.05  # opened for the approach
