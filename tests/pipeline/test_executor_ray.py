@@ -135,7 +135,8 @@ def _door(root: Path, epochs: int = 3, report: bool = True) -> Path:
     cfg = root / "lieskill.yaml"
     data = yaml.safe_load(cfg.read_text())
     for s in data["skills"]:
-        s["train"].update(epochs=epochs, max_seconds=600, threads=1)
+        # model selection kept (two candidates per skill), epochs of 1024 field evaluations
+        s["train"].update(epochs=epochs, max_seconds=600, threads=1, epoch_samples=1024)
     data["report"] = {"enabled": report, "n_random": 16}
     data["package"] = {"enabled": False}
     cfg.write_text(yaml.safe_dump(data, sort_keys=False))

@@ -24,6 +24,8 @@ def _packaged(root: Path, example: str, n_demos: int, epochs: int) -> Path:
     path = root / "lieskill.yaml"
     data = yaml.safe_load(path.read_text())
     data["report"]["enabled"] = False
+    for skill in data["skills"]:  # one model per skill, one pass over the demos per epoch
+        skill["train"].update(candidates=[], epoch_samples=None)
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     try:
         main(["run", str(root)])
