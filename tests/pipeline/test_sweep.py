@@ -189,3 +189,21 @@ def test_a_trial_that_fails_is_a_row_with_its_error(
     assert rows[0].error.startswith("sweep trial 0: ") and not rows[0].metrics
     assert rows[1].error == "Ray: worker died"
     assert rows[2].error == "no result (the trial did not run)"
+
+
+def test_a_killed_sweeps_temporary_is_cleaned(door_ws: Path) -> None:
+    import os
+    import subprocess
+    import sys
+
+    from lieskill.pipeline.wslock import clean_workspace_temps
+
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    stale = door_ws / "sweeps" / f".approach.tmp-{proc.pid}-5f5f5f5f"
+    (stale / "trial-000" / "skill").mkdir(parents=True)
+    (stale / "trial-000" / "skill" / "model.safetensors").write_bytes(b"x" * 1000)
+    live = door_ws / "sweeps" / f".grasp_twist_pull.tmp-{os.getpid()}-6a6a6a6a"  # a running sweep's: kept
+    live.mkdir()
+    rep = clean_workspace_temps(door_ws)
+    assert stale in rep.removed and not stale.exists() and live.is_dir()

@@ -110,12 +110,13 @@ def clean_workspace_temps(root: Path) -> CleanupReport:
 
     Looks in the root (``store``, ``prepared``, ``segments``, ``skills``, …, the
     lock record), ``skills/``, ``skills/<name>/`` (checkpoints), ``reports/``,
-    ``reports/<name>/``, ``artifacts/`` and ``artifacts/<name>/``; never in ``sources/``.
+    ``reports/<name>/``, ``artifacts/``, ``artifacts/<name>/``, ``sweeps/`` and ``sweeps/<name>/``;
+    never in ``sources/``.
     Call it holding the workspace lock.
     """
     total = CleanupReport()
     dirs = [root]
-    for sub in ("skills", "reports", "artifacts"):
+    for sub in ("skills", "reports", "artifacts", "sweeps"):
         d = root / sub
         if d.is_dir() and not d.is_symlink():
             dirs.append(d)
