@@ -227,3 +227,14 @@ def test_execute_refuses_what_the_driver_does_not_see(
     assert fake_train == ["approach"]
     assert res.outputs == {k: content_hash(door_ws / k) for k in outputs}
     assert any("train: skill approach done" in line for line in res.lines)
+
+
+def test_local_map_runs_in_order_here() -> None:
+    seen: list[int] = []
+
+    def square(x: int) -> int:
+        seen.append(x)
+        return x * x
+
+    assert list(LocalExecutor().map(square, [3, 1, 2])) == [9, 1, 4]
+    assert seen == [3, 1, 2]

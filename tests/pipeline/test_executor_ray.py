@@ -327,3 +327,25 @@ def test_sweep_of_four_trials(
         assert frag["skills"][0]["name"] == "approach" and set(frag["skills"][0]["train"]) == {"lr", "seed"}
     else:
         assert "no stable trial finished: no suggestion" in out
+
+
+def test_map_runs_each_item_as_a_task(ray_head: tuple[str, int], monkeypatch: pytest.MonkeyPatch) -> None:
+    from lieskill.errors import PipelineError, TrainingError
+    from lieskill.pipeline.executor import RayExecutor
+
+    here = Path(__file__).resolve().parent
+    src = Path(__file__).resolve().parents[2] / "src"
+    env = {"PYTHONPATH": os.pathsep.join([str(here), str(src)]), "LIESKILL_TEST_MARK": "on the worker"}
+    sys.path.insert(0, str(here))
+    import ray_helpers
+
+    lines: list[str] = []
+    with RayExecutor(ray_head[0], echo=lines.append) as ex:
+        got = list(ex.map(ray_helpers.threads_and_square, [3, 1, 2], cpus=2, env=env))
+        assert got == [(2, 9, "on the worker"), (2, 1, "on the worker"), (2, 4, "on the worker")]
+        with pytest.raises(TrainingError, match="item 5: the loss is not finite"):
+            list(ex.map(ray_helpers.refuse, [5], env=env))
+        with pytest.raises(PipelineError, match="declares 3 CPUs but no Ray node has more than 2"):
+            list(ex.map(ray_helpers.refuse, [5], cpus=3))
+    assert lines and lines[0].startswith(f"ray: joined {ray_head[0]}")
+    assert not ray.is_initialized()

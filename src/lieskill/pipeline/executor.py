@@ -30,11 +30,11 @@ import contextlib
 import importlib.util
 import logging
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, TypeVar
 
 from lieskill import __version__
 from lieskill.errors import ConfigError, PipelineError
@@ -57,6 +57,8 @@ __all__ = [
 ]
 
 Echo = Callable[[str], None]
+_T = TypeVar("_T")
+_R = TypeVar("_R")
 
 #: The executor names of ``--executor`` and ``run.executor``.
 EXECUTORS = ("local", "ray")
@@ -195,6 +197,27 @@ class Executor:
     def wait_any(self, jobs: Sequence[Job]) -> Job:
         """Block until one of ``jobs`` has finished (succeeded or failed for good); return it."""
         raise NotImplementedError
+
+    def map(
+        self,
+        fn: Callable[[_T], _R],
+        items: Sequence[_T],
+        cpus: int = 1,
+        env: dict[str, str] | None = None,
+    ) -> Iterator[_R]:
+        """``fn`` over ``items``, each call a task of ``cpus`` CPUs; the results in the items' order.
+
+        For work that is no pipeline stage (the benchmarks' shapes): here, one call after
+        another; with Ray, every call is submitted at once and runs where CPUs are free.
+
+        Args:
+            fn: A module-level function (Ray pickles it by reference, or by value from ``__main__``).
+            items: Its arguments, one call each.
+            cpus: CPUs each call declares (and the torch threads it gets).
+            env: Environment variables of the workers (e.g. a ``PYTHONPATH`` with the script's folder).
+        """
+        for item in items:
+            yield fn(item)
 
     def cancel(self, jobs: Sequence[Job]) -> None:
         """Stop running jobs (the run was interrupted)."""
@@ -367,6 +390,44 @@ class RayExecutor(Executor):
                 )
                 return job
 
+    def map(
+        self,
+        fn: Callable[[_T], _R],
+        items: Sequence[_T],
+        cpus: int = 1,
+        env: dict[str, str] | None = None,
+    ) -> Iterator[_R]:
+        """Every call a Ray task (retried up to ``max_retries`` times if its worker dies)."""
+        import ray
+
+        if not items:
+            return
+        self._start()
+        if cpus > self._max_node_cpus:
+            raise PipelineError(
+                f"a task declares {cpus} CPUs but no Ray node has more than {self._max_node_cpus:.0f}"
+            )
+        opts: dict[str, Any] = {"num_cpus": cpus, "max_retries": self.max_retries, "retry_exceptions": False}
+        if env:
+            opts["runtime_env"] = {"env_vars": env}
+        remote: Any = ray.remote(_threaded).options(**opts)
+        refs = [remote.remote(fn, item, cpus) for item in items]
+        try:
+            for ref in refs:
+                try:
+                    yield ray.get(ref)
+                except ray.exceptions.RayTaskError as exc:
+                    raise _task_cause(exc) from None
+                except ray.exceptions.RayError as exc:
+                    raise PipelineError(
+                        f"a Ray task failed after {self.max_retries + 1} attempt(s) "
+                        f"({type(exc).__name__}: {_first_line(exc)}); see the Ray logs"
+                    ) from None
+        finally:
+            for ref in refs:
+                with contextlib.suppress(Exception):
+                    ray.cancel(ref, force=True)
+
     def cancel(self, jobs: Sequence[Job]) -> None:
         """Cancel running tasks (their workers are killed; the next run cleans their temporaries)."""
         import ray
@@ -375,6 +436,14 @@ class RayExecutor(Executor):
             if isinstance(job, _RayJob):
                 with contextlib.suppress(Exception):
                     ray.cancel(job.ref, force=True)
+
+
+def _threaded(fn: Callable[[_T], _R], item: _T, threads: int) -> _R:
+    """Run ``fn(item)`` on a worker with ``threads`` torch threads (the CPUs it declared)."""
+    import torch
+
+    torch.set_num_threads(threads)
+    return fn(item)
 
 
 def _first_line(exc: BaseException) -> str:
