@@ -289,32 +289,47 @@ def _mean(rows: list[dict[str, Any]], label: str) -> dict[str, Any]:
 
 
 def run(
-    shapes: dict[str, Shape], group: str, train: TrainConfig, quick: bool, jobs: int = 1
+    shapes: dict[str, Shape],
+    group: str,
+    train: TrainConfig,
+    quick: bool,
+    jobs: int = 1,
+    executor: str | None = None,
+    ray_address: str | None = None,
 ) -> dict[str, Any]:
-    """Evaluate every shape (``jobs`` processes, one torch thread each); print a row per shape."""
+    """Evaluate every shape, each a task of one CPU (one torch thread); print a row per shape.
+
+    The shapes go through the pipeline's executor (:mod:`lieskill.pipeline.executor`):
+    ``local`` evaluates them here, one after another; ``ray`` makes each a Ray task — on a
+    local Ray instance of ``jobs`` CPUs, or on the cluster at ``ray_address`` (else
+    ``RAY_ADDRESS``). Without ``executor``, ``jobs > 1`` means ``ray``.
+    """
+    import os
+
+    from lieskill.pipeline.executor import make_executor
+    from lieskill.schemas.config import RunConfig
+
     machine = machine_info()
     rows = []
     t0 = time.perf_counter()
     items = [(name, shape, group, train) for name, shape in shapes.items()]
-    if jobs > 1:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
-        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"))
-        results = pool.map(_evaluate_item, items)
-    else:
-        pool, results = None, map(_evaluate_item, items)
-    for (name, _, _, _), row in zip(items, results, strict=True):
-        rows.append(row)
-        print(
-            f"{name:>18}: rmse {row['rmse']:.3g}, dtwd {row['dtwd']:.3g}, frechet {row['frechet']:.3g}, "
-            f"final {row['final']:.3g}, DTW/spread {row['ratio']:.2f} ({row['status']}), "
-            f"stable {row['stable']:.2f}, train {row['train_s']:.0f} s "
-            f"({row['epochs']} epochs, {row['stop']})",
-            flush=True,
-        )
-    if pool is not None:
-        pool.shutdown()
+    choice = executor or ("ray" if jobs > 1 or ray_address else "local")
+    run_cfg = RunConfig.model_validate({"ray": {"num_cpus": jobs if jobs > 1 else None}})
+    # Ray workers import this script's helpers (_common) from its folder
+    paths = (str(Path(__file__).resolve().parent), os.environ.get("PYTHONPATH", ""))
+    env = {"PYTHONPATH": os.pathsep.join(p for p in paths if p)}
+    ex = make_executor(choice, ray_address, run_cfg, lambda m: print(m, flush=True))
+    with ex:
+        results = ex.map(_evaluate_item, items, cpus=1, env=env)
+        for (name, _, _, _), row in zip(items, results, strict=True):
+            rows.append(row)
+            print(
+                f"{name:>18}: rmse {row['rmse']:.3g}, dtwd {row['dtwd']:.3g}, frechet {row['frechet']:.3g}, "
+                f"final {row['final']:.3g}, DTW/spread {row['ratio']:.2f} ({row['status']}), "
+                f"stable {row['stable']:.2f}, train {row['train_s']:.0f} s "
+                f"({row['epochs']} epochs, {row['stop']})",
+                flush=True,
+            )
     means = [_mean(rows, "mean")]
     ef = [r for r in rows if r["shape"] in EF_SHAPES]
     if ef and len(ef) < len(rows):
@@ -382,7 +397,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help=f"5 shapes, training ≤ {QUICK_SECONDS:.0f} s")
     ap.add_argument("--max-seconds", type=float, default=None, help="cap the training time per shape (s)")
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results")
-    ap.add_argument("--jobs", type=int, default=1, help="shapes evaluated in parallel (one process each)")
+    ap.add_argument(
+        "--jobs", type=int, default=1, help="shapes in parallel: the CPUs of a local Ray instance (> 1: ray)"
+    )
+    ap.add_argument(
+        "--executor", choices=("local", "ray"), default=None, help="where the shapes run (default: --jobs)"
+    )
+    ap.add_argument("--ray-address", default=None, help="the Ray cluster to join (else RAY_ADDRESS)")
     a = ap.parse_args(argv)
     names: list[str] | None
     if a.ef:
@@ -396,7 +417,7 @@ def main(argv: list[str] | None = None) -> int:
     train = train_config(cap)
     limit = f"≤ {train.max_seconds:.0f} s" if train.max_seconds else "no time cap"
     print(f"LASA on {a.group}: {len(shapes)} shapes, default configuration, {limit}", flush=True)
-    payload = run(shapes, a.group, train, a.quick, a.jobs)
+    payload = run(shapes, a.group, train, a.quick, a.jobs, a.executor, a.ray_address)
     print()
     print(text_table([*payload["shapes"], *payload["mean"]], COLS))
     stem = "lasa" if a.group == "r2" else "lasa_so3"
