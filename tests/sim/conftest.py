@@ -19,7 +19,9 @@ DOOR = (6, 80)
 
 def _packaged(root: Path, example: str, n_demos: int, epochs: int) -> Path:
     """Init the example, train it briefly (no report), package it; the workspace's artifacts folder."""
-    cfg = example_config(example, epochs=epochs, random_starts=5)
+    # an epoch count, never the examples' time budget: on a loaded machine it stopped the door's
+    # training early and the under-trained grasp missed the lever (the full suite's failure)
+    cfg = example_config(example, budget_s=100_000.0, epochs=epochs, random_starts=5)
     init_workspace(root, example, n_demos=n_demos, config=cfg)
     path = root / "lieskill.yaml"
     data = yaml.safe_load(path.read_text())
