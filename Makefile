@@ -80,8 +80,9 @@ demo: install
 
 bench: install
 	$(BIN)/python bench/query_latency.py
-	$(BIN)/python bench/lasa.py --shapes all --jobs 2
-	$(BIN)/python bench/pouring.py
+	$(BIN)/python bench/lasa.py --ef --max-seconds 240 --jobs 2
+	$(BIN)/python bench/lasa.py --group so3 --ef --max-seconds 240 --jobs 2
+	$(BIN)/python bench/pouring.py --max-seconds 300
 
 bench-quick: install
 	$(BIN)/python bench/lasa.py --quick
