@@ -304,7 +304,8 @@ def train_skill(
     for k, (cfg, work) in enumerate(zip(configs, works, strict=True)):
         res = _train_one(data, model, cfg, work, progress, callback, resume)
         _, net = load_trained(work)
-        score, ratios = fidelity_score(net, data, val)
+        with _torch_settings(cfg.threads):  # the same threads wherever it runs (bit-equal scores)
+            score, ratios = fidelity_score(net, data, val)
         over = {} if k == 0 else train.candidates[k - 1].model_dump(exclude_none=True)
         scores.append(
             CandidateScore(k, over, score, ratios, res.summary["train_seconds"], res.summary["best_val_loss"])
