@@ -97,3 +97,22 @@ def test_the_runner_commands_within_the_artifacts_velocity_limits(
     step = np.linalg.norm(np.diff(b[:, :, :3], axis=0), axis=-1)
     assert step.max() <= 0.01 * 0.1 * (1 + 1e-4)  # at most 1 cm/s for 0.1 s per step
     assert np.linalg.norm(np.diff(a[:, :, :3], axis=0), axis=-1).max() > 2 * step.max()
+
+
+def test_the_evaluation_runs_with_its_own_torch_threads(
+    train_dir: Path, skill_data: SkillData, small: EvalSettings
+) -> None:
+    """The figures must not depend on the process's CPU count (a Ray worker, a laptop, CI)."""
+    from lieskill.reports.evaluate import evaluate_skill
+
+    _, model = load_trained(train_dir)
+    seen: list[int] = []
+    prev = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        split = ([0, 1, 2], [3])
+        evaluate_skill(model, skill_data, split, small, lambda _m: seen.append(torch.get_num_threads()))
+        assert seen and set(seen) == {small.threads} == {1}
+        assert torch.get_num_threads() == 2  # restored
+    finally:
+        torch.set_num_threads(prev)

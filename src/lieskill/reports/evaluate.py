@@ -90,6 +90,10 @@ class EvalSettings:
             0.02 at 10 ms, 0.006 at 3 ms; ``tol_cycle`` is 0.05), so a sample period
             coarser than a controller's would fail converged starts; 10 ms is a 100 Hz
             controller. Point attractors need none: the target is a fixed point of every step.
+        threads: torch threads of the evaluation, whatever the process has: the figures
+            are bit-equal on a laptop, a CI runner and a Ray worker of any CPU count
+            (matrix products of the default 128-wide networks are split across threads,
+            which changes their rounding).
     """
 
     n_random: int = 1000
@@ -112,6 +116,7 @@ class EvalSettings:
     rollout_factor: float = 2.0
     cycle_periods: float = 5.0
     cycle_step_s: float = 0.01
+    threads: int = 1
 
 
 @dataclass
@@ -570,6 +575,29 @@ def _checks(
 
 
 def evaluate_skill(
+    model: StableVectorField,
+    data: SkillData,
+    split: tuple[list[int], list[int]],
+    settings: EvalSettings | None = None,
+    progress: Callable[[str], None] | None = None,
+    thresholds: FI.Thresholds | None = None,
+    limits: VelocityLimits | None = None,
+) -> Evaluation:
+    """Run the report's rollouts and checks for one skill (see the module docstring).
+
+    With ``settings.threads`` torch threads (restored afterwards); the arguments are
+    those of :func:`_evaluate_skill`.
+    """
+    s = settings or EvalSettings()
+    prev = torch.get_num_threads()
+    torch.set_num_threads(s.threads)
+    try:
+        return _evaluate_skill(model, data, split, s, progress, thresholds, limits)
+    finally:
+        torch.set_num_threads(prev)
+
+
+def _evaluate_skill(
     model: StableVectorField,
     data: SkillData,
     split: tuple[list[int], list[int]],
