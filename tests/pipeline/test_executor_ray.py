@@ -1,4 +1,4 @@
-"""``--executor ray`` on a real Ray cluster that the tests start on 127.0.0.1 (2 CPUs) and stop.
+"""``--executor ray`` on a real Ray cluster that the tests start on this host (2 CPUs) and stop.
 
 The door example (two skills, a few epochs, real training and reports) gives the same
 weights and report figures as the local executor; a worker killed while it trains is
@@ -48,7 +48,7 @@ def run_cli(args: list[object], capsys: pytest.CaptureFixture[str]) -> tuple[int
 
 def _free_port() -> int:
     with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
+        s.bind(("", 0))  # free on every interface: the head binds them all
         return int(s.getsockname()[1])
 
 
@@ -63,10 +63,12 @@ def _processes_in(temp_dir: str) -> list[Any]:
     return found
 
 
-@pytest.fixture(scope="module")
-def ray_head() -> Iterator[tuple[str, int]]:
-    """A Ray head node (2 CPUs) on 127.0.0.1, stopped after the module: (address, its pid)."""
-    temp_dir = tempfile.mkdtemp(prefix="lsray-", dir="/tmp")  # Ray's socket paths must stay short
+def _start_head(temp_dir: str, log: Path) -> tuple[subprocess.Popen[bytes], str]:
+    """``ray start --head`` (2 CPUs) as a user starts it: on the address Ray itself resolves for this host.
+
+    Ray's drivers turn a loopback address into the host's own IP before connecting, so a head
+    pinned to 127.0.0.1 is not what ``ray.init(address=...)`` looks for on every machine.
+    """
     port = _free_port()
     ports = {
         f"--{k}={_free_port()}"
@@ -85,7 +87,6 @@ def ray_head() -> Iterator[tuple[str, int]]:
         "start",
         "--head",
         "--block",
-        "--node-ip-address=127.0.0.1",
         f"--port={port}",
         "--num-cpus=2",
         "--include-dashboard=false",
@@ -94,32 +95,66 @@ def ray_head() -> Iterator[tuple[str, int]]:
         *sorted(ports),
     ]
     env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
-    head = subprocess.Popen(
-        cmd, env=env, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
-    )
-    address = f"127.0.0.1:{port}"
+    env.pop("RAY_ADDRESS", None)
+    with log.open("ab") as out:
+        head = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=out, stderr=subprocess.STDOUT)
+    return head, f"{ray.util.get_node_ip_address()}:{port}"
+
+
+def _stop_head(head: subprocess.Popen[bytes]) -> None:
+    if head.poll() is not None:
+        return
+    head.send_signal(signal.SIGTERM)  # `ray start --block` stops the node's processes
     try:
-        deadline = time.monotonic() + 120
-        while True:  # up once a driver can join
-            try:
-                ray.init(address=address, logging_level="ERROR")
-                assert ray.cluster_resources().get("CPU") == 2.0
+        head.wait(60)
+    except subprocess.TimeoutExpired:
+        os.killpg(head.pid, signal.SIGKILL)
+        head.wait(10)
+
+
+def _joinable(address: str, head: subprocess.Popen[bytes], seconds: float) -> bool:
+    """True once a driver can join ``address`` and sees the head's 2 CPUs; False if the head died."""
+    deadline = time.monotonic() + seconds
+    while True:
+        try:
+            ray.init(address=address, logging_level="ERROR")
+            cpus = ray.cluster_resources().get("CPU")
+            ray.shutdown()
+            if cpus == 2.0:
+                return True
+        except (ConnectionError, RuntimeError):
+            if ray.is_initialized():
                 ray.shutdown()
+        if head.poll() is not None or time.monotonic() > deadline:
+            return False
+        time.sleep(0.5)
+
+
+@pytest.fixture(scope="module")
+def ray_head() -> Iterator[tuple[str, int]]:
+    """A Ray head node (2 CPUs) on this host, stopped after the module: (address, its pid).
+
+    A head that dies while starting (a port taken between choosing and binding it) is started
+    again on new ports; one that never becomes joinable fails the module with its own log.
+    """
+    temp_dir = tempfile.mkdtemp(prefix="lsray-", dir="/tmp")  # Ray's socket paths must stay short
+    log = Path(temp_dir) / "head.log"
+    head: subprocess.Popen[bytes] | None = None
+    try:
+        for _attempt in range(3):
+            head, address = _start_head(temp_dir, log)
+            if _joinable(address, head, seconds=180):
                 break
-            except (ConnectionError, RuntimeError):
-                if time.monotonic() > deadline or head.poll() is not None:
-                    raise
-                time.sleep(0.5)
+            _stop_head(head)
+        else:
+            tail = log.read_text(errors="replace")[-4000:] if log.exists() else "(no output)"
+            pytest.fail(f"no joinable Ray head after 3 starts; the last one's output:\n{tail}")
         yield address, head.pid
     finally:
         if ray.is_initialized():
             ray.shutdown()
-        head.send_signal(signal.SIGTERM)  # `ray start --block` stops the node's processes
-        try:
-            head.wait(60)
-        except subprocess.TimeoutExpired:
-            os.killpg(head.pid, signal.SIGKILL)
-            head.wait(10)
+        if head is not None:
+            _stop_head(head)
         deadline = time.monotonic() + 30
         while _processes_in(temp_dir) and time.monotonic() < deadline:
             time.sleep(0.5)
