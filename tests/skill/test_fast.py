@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import torch
-from conftest import make_spec, perturb
 
+from conftest import make_spec, perturb
 from lieskill.skill import StableVectorField
 from lieskill.skill.fast import CompiledField
 

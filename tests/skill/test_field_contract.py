@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import torch
-from conftest import make_spec
 from safetensors.torch import load, save
 
+from conftest import make_spec
 from lieskill.skill import FieldSpec, StableVectorField
 
 

@@ -6,8 +6,8 @@ import math
 
 import pytest
 import torch
-from conftest import GROUPS, make_spec, perturb
 
+from conftest import GROUPS, make_spec, perturb
 from lieskill.lie import SE3
 from lieskill.skill import StableVectorField, layout_for_group
 

@@ -7,8 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
-from conftest import make_spec, perturb
 
+from conftest import make_spec, perturb
 from lieskill.skill import StableVectorField
 from lieskill.skill import native as native_mod
 from lieskill.skill.fast import CompiledField

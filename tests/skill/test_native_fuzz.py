@@ -21,10 +21,10 @@ import threading
 import numpy as np
 import pytest
 import torch
-from conftest import make_spec, perturb
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from conftest import make_spec, perturb
 from lieskill.skill import StableVectorField
 from lieskill.skill.fast import CompiledField
 from lieskill.skill.native import kernel

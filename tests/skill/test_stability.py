@@ -11,8 +11,8 @@ import math
 
 import pytest
 import torch
-from conftest import GROUPS, make_spec, perturb
 
+from conftest import GROUPS, make_spec, perturb
 from lieskill.skill import GroupField, StableVectorField, layout_for_group
 
 DT = 0.05  # RK4 steps of the continuous field (the guarantee is about the field)
