@@ -16,7 +16,6 @@ A task artifact verifies each of its skills this way.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shutil
@@ -26,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath, PureWindowsPath
 from typing import Any
 
+from lieskill.digest import file_sha256
 from lieskill.errors import ArtifactError, ConfigError, LieskillError
 
 __all__ = ["VerifyResult", "check_keep", "find_input", "recorded_path", "verify_artifact"]
@@ -151,7 +151,7 @@ def _compare(manifest: dict[str, Any], ws: Any, skill: str, tolerant: bool, res:
 
     if not same_data and not tolerant:
         fail("the re-segmented training data differs from the recorded one")
-    wh = hashlib.sha256((ws.skill(skill) / "model.safetensors").read_bytes()).hexdigest()
+    wh = file_sha256(ws.skill(skill) / "model.safetensors")
     rec_wh = manifest["files"]["model.safetensors"]
     same_w = wh == rec_wh
     res.lines.append(

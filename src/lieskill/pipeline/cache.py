@@ -10,42 +10,21 @@ from pathlib import Path
 from typing import Any
 
 from lieskill import atomic
+from lieskill.digest import tree_sha256
 from lieskill.errors import PipelineError
 
 __all__ = ["atomic_dir", "content_hash", "flatten", "read_lock", "stage_key", "write_lock"]
 
-_CHUNK = 1 << 20
-
-
-def _file_digest(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as f:
-        while chunk := f.read(_CHUNK):
-            h.update(chunk)
-    return h.hexdigest()
-
 
 def content_hash(path: Path) -> str:
-    """SHA-256 of a file, or of a folder's sorted (relative path, file digest) pairs.
+    """:func:`lieskill.digest.tree_sha256` of a file or folder; ``"missing"`` for a missing path.
 
-    Hidden entries (names starting with ``.``) are ignored. A missing path hashes
-    to ``"missing"``.
+    Hidden entries (names starting with ``.``) are ignored.
     """
     path = Path(path)
-    if path.is_file():
-        return _file_digest(path)
-    if not path.is_dir():
+    if not path.is_file() and not path.is_dir():
         return "missing"
-    h = hashlib.sha256()
-    for p in sorted(path.rglob("*")):
-        rel = p.relative_to(path)
-        if any(part.startswith(".") for part in rel.parts) or not p.is_file():
-            continue
-        h.update(rel.as_posix().encode())
-        h.update(b"\0")
-        h.update(_file_digest(p).encode())
-        h.update(b"\n")
-    return h.hexdigest()
+    return tree_sha256(path)
 
 
 def flatten(value: Any, prefix: str = "") -> dict[str, Any]:
@@ -60,13 +39,22 @@ def flatten(value: Any, prefix: str = "") -> dict[str, Any]:
     return {prefix: value}
 
 
-def stage_key(name: str, version: str, config: Mapping[str, Any], inputs: Mapping[str, str]) -> str:
-    """sha256 of (stage name, lieskill version, config subset, input content hashes)."""
-    blob = json.dumps(
-        {"stage": name, "version": version, "config": dict(config), "inputs": dict(inputs)},
-        sort_keys=True,
-        default=str,
-    )
+def stage_key(
+    name: str,
+    version: str,
+    config: Mapping[str, Any],
+    inputs: Mapping[str, str],
+    code: Mapping[str, str] | None = None,
+) -> str:
+    """sha256 of (stage name, lieskill version, config subset, input content hashes[, code digests]).
+
+    ``code`` (:func:`lieskill.pipeline.codekey.stage_code`) is given in a development
+    checkout only, so an installed release's keys are the version's alone.
+    """
+    doc: dict[str, Any] = {"stage": name, "version": version, "config": dict(config), "inputs": dict(inputs)}
+    if code is not None:
+        doc["code"] = dict(code)
+    blob = json.dumps(doc, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()
 
 

@@ -10,7 +10,6 @@ retraining: it evaluates the model (:mod:`lieskill.reports.evaluate`), judges it
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import itertools
 import json
 import logging
@@ -25,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from lieskill.atomic import atomic_directory, atomic_file
+from lieskill.digest import file_sha256
 from lieskill.errors import InputError
 from lieskill.reports import figures as F
 from lieskill.reports.evaluate import EvalSettings, Evaluation, evaluate_skill, split_from_summary
@@ -297,13 +297,7 @@ def _clean(x: Any) -> Any:
 
 
 def _sha256(path: Path) -> str | None:
-    if not path.is_file():
-        return None
-    h = hashlib.sha256()
-    with path.open("rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+    return file_sha256(path) if path.is_file() else None
 
 
 def _data_hash(data: SkillData) -> str | None:
@@ -596,10 +590,27 @@ def report_skill(
     ev = evaluate_skill(
         model, data, split, s, lambda m: say(f"report {data.name}: {m}"), thresholds, velocity_limits
     )
+    metrics, checks, verdict, data_now = _judge(ev, data, summary)
+    prov = _provenance(train_dir, data, summary, data_now, provenance or {})
+    doc = _report_doc(data, ev, verdict, (metrics, checks, spec_d, summary), split, prov)
+    sim_fn = _sim_writer(model, data, ev, checks, velocity_limits, s.seed, say) if sim else None
+    with atomic_directory(out_dir) as tmp:
+        _write_files(ev, data, doc, (_loss_rows(train_dir), summary), verdict, tmp, say, sim_fn)
+    say(f"report {data.name}: {verdict.status} -> {out_dir / HTML_FILE}")
+    return doc
+
+
+def _judge(
+    ev: Evaluation, data: SkillData, summary: dict[str, Any]
+) -> tuple[dict[str, Any], dict[str, Any], Verdict, str | None]:
+    """The headline metrics, the checks, the verdict and the data's hash now.
+
+    A skill data hash that differs from the one recorded at training is a
+    provenance warning of the verdict.
+    """
     checks = dict(ev.checks)
     checks["push_step"] = ev.push_step
-    stable_now = bool(checks.get("stable"))
-    metrics = _headline(ev, summary, (stable_now, ev.fidelity))
+    metrics = _headline(ev, summary, (bool(checks.get("stable")), ev.fidelity))
     context = {
         "n_demos": len(ev.demo_chart),
         "conflicts": data.extra.get("conflicts", 0),
@@ -614,31 +625,35 @@ def report_skill(
             f"(sha256 {data_now[:12]}… now, {str(summary['data_sha256'])[:12]}… at training); "
             "re-run `lieskill train`."
         )
-    prov = _provenance(train_dir, data, summary, data_now, provenance or {})
-    doc = _report_doc(data, ev, verdict, (metrics, checks, spec_d, summary), split, prov)
-    sim_fn = None
-    if sim:
-        from lieskill.reports.sim_section import SIM_DIR, section_html, simulate_into
-        from lieskill.runtime import Skill
+    return metrics, checks, verdict, data_now
 
-        manifest = {"kind": "skill", "name": data.name, "group": data.group, "chart": data.chart}
-        dtype = next(model.parameters()).dtype
-        policy = Skill(
-            data.name, manifest, model, np.asarray(data.target), dtype=dtype, velocity_limits=velocity_limits
-        )
-        defaults = _sim_defaults(ev, checks, data.dt)
 
-        def sim_fn(tmp: Path) -> list[str]:
-            sim_dir = tmp / SIM_DIR
-            sim_doc = simulate_into(
-                policy, sim_dir, defaults, s.seed, lambda m: say(f"report {data.name}: {m}")
-            )
-            return [section_html(sim_doc, sim_dir)]
+def _sim_writer(
+    model: StableVectorField,
+    data: SkillData,
+    ev: Evaluation,
+    checks: dict[str, Any],
+    velocity_limits: VelocityLimits | None,
+    seed: int,
+    say: Callable[[str], None],
+) -> Callable[[Path], list[str]]:
+    """What writes the simulated-arm section into the report folder being built (``report.sim``)."""
+    from lieskill.reports.sim_section import SIM_DIR, section_html, simulate_into
+    from lieskill.runtime import Skill
 
-    with atomic_directory(out_dir) as tmp:
-        _write_files(ev, data, doc, (_loss_rows(train_dir), summary), verdict, tmp, say, sim_fn)
-    say(f"report {data.name}: {verdict.status} -> {out_dir / HTML_FILE}")
-    return doc
+    manifest = {"kind": "skill", "name": data.name, "group": data.group, "chart": data.chart}
+    dtype = next(model.parameters()).dtype
+    policy = Skill(
+        data.name, manifest, model, np.asarray(data.target), dtype=dtype, velocity_limits=velocity_limits
+    )
+    defaults = _sim_defaults(ev, checks, data.dt)
+
+    def sim_fn(tmp: Path) -> list[str]:
+        sim_dir = tmp / SIM_DIR
+        sim_doc = simulate_into(policy, sim_dir, defaults, seed, lambda m: say(f"report {data.name}: {m}"))
+        return [section_html(sim_doc, sim_dir)]
+
+    return sim_fn
 
 
 def _timeline_rows(segments_dir: Path, skills: dict[str, SkillData]) -> list[F.DemoTimeline]:

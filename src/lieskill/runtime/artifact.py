@@ -1,6 +1,6 @@
 """Reading an artifact (folder or ``.lieskill`` zip) and verifying it before anything is built.
 
-Plain ``json``, ``hashlib`` and ``zipfile`` only (no pydantic, no training stack).
+Plain ``json``, :mod:`lieskill.digest` and ``zipfile`` only (no pydantic, no training stack).
 The checks, in order, each before the next reads anything:
 
 1. the path is a folder or a regular zip file;
@@ -26,7 +26,6 @@ the fix, and nothing is returned.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import stat
@@ -36,6 +35,7 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Any
 
+from lieskill.digest import canonical_json, json_sha256, sha256_hex
 from lieskill.errors import ArtifactError
 from lieskill.runtime import limits as _limits
 from lieskill.runtime.limits import check_depth
@@ -58,15 +58,9 @@ MANIFEST_FILE = "manifest.json"
 ARTIFACT_SUFFIX = ".lieskill"
 
 
-def canonical_json(value: Any) -> str:
-    """The canonical JSON text hashed for manifests (same as :mod:`lieskill.schemas.manifest`)."""
-    return json.dumps(value, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
-
-
 def manifest_digest(manifest: dict[str, Any]) -> str:
     """sha256 of the canonical JSON of ``manifest`` without its ``manifest_sha256`` key."""
-    body = {k: v for k, v in manifest.items() if k != "manifest_sha256"}
-    return hashlib.sha256(canonical_json(body).encode()).hexdigest()
+    return json_sha256({k: v for k, v in manifest.items() if k != "manifest_sha256"})
 
 
 @dataclass(frozen=True)
@@ -339,7 +333,7 @@ def _verify(src: _Source, trusted_keys: Iterable[Any] | None = None) -> Artifact
     files = {MANIFEST_FILE: raw}
     for name, digest in sorted(listed.items()):
         data = src.read(name)
-        got = hashlib.sha256(data).hexdigest()
+        got = sha256_hex(data)
         if got != digest:
             raise ArtifactError(
                 f"{source}: {name} was modified after packaging (sha256 {got[:12]}…, recorded "

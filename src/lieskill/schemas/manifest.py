@@ -18,11 +18,17 @@ with its switching tolerance); the task manifest hashes every file below it.
 
 from __future__ import annotations
 
-import hashlib
-import json
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
+
+from lieskill.digest import canonical_json
+from lieskill.runtime.artifact import (
+    ARTIFACT_SCHEMA,
+    MANIFEST_FILE,
+    SUPPORTED_SCHEMA_VERSIONS,
+    manifest_digest,
+)
 
 __all__ = [
     "ARTIFACT_SCHEMA",
@@ -41,23 +47,8 @@ __all__ = [
     "manifest_digest",
 ]
 
-#: Identifies a lieskill artifact manifest.
-ARTIFACT_SCHEMA = "lieskill.artifact"
-#: Version of the artifact layout; the runtime refuses other versions.
-ARTIFACT_SCHEMA_VERSION = 1
-#: The manifest's file name inside an artifact.
-MANIFEST_FILE = "manifest.json"
-
-
-def canonical_json(value: Any) -> str:
-    """The canonical JSON text hashed for manifests (sorted keys, no spaces, no NaN)."""
-    return json.dumps(value, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
-
-
-def manifest_digest(manifest: dict[str, Any]) -> str:
-    """sha256 of the canonical JSON of ``manifest`` without its ``manifest_sha256`` key."""
-    body = {k: v for k, v in manifest.items() if k != "manifest_sha256"}
-    return hashlib.sha256(canonical_json(body).encode()).hexdigest()
+#: Version of the artifact layout written (the newest the runtime reads; it refuses others).
+ARTIFACT_SCHEMA_VERSION = SUPPORTED_SCHEMA_VERSIONS[-1]
 
 
 class _Strict(BaseModel):

@@ -49,6 +49,8 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from lieskill.digest import file_sha256, sha256_hex
+
 if TYPE_CHECKING:
     from lieskill.skill.fast import CompiledField
 
@@ -186,7 +188,7 @@ def _verified_fd(lib: Path) -> int:
         fd, data = _read_private(lib, _MAX_LIB_BYTES)
     except OSError as exc:
         raise ValueError(f"it is unreadable ({exc.strerror})") from None
-    digest = hashlib.sha256(data).hexdigest()
+    digest = sha256_hex(data)
     if recorded.decode(errors="replace").strip() != digest:
         os.close(fd)
         raise ValueError(f"its sha256 {digest[:12]}… is not the one recorded when it was built")
@@ -259,7 +261,7 @@ def _build(real: str, rebuild: bool = False) -> Path | None:
         if res.returncode != 0:
             return None
         os.chmod(tmp, 0o700)
-        digest = hashlib.sha256(Path(tmp).read_bytes()).hexdigest()
+        digest = file_sha256(Path(tmp))
         _write_private(_sidecar(out), f"{digest}\n".encode(), 0o600)
         os.replace(tmp, out)
         tmp = None

@@ -20,7 +20,6 @@ and sorted entries, so the same inputs give the same bytes.
 
 from __future__ import annotations
 
-import hashlib
 import io
 import json
 import math
@@ -33,6 +32,7 @@ import numpy as np
 
 from lieskill import __version__
 from lieskill.atomic import atomic_directory, atomic_file, clean_stale_temps
+from lieskill.digest import sha256_hex, tree_sha256
 from lieskill.errors import ArtifactError, InputError
 from lieskill.schemas.manifest import (
     MANIFEST_FILE,
@@ -46,7 +46,7 @@ from lieskill.schemas.manifest import (
     VelocityLimitsInfo,
     manifest_digest,
 )
-from lieskill.stages.ingest.hashing import sha256_of
+from lieskill.skill import FieldSpec, StableVectorField
 from lieskill.stages.skilldata import SkillData
 from lieskill.stages.train import load_trained
 from lieskill.stages.train.loop import data_hash
@@ -156,10 +156,6 @@ def velocity_limits(data: SkillData, config: Mapping[str, Any] | None = None) ->
     )
 
 
-def _sha(data: bytes) -> str:
-    return hashlib.sha256(data).hexdigest()
-
-
 def _json_bytes(value: Any) -> bytes:
     return (json.dumps(value, indent=2, sort_keys=True, allow_nan=False) + "\n").encode()
 
@@ -245,7 +241,7 @@ def _source_entries(sources: Mapping[str, Path] | None, segments_key: str | None
         if not p.exists():
             raise InputError(f"{p}: recorded input {rel!r} does not exist; cannot fingerprint it")
         role = "segments" if rel == segments_key else "source"
-        out.append(SourceFile(path=rel, sha256=sha256_of(p), role=role))
+        out.append(SourceFile(path=rel, sha256=tree_sha256(p), role=role))
     return out
 
 
@@ -294,7 +290,51 @@ def package_skill(
         ArtifactError: the train output is unreadable or does not belong to ``data``.
         InputError: a recorded input does not exist.
     """
-    train_dir = Path(train_dir)
+    spec, net, weights, summary, fingerprint = _read_train_outputs(Path(train_dir), data)
+    art_name = name or data.name
+    cfg_doc = {
+        "skill": data.name,
+        "workspace": dict(config) if config is not None else None,
+        "lieskill_version": __version__,
+    }
+    files: dict[str, bytes] = {MODEL_FILE: weights, CONFIG_FILE: _json_bytes(cfg_doc)}
+    headline: dict[str, float | int | str | None] = {k: summary[k] for k in _METRIC_KEYS if k in summary}
+    if report_dir is not None:
+        rd = Path(report_dir)
+        if not rd.is_dir():
+            raise InputError(f"{rd}: no such report folder; run `lieskill report` or drop --report")
+        files.update(_read_tree(rd, REPORT_DIR))
+        headline.update(_report_metrics(rd))
+    fs = spec.to_dict()
+    manifest = ArtifactManifest(
+        lieskill_version=__version__,
+        kind="skill",
+        name=art_name,
+        group=data.group,
+        chart=data.chart,
+        primitive=spec.primitive,
+        constraint=dict(spec.constraint),
+        network=_network_info(fs, net),
+        target=_target_info(data, frame_id, child_frame_id),
+        normalisation={"layout": fs["layout"], "scale": fs["scale"]},
+        training=_training_info(summary, _skill_config(config, data.name)),
+        dataset=_dataset_info(data, fingerprint, _source_entries(sources, segments_key)),
+        metrics=headline,
+        tolerances=dict(DEFAULT_TOLERANCES if tolerances is None else tolerances),
+        limits=velocity_limits(data, limits),
+        files={k: sha256_hex(v) for k, v in sorted(files.items())},
+    )
+    return _write_outputs(Path(out_dir), art_name, _finish(manifest, files, sign_key))
+
+
+def _read_train_outputs(
+    train_dir: Path, data: SkillData
+) -> tuple[FieldSpec, StableVectorField, bytes, dict[str, Any], str]:
+    """The trained field, its weight bytes, its summary and the fingerprint of ``data``.
+
+    Raises:
+        ArtifactError: the outputs are unreadable, or were trained on other data.
+    """
     spec, net = load_trained(train_dir)
     try:
         weights = (train_dir / MODEL_FILE).read_bytes()
@@ -310,68 +350,55 @@ def package_skill(
             f"{train_dir}: was trained on other data (sha256 {str(recorded)[:12]}…) than the given "
             f"skill data ({fingerprint[:12]}…); re-run `lieskill train` or pass the matching --data"
         )
-    art_name = name or data.name
-    skill_cfg: dict[str, Any] | None = None
-    if config is not None:
-        for s in config.get("skills", []):
-            if s.get("name") == data.name:
-                skill_cfg = dict(s)
-    cfg_doc = {
-        "skill": data.name,
-        "workspace": dict(config) if config is not None else None,
-        "lieskill_version": __version__,
-    }
-    files: dict[str, bytes] = {MODEL_FILE: weights, CONFIG_FILE: _json_bytes(cfg_doc)}
-    headline: dict[str, float | int | str | None] = {k: summary[k] for k in _METRIC_KEYS if k in summary}
-    if report_dir is not None:
-        rd = Path(report_dir)
-        if not rd.is_dir():
-            raise InputError(f"{rd}: no such report folder; run `lieskill report` or drop --report")
-        files.update(_read_tree(rd, REPORT_DIR))
-        headline.update(_report_metrics(rd))
+    return spec, net, weights, summary, fingerprint
+
+
+def _skill_config(config: Mapping[str, Any] | None, skill: str) -> dict[str, Any] | None:
+    """The ``skills:`` entry of ``skill`` in a workspace configuration dump (the last one named so)."""
+    found: dict[str, Any] | None = None
+    for s in (config or {}).get("skills", []):
+        if s.get("name") == skill:
+            found = dict(s)
+    return found
+
+
+def _network_info(field_spec: dict[str, Any], net: StableVectorField) -> NetworkInfo:
+    """The field spec and the shapes and count of the network's tensors."""
+    return NetworkInfo(
+        field_spec=field_spec,
+        tensors={k: list(v.shape) for k, v in sorted(net.state_dict().items())},
+        param_count=int(sum(p.numel() for p in net.parameters())),
+    )
+
+
+def _training_info(summary: dict[str, Any], skill_cfg: dict[str, Any] | None) -> TrainingInfo:
+    """The seed, the skill's model and train configuration and the train summary."""
+    return TrainingInfo(
+        seed=summary.get("seed"),
+        model=skill_cfg.get("model") if skill_cfg else None,
+        train=skill_cfg.get("train") if skill_cfg else None,
+        summary=summary,
+    )
+
+
+def _dataset_info(data: SkillData, fingerprint: str, sources: list[SourceFile]) -> DatasetInfo:
+    """What the skill was trained on: its fingerprint, sizes, Δt and recorded sources."""
+    return DatasetInfo(
+        fingerprint=fingerprint,
+        n_samples=int(data.states.shape[0]),
+        n_demos=len(data.demo_names),
+        dt=float(data.dt),
+        sources=sources,
+    )
+
+
+def _target_info(data: SkillData, frame_id: str, child_frame_id: str) -> TargetInfo:
+    """The target x_H as a pose (xyz + xyzw quaternion on SE(3) groups) and gripper values."""
     target = [float(v) for v in data.target.reshape(-1)]
     n_pose = 7 if data.group.startswith("se3") else len(target)
-    state = net.state_dict()
-    fs = spec.to_dict()
-    manifest = ArtifactManifest(
-        lieskill_version=__version__,
-        kind="skill",
-        name=art_name,
-        group=data.group,
-        chart=data.chart,
-        primitive=spec.primitive,
-        constraint=dict(spec.constraint),
-        network=NetworkInfo(
-            field_spec=fs,
-            tensors={k: list(v.shape) for k, v in sorted(state.items())},
-            param_count=int(sum(p.numel() for p in net.parameters())),
-        ),
-        target=TargetInfo(
-            pose=target[:n_pose],
-            gripper=target[n_pose:],
-            frame_id=frame_id,
-            child_frame_id=child_frame_id,
-        ),
-        normalisation={"layout": fs["layout"], "scale": fs["scale"]},
-        training=TrainingInfo(
-            seed=summary.get("seed"),
-            model=skill_cfg.get("model") if skill_cfg else None,
-            train=skill_cfg.get("train") if skill_cfg else None,
-            summary=summary,
-        ),
-        dataset=DatasetInfo(
-            fingerprint=fingerprint,
-            n_samples=int(data.states.shape[0]),
-            n_demos=len(data.demo_names),
-            dt=float(data.dt),
-            sources=_source_entries(sources, segments_key),
-        ),
-        metrics=headline,
-        tolerances=dict(DEFAULT_TOLERANCES if tolerances is None else tolerances),
-        limits=velocity_limits(data, limits),
-        files={k: _sha(v) for k, v in sorted(files.items())},
+    return TargetInfo(
+        pose=target[:n_pose], gripper=target[n_pose:], frame_id=frame_id, child_frame_id=child_frame_id
     )
-    return _write_outputs(Path(out_dir), art_name, _finish(manifest, files, sign_key))
 
 
 def _read_skill_artifact(folder: Path) -> tuple[dict[str, Any], dict[str, bytes]]:
@@ -387,7 +414,7 @@ def _read_skill_artifact(folder: Path) -> tuple[dict[str, Any], dict[str, bytes]
     for rel, digest in manifest.get("files", {}).items():
         p = folder / rel
         data = p.read_bytes() if p.is_file() else b""
-        if _sha(data) != digest:
+        if sha256_hex(data) != digest:
             raise ArtifactError(f"{folder}: {rel} is missing or modified; re-package the skill")
         files[rel] = data
     return manifest, files
@@ -445,6 +472,6 @@ def package_task(
         chart=chart,
         skills=entries,
         metrics=metrics,
-        files={k: _sha(v) for k, v in sorted(files.items())},
+        files={k: sha256_hex(v) for k, v in sorted(files.items())},
     )
     return _write_outputs(Path(out_dir), name, _finish(manifest, files, sign_key))
