@@ -3,11 +3,13 @@
 A :class:`Stage` declares its inputs (files/folders whose content hashes it
 depends on), its outputs and the config key paths it reads (with their values).
 Its key is ``sha256(stage name, lieskill version, config subset, input hashes)``
-(:func:`~lieskill.pipeline.cache.stage_key`). A stage is up to date when the
-lock file records the same key and its outputs still have the recorded hashes;
-otherwise the runner says why it runs (never run, version, which config keys,
-which inputs, which outputs changed) and runs it. The lock file is rewritten
-after every successful stage, so an interrupted run keeps what finished.
+(:func:`~lieskill.pipeline.cache.stage_key`), in a development checkout also the
+digests of the stage's own source files (:mod:`lieskill.pipeline.codekey`). A
+stage is up to date when the lock file records the same key and its outputs
+still have the recorded hashes; otherwise the runner says why it runs (never run,
+version, which code files, which config keys, which inputs, which outputs
+changed) and runs it. The lock file is rewritten after every successful stage,
+so an interrupted run keeps what finished.
 
 Where a stage runs is the executor's business (:mod:`lieskill.pipeline.executor`):
 here, one after another, or — for the train and report stages — as tasks on a Ray
@@ -29,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 from lieskill import __version__
 from lieskill.errors import PipelineError
 from lieskill.pipeline.cache import content_hash, read_lock, stage_key, write_lock
+from lieskill.pipeline.codekey import code_changes, stage_code
 from lieskill.pipeline.remote import RemoteWork
 from lieskill.pipeline.storage import storage_error
 
@@ -99,8 +102,11 @@ def explain(stage: Stage, record: dict[str, Any] | None, inputs: dict[str, str])
     if record is None:
         return ["never run"]
     reasons: list[str] = []
+    code = stage_code(stage.name)
     if record.get("version") != __version__:
         reasons.append(f"lieskill version changed ({record.get('version')} → {__version__})")
+    elif code is not None:
+        reasons += _code_reasons(record, code)
     old_cfg: dict[str, Any] = record.get("config", {})
     for k in sorted(set(old_cfg) | set(stage.config)):
         if k not in stage.config:
@@ -120,9 +126,20 @@ def explain(stage: Stage, record: dict[str, Any] | None, inputs: dict[str, str])
             reasons.append(f"output {k} missing")
         elif now != h:
             reasons.append(f"output {k} modified since the last run")
-    if not reasons and record.get("key") != stage_key(stage.name, __version__, stage.config, inputs):
+    if not reasons and record.get("key") != stage_key(stage.name, __version__, stage.config, inputs, code):
         reasons.append("stage key changed")
     return reasons
+
+
+def _code_reasons(record: dict[str, Any], code: dict[str, str]) -> list[str]:
+    """In a development checkout: which of the stage's source files changed since its record."""
+    if "code" not in record:
+        return ["its code was not recorded by the last run (an older lieskill)"]
+    changed = code_changes(record["code"], code)
+    if not changed:
+        return []
+    more = f" and {len(changed) - 3} more" if len(changed) > 3 else ""
+    return [f"code changed: {', '.join(changed[:3])}{more}"]
 
 
 def run_stages(
@@ -304,13 +321,14 @@ class _Run:
         try:
             if outputs is None:
                 outputs = {st.rel(p): content_hash(p) for p in st.outputs}
+            code = stage_code(st.name)
             self.records[st.name] = {
-                "key": stage_key(st.name, __version__, st.config, inputs),
+                "key": stage_key(st.name, __version__, st.config, inputs, code),
                 "version": __version__,
                 "config": st.config,
                 "inputs": inputs,
                 "outputs": outputs,
-            }
+            } | ({} if code is None else {"code": code})
             self.lock["version"] = 1
             write_lock(self.lock_path, self.lock)
         except OSError as exc:
