@@ -33,7 +33,7 @@ from scipy.signal import savgol_filter
 
 from lieskill.datasets.demo import Demo
 from lieskill.errors import DataError, InputError
-from lieskill.lie import SE3
+from lieskill.lie import SE3, quat_continuous
 from lieskill.schemas.config import PrepareConfig
 
 __all__ = [
@@ -140,13 +140,8 @@ def _prepare_one(demo: Demo, cfg: PrepareConfig, group: SE3) -> PreparedDemo:
     s_t = torch.from_numpy(smooth)
     poses = group.exp_at(s_t, ref)
     twists = group.chart_to_body(s_t, torch.from_numpy(rate))
-    q = poses[:, 3:].numpy()
-    # hemisphere-continuous quaternions (as the Demo convention)
-    sign = np.ones(n)
-    for t in range(1, n):
-        sign[t] = sign[t - 1] * (1.0 if np.dot(q[t], q[t - 1]) >= 0 else -1.0)
     pose_np = poses.numpy().copy()
-    pose_np[:, 3:] *= sign[:, None]
+    pose_np[:, 3:] = quat_continuous(poses[:, 3:]).numpy()  # as the Demo convention
     g = np.array(demo.gripper, dtype=np.float64)
     if g.shape[1]:
         g_s, g_r = sg_chart(g, cfg.window, cfg.order, demo.fps)
