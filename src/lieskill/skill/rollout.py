@@ -45,12 +45,21 @@ class GroupField:
         group: a :mod:`lieskill.lie` group (SE3, SE3×Rᵏ, SO3, Rⁿ).
         target: x_H in the group's storage layout.
         field: the chart-level field.
+        evaluate: what computes ẏ̂ = svf(ŷ) in the rollouts (default: ``field`` itself);
+            e.g. a :class:`~lieskill.skill.fast.CompiledField` of it, or a guarded one.
     """
 
-    def __init__(self, group: object, target: Tensor, field: StableVectorField) -> None:
+    def __init__(
+        self,
+        group: object,
+        target: Tensor,
+        field: StableVectorField,
+        evaluate: Callable[[Tensor], Tensor] | None = None,
+    ) -> None:
         self.group = group
         self.target = target
         self.field = field
+        self._evaluate: Callable[[Tensor], Tensor] = field if evaluate is None else evaluate
         if int(group.dim) != field.dim:  # type: ignore[attr-defined]
             raise ModelError(f"group dim {group.dim} != field dim {field.dim}")  # type: ignore[attr-defined]
 
@@ -65,7 +74,7 @@ class GroupField:
     def chart_velocity(self, x: Tensor) -> tuple[Tensor, Tensor]:
         """(ŷ, ẏ̂) at states x."""
         y = self.chart(x)
-        return y, self.field(y)
+        return y, self._evaluate(y)
 
     def twist(self, x: Tensor) -> Tensor:
         """The body twist ξ (ẋ = x·ξ^) of the field at states x."""
@@ -85,7 +94,7 @@ class GroupField:
             return self.group.compose(x, self.group.exp(dt * self.twist(x)))  # type: ignore[attr-defined, no-any-return]
         if integrator != "rk4":
             raise ModelError(f"integrator must be 'euler' or 'rk4', got {integrator!r}")
-        f = self.field
+        f = self._evaluate
         y = self.chart(x)
         k1 = f(y)
         k2 = f(y + 0.5 * dt * k1)

@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from lieskill import atomic
 from lieskill.lie import group_from_spec
 from lieskill.reports.fidelity import nearest_other, pairwise_path_distances, rollout_distances
-from lieskill.skill import StableVectorField
+from lieskill.skill import GroupField, StableVectorField
 from lieskill.skill.fast import CompiledField
 from lieskill.stages.skilldata import SkillData
 
@@ -70,23 +70,26 @@ def _group(data: SkillData) -> Any:
 
 
 def rollouts_from_starts(net: StableVectorField, data: SkillData, demos: list[int]) -> list[F64]:
-    """Chart-coordinate rollouts from the first state of each demo, for its own length (float64)."""
+    """Chart-coordinate rollouts from the first state of each demo, for its own length (float64).
+
+    The skill's own rollout (:meth:`~lieskill.skill.GroupField.rollout`, Euler on the
+    group, eq. 3.20) with the compiled field; a candidate whose field is not finite
+    somewhere stands still there instead of spreading NaN into its score.
+    """
     G = _group(data)
     target = torch.as_tensor(np.asarray(data.target), dtype=torch.float64)
     slices = [data.demo_slices()[i] for i in demos]
     y0 = torch.as_tensor(np.stack([data.states[sl[0]] for sl in slices]), dtype=torch.float64)
-    steps = max(len(sl) for sl in slices) - 1
     cf = CompiledField(net, torch.float64)
-    x = G.exp_at(y0, target)
-    out = [y0.numpy()]
-    dt = float(data.dt)
+
+    def finite_velocity(y: torch.Tensor) -> torch.Tensor:
+        return torch.nan_to_num(cf(y).to(torch.float64), nan=0.0, posinf=0.0, neginf=0.0)
+
+    gf = GroupField(G, target, net, evaluate=finite_velocity)
+    res = gf.rollout(G.exp_at(y0, target), float(data.dt), max(len(sl) for sl in slices) - 1)
     with torch.no_grad():
-        for _ in range(steps):
-            y = G.log_at(x, target)
-            yd = torch.nan_to_num(cf(y).to(torch.float64), nan=0.0, posinf=0.0, neginf=0.0)
-            x = G.compose(x, G.exp(dt * G.chart_to_body(y, yd)))
-            out.append(G.log_at(x, target).numpy())
-    traj = np.stack(out)  # (steps + 1, B, m)
+        traj = gf.chart(res.desired).numpy()  # (steps + 1, B, m)
+    traj[0] = y0.numpy()
     return [traj[: len(sl), k] for k, sl in enumerate(slices)]
 
 
