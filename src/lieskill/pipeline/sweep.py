@@ -392,6 +392,41 @@ def _rows_from(grid: Any, trials: Sequence[Trial]) -> list[TrialRow]:
     return [by_index.get(t.index, TrialRow(t, {}, "no result (the trial did not run)")) for t in trials]
 
 
+def _tune(
+    ws: Workspace,
+    cfg: WorkspaceConfig,
+    skill: str,
+    trials: list[Trial],
+    data_hash: str,
+    tmp: Path,
+    threads: int,
+) -> Any:
+    """Ray Tune's grid over the trials (one per index, ``threads`` CPUs each); its result grid."""
+    from ray import tune
+
+    fn = tune.with_parameters(
+        _trial_task,
+        root=str(ws.root),
+        skill=skill,
+        trials=[{"index": t.index, "config": t.config} for t in trials],
+        data_hash=data_hash,
+        out_root=str(tmp),
+        version=__version__,
+    )
+    tuner = tune.Tuner(
+        tune.with_resources(fn, {"cpu": threads}),
+        param_space={"trial": tune.grid_search(list(range(len(trials))))},
+        tune_config=tune.TuneConfig(num_samples=1),
+        run_config=tune.RunConfig(
+            name="tune",
+            storage_path=str(tmp / ".tune"),
+            verbose=0,
+            failure_config=tune.FailureConfig(max_failures=cfg.run.ray.max_retries),
+        ),
+    )
+    return tuner.fit()
+
+
 def run_sweep(
     ws: Workspace,
     cfg: WorkspaceConfig,
@@ -443,29 +478,7 @@ def run_sweep(
                     f"{where}: a trial needs {threads} CPUs (train.threads) but no Ray node has that "
                     "many; lower train.threads or join a cluster with larger nodes"
                 )
-            from ray import tune
-
-            fn = tune.with_parameters(
-                _trial_task,
-                root=str(ws.root),
-                skill=skill,
-                trials=[{"index": t.index, "config": t.config} for t in trials],
-                data_hash=data_hash,
-                out_root=str(tmp),
-                version=__version__,
-            )
-            tuner = tune.Tuner(
-                tune.with_resources(fn, {"cpu": threads}),
-                param_space={"trial": tune.grid_search(list(range(len(trials))))},
-                tune_config=tune.TuneConfig(num_samples=1),
-                run_config=tune.RunConfig(
-                    name="tune",
-                    storage_path=str(tmp / ".tune"),
-                    verbose=0,
-                    failure_config=tune.FailureConfig(max_failures=cfg.run.ray.max_retries),
-                ),
-            )
-            grid = tuner.fit()
+            grid = _tune(ws, cfg, skill, trials, data_hash, tmp, threads)
             rows = _rows_from(grid, trials)
         finally:
             disconnect_ray(owns)

@@ -49,6 +49,7 @@ from lieskill.reports.runner import Runner
 from lieskill.runtime.skill import VelocityLimits
 from lieskill.skill import StableVectorField
 from lieskill.skill.primitives import LimitCyclePrimitive
+from lieskill.skill.threads import torch_threads
 from lieskill.stages.skilldata import SkillData
 
 __all__ = ["EvalSettings", "Evaluation", "SliceResult", "evaluate_skill", "split_from_summary"]
@@ -585,28 +586,8 @@ def evaluate_skill(
 ) -> Evaluation:
     """Run the report's rollouts and checks for one skill (see the module docstring).
 
-    With ``settings.threads`` torch threads (restored afterwards); the arguments are
-    those of :func:`_evaluate_skill`.
-    """
-    s = settings or EvalSettings()
-    prev = torch.get_num_threads()
-    torch.set_num_threads(s.threads)
-    try:
-        return _evaluate_skill(model, data, split, s, progress, thresholds, limits)
-    finally:
-        torch.set_num_threads(prev)
-
-
-def _evaluate_skill(
-    model: StableVectorField,
-    data: SkillData,
-    split: tuple[list[int], list[int]],
-    settings: EvalSettings | None = None,
-    progress: Callable[[str], None] | None = None,
-    thresholds: FI.Thresholds | None = None,
-    limits: VelocityLimits | None = None,
-) -> Evaluation:
-    """Run the report's rollouts and checks for one skill (see the module docstring).
+    The evaluation runs with ``settings.threads`` torch threads (restored afterwards),
+    so its figures are the same wherever it runs.
 
     Args:
         model: the trained chart-level field (eval mode).
@@ -621,8 +602,22 @@ def _evaluate_skill(
         The :class:`Evaluation` (the report adds the training metrics to ``metrics``).
     """
     s = settings or EvalSettings()
-    th = thresholds or FI.Thresholds()
-    say = progress or (lambda _msg: None)
+    with torch_threads(s.threads):
+        return _evaluate(
+            model, data, split, s, progress or (lambda _msg: None), thresholds or FI.Thresholds(), limits
+        )
+
+
+def _evaluate(
+    model: StableVectorField,
+    data: SkillData,
+    split: tuple[list[int], list[int]],
+    s: EvalSettings,
+    say: Callable[[str], None],
+    th: FI.Thresholds,
+    limits: VelocityLimits | None,
+) -> Evaluation:
+    """:func:`evaluate_skill` with its defaults filled in."""
     cycle, dt = _is_cycle(model), float(data.dt)
     run = Runner(
         data.name, data.group, data.chart, np.asarray(data.target), model, s.chunk, limits,

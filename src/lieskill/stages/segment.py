@@ -291,11 +291,14 @@ def _centre_in_loops(group: LieGroup, mean: torch.Tensor, rows: list[torch.Tenso
     return out
 
 
-def _skill_data(
-    skill: SkillConfig, prep: PreparedSet, cuts: list[DemoCuts], cfg: WorkspaceConfig
-) -> tuple[SkillData, list[Conflict]]:
-    k = len(prep.gripper_names)
-    group = skill_group(skill, k)
+def _skill_pieces(
+    skill: SkillConfig, prep: PreparedSet, cuts: list[DemoCuts]
+) -> list[tuple[PreparedDemo, int, int]]:
+    """Each demo's frame range of the skill's segment (demos without that segment left out).
+
+    Raises:
+        DataError: no demo has the segment.
+    """
     pieces: list[tuple[PreparedDemo, int, int]] = []
     for d, c in zip(prep.demos, cuts, strict=True):
         b = c.bounds(len(d))
@@ -309,57 +312,71 @@ def _skill_data(
             f"(segments per demo: {counts}); "
             "check segment.apply or the segments file"
         )
+    return pieces
+
+
+@dataclass
+class _Piece:
+    """One demo's part of a skill: chart states and velocities at the target, and what they came from."""
+
+    states: NDArray[np.float64]
+    velocities: NDArray[np.float64]
+    poses: NDArray[np.float64]
+    gripper: NDArray[np.float64]
+    frames: NDArray[np.int64]
+    linear_speed: NDArray[np.float64]
+    angular_speed: NDArray[np.float64]
+
+
+def _piece(
+    skill: SkillConfig, group: LieGroup, x_h: torch.Tensor, d: PreparedDemo, lo: int, hi: int
+) -> _Piece:
+    """The chart coordinates ŷ = Log_{x_H}(x) of frames ``lo:hi`` (every ``stride``-th) and their ẏ̂.
+
+    Raises:
+        DataError: a frame rotates by π or more from the target (outside the chart).
+    """
+    fr = np.arange(lo, hi, skill.stride)
+    x = _group_state(group, d.poses[fr], d.gripper[fr])
+    v = group.log_at(x, x_h.expand_as(x))
+    if not bool(group.chart_radius_ok(v).all()):
+        raise DataError(
+            f"skill {skill.name!r}: demo {d.name!r} rotates by π or more from the target; "
+            "cut the demo or give the skill another target"
+        )
+    tw = _group_twist(group, d.poses[fr], d.twists[fr], d.gripper_rate[fr])
+    return _Piece(
+        states=v.numpy(),
+        velocities=group.body_to_chart(v, tw).numpy(),
+        poses=d.poses[fr],
+        gripper=d.gripper[fr] if group.name.startswith("se3xr") else np.zeros((fr.size, 0)),
+        frames=fr.astype(np.int64),
+        linear_speed=np.linalg.norm(d.twists[fr, :3], axis=1),
+        angular_speed=np.linalg.norm(d.twists[fr, 3:], axis=1),
+    )
+
+
+def _skill_data(
+    skill: SkillConfig, prep: PreparedSet, cuts: list[DemoCuts], cfg: WorkspaceConfig
+) -> tuple[SkillData, list[Conflict]]:
+    group = skill_group(skill, len(prep.gripper_names))
+    pieces = _skill_pieces(skill, prep, cuts)
     x_h = _target(skill, group, pieces)
-    states: list[NDArray[np.float64]] = []
-    vels: list[NDArray[np.float64]] = []
-    poses: list[NDArray[np.float64]] = []
-    grip: list[NDArray[np.float64]] = []
-    demo_idx: list[NDArray[np.int64]] = []
-    frame_idx: list[NDArray[np.int64]] = []
-    names: list[str] = []
-    twist_lin: list[NDArray[np.float64]] = []
-    twist_ang: list[NDArray[np.float64]] = []
-    for i, (d, lo, hi) in enumerate(pieces):
-        fr = np.arange(lo, hi, skill.stride)
-        x = _group_state(group, d.poses[fr], d.gripper[fr])
-        v = group.log_at(x, x_h.expand_as(x))
-        if not bool(group.chart_radius_ok(v).all()):
-            raise DataError(
-                f"skill {skill.name!r}: demo {d.name!r} rotates by π or more from the target; "
-                "cut the demo or give the skill another target"
-            )
-        tw = _group_twist(group, d.poses[fr], d.twists[fr], d.gripper_rate[fr])
-        twist_lin.append(d.twists[fr, :3])
-        twist_ang.append(d.twists[fr, 3:])
-        states.append(v.numpy())
-        vels.append(group.body_to_chart(v, tw).numpy())
-        poses.append(d.poses[fr])
-        grip.append(d.gripper[fr] if group.name.startswith("se3xr") else np.zeros((fr.size, 0)))
-        demo_idx.append(np.full(fr.size, i, dtype=np.int64))
-        frame_idx.append(fr.astype(np.int64))
-        names.append(d.name)
-    st = np.concatenate(states)
-    ve = np.concatenate(vels)
-    di = np.concatenate(demo_idx)
-    fi = np.concatenate(frame_idx)
+    parts = [_piece(skill, group, x_h, d, lo, hi) for d, lo, hi in pieces]
+    st = np.concatenate([p.states for p in parts])
+    di = np.concatenate([np.full(p.frames.size, i, dtype=np.int64) for i, p in enumerate(parts)])
+    fi = np.concatenate([p.frames for p in parts])
+    ve = np.concatenate([p.velocities for p in parts])
     # Only moving samples away from the target can conflict: in a dwell or near x_H the
     # velocity direction is sensor noise, and a stable field converges there anyway.
     scale = chart_scale(group, st)
     auto = cfg.segment.auto
-    lin = np.linalg.norm(np.concatenate(twist_lin), axis=1)
-    ang = np.linalg.norm(np.concatenate(twist_ang), axis=1)
+    lin = np.concatenate([p.linear_speed for p in parts])
+    ang = np.concatenate([p.angular_speed for p in parts])
     moving = (lin > 2 * auto.dwell_speed) | (ang > 2 * auto.dwell_angular_speed)
     moving &= np.linalg.norm(st / scale, axis=1) > 4 * auto.conflict_radius
-    conflicts = find_conflicts(
-        st,
-        ve,
-        di,
-        fi,
-        scale,
-        auto,
-        min_gap_frames=max(50, prep.fps // 2),
-        mask=moving,
-    )
+    gap = max(50, prep.fps // 2)
+    conflicts = find_conflicts(st, ve, di, fi, scale, auto, min_gap_frames=gap, mask=moving)
     data = SkillData(
         name=skill.name,
         group=group.name,
@@ -367,11 +384,11 @@ def _skill_data(
         target=x_h.numpy().copy(),
         states=st,
         velocities=ve,
-        poses=np.concatenate(poses),
-        gripper=np.concatenate(grip),
+        poses=np.concatenate([p.poses for p in parts]),
+        gripper=np.concatenate([p.gripper for p in parts]),
         demo_index=di,
         frame_index=fi,
-        demo_names=names,
+        demo_names=[d.name for d, _, _ in pieces],
         dt=skill.stride / prep.fps,
         extra={
             "segment": skill.segment,

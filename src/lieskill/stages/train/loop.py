@@ -44,6 +44,7 @@ from lieskill.atomic import atomic_directory
 from lieskill.errors import ArtifactError, TrainingError
 from lieskill.schemas.skill import ModelConfig, TrainConfig
 from lieskill.skill import FieldSpec, StableVectorField
+from lieskill.skill.threads import torch_threads
 from lieskill.stages.skilldata import SkillData
 from lieskill.stages.train.checkpoint import TrainState, load_checkpoint, save_checkpoint
 from lieskill.stages.train.objective import Objective
@@ -158,17 +159,15 @@ def split_demos(data: SkillData, train: TrainConfig) -> tuple[list[int], list[in
 
 @contextlib.contextmanager
 def _torch_settings(threads: int) -> Iterator[None]:
-    prev_threads = torch.get_num_threads()
     prev_det = torch.are_deterministic_algorithms_enabled()
     prev_warn = torch.is_deterministic_algorithms_warn_only_enabled()
     prev_dtype = torch.get_default_dtype()
-    torch.set_num_threads(threads)
     torch.use_deterministic_algorithms(True, warn_only=True)
     torch.set_default_dtype(torch.float32)
     try:
-        yield
+        with torch_threads(threads):
+            yield
     finally:
-        torch.set_num_threads(prev_threads)
         torch.use_deterministic_algorithms(prev_det, warn_only=prev_warn)
         torch.set_default_dtype(prev_dtype)
 
@@ -371,115 +370,30 @@ def _train_one(
     for msg in warnings:
         log.warning(msg)
     key = run_key(data, model, train)
-    tr_idx = _select(data, tr_demos)
-    val_idx = _select(data, val_demos)
+    tr_idx, val_idx = _select(data, tr_demos), _select(data, val_demos)
     ck_dir = out_dir / CHECKPOINT_DIR
 
     with _torch_settings(train.threads):
-        torch.manual_seed(train.seed)
-        net = StableVectorField(spec)
-        opt = torch.optim.Adamax(net.parameters(), lr=train.lr, weight_decay=train.weight_decay)
-        gen = torch.Generator().manual_seed(train.seed)
-        state = load_checkpoint(ck_dir, key, net, opt, gen) if resume else None
-        resumed_from = state.epoch if state is not None else None
-        if state is None:
-            state = TrainState(best_weights=_clone_weights(net))
-
-        obj_tr, obj_val = _objectives(net, data, spec, train, tr_idx, val_idx)
-        n_tr = len(tr_idx)
-        per_epoch = obj_tr.epoch_items(train.epoch_samples)
-        n_batches = max(1, math.ceil(per_epoch / obj_tr.batch))
+        net, opt, gen, state, resumed_from = _start(spec, train, ck_dir, key, resume)
+        run = _Epochs(data, train, net, opt, gen, *_objectives(net, data, spec, train, tr_idx, val_idx))
         if resumed_from is None:
             net.eval()
-            state.initial_val = obj_val.evaluate(net, _val_limit(obj_val, train))
-
-        task: TaskID | None = None
-        if progress is not None:
-            task = progress.add_task(
-                f"train {data.name}", total=train.epochs, completed=state.epoch
-            )
-
+            state.initial_val = run.validate()
+        run.show_on(progress, state)
         stop = _stop_reason(state, train)
         while stop is None:
-            t0 = time.perf_counter()
-            lr = scheduled_lr(train, state.epoch, state.seconds)
-            for group in opt.param_groups:
-                group["lr"] = lr
-            net.train()
-            tot = 0.0
-            for sel in obj_tr.batches(gen, per_epoch):
-                loss = obj_tr.loss(net, sel)
-                if not torch.isfinite(loss):
-                    raise TrainingError(
-                        f"skill {data.name!r}: the training loss became {float(loss)} "
-                        f"in epoch {state.epoch + 1}; "
-                        f"lower train.lr (now {train.lr}) or check the data"
-                    )
-                opt.zero_grad(set_to_none=True)
-                loss.backward()  # type: ignore[no-untyped-call]
-                opt.step()
-                tot += float(loss.detach()) * sel.shape[0]
-                if progress is not None and task is not None:
-                    progress.advance(task, 1.0 / n_batches)
-            net.eval()
-            train_loss = tot / per_epoch
-            val_loss = obj_val.evaluate(net, _val_limit(obj_val, train))
-            if not math.isfinite(val_loss):
-                raise TrainingError(
-                    f"skill {data.name!r}: the validation loss became {val_loss} "
-                    f"in epoch {state.epoch + 1}"
-                )
-            state.epoch += 1
-            if val_loss < state.best_val:
-                if val_loss < state.best_val * (1 - train.min_delta):
-                    state.last_improvement = state.epoch
-                state.best_val, state.best_train, state.best_epoch = (
-                    val_loss,
-                    train_loss,
-                    state.epoch,
-                )
-                state.best_weights = _clone_weights(net)
-            seconds = time.perf_counter() - t0
-            state.seconds += seconds
-            m: EpochMetrics = {
-                "epoch": state.epoch,
-                "train_loss": train_loss,
-                "val_loss": val_loss,
-                "lr": float(opt.param_groups[0]["lr"]),
-                "seconds": seconds,
-            }
-            state.metrics.append(m)
-            if progress is not None and task is not None:
-                progress.update(
-                    task,
-                    completed=state.epoch,
-                    description=(
-                        f"train {data.name} epoch {state.epoch} "
-                        f"loss {train_loss:.4g} val {val_loss:.4g}"
-                    ),
-                )
+            m = run.epoch(state)
             stop = _stop_reason(state, train)
             if stop is None and state.epoch % train.checkpoint_every == 0:
                 save_checkpoint(ck_dir, key, net, opt, gen, state)
             if callback is not None:
                 callback(m)
 
-    summary: dict[str, Any] = {
+    summary = {
         "skill": data.name,
-        "best_epoch": state.best_epoch,
-        "best_train_loss": state.best_train,
-        "best_val_loss": state.best_val,
-        "initial_val_loss": state.initial_val,
-        "epochs_run": state.epoch,
-        "train_seconds": state.seconds,
-        "stop_reason": stop,
-        "resumed_from_epoch": resumed_from,
-        "n_train_demos": len(tr_demos),
-        "n_val_demos": len(val_demos),
-        "val_is_train": tr_demos == val_demos,
-        "n_train_samples": int(n_tr),
-        "n_val_samples": len(val_idx) if train.val_samples is None else min(len(val_idx), train.val_samples),
-        "samples_per_epoch": int(per_epoch),
+        **_state_summary(state, stop, resumed_from),
+        **_split_summary(train, tr_demos, val_demos, len(tr_idx), len(val_idx)),
+        "samples_per_epoch": int(run.per_epoch),
         "param_count": int(sum(p.numel() for p in net.parameters())),
         "seed": train.seed,
         "run_key": key,
@@ -489,6 +403,146 @@ def _train_one(
     }
     _write_outputs(out_dir, spec, state.best_weights, state, summary)
     return TrainResult(out_dir=out_dir, spec=spec, summary=summary, warnings=warnings)
+
+
+def _start(
+    spec: FieldSpec, train: TrainConfig, ck_dir: Path, key: str, resume: bool
+) -> tuple[StableVectorField, torch.optim.Optimizer, torch.Generator, TrainState, int | None]:
+    """The seeded network, Adamax and shuffle generator, and the state: a checkpoint's, or a fresh one.
+
+    Returns:
+        (network, optimiser, generator, state, the epoch resumed from or ``None``).
+    """
+    torch.manual_seed(train.seed)
+    net = StableVectorField(spec)
+    opt = torch.optim.Adamax(net.parameters(), lr=train.lr, weight_decay=train.weight_decay)
+    gen = torch.Generator().manual_seed(train.seed)
+    state = load_checkpoint(ck_dir, key, net, opt, gen) if resume else None
+    if state is not None:
+        return net, opt, gen, state, state.epoch
+    return net, opt, gen, TrainState(best_weights=_clone_weights(net)), None
+
+
+def _split_summary(
+    train: TrainConfig, tr_demos: list[int], val_demos: list[int], n_tr: int, n_val: int
+) -> dict[str, Any]:
+    """The demo split and sample counts in ``train_summary.json``."""
+    return {
+        "n_train_demos": len(tr_demos),
+        "n_val_demos": len(val_demos),
+        "val_is_train": tr_demos == val_demos,
+        "n_train_samples": n_tr,
+        "n_val_samples": n_val if train.val_samples is None else min(n_val, train.val_samples),
+    }
+
+
+def _state_summary(state: TrainState, stop: str | None, resumed_from: int | None) -> dict[str, Any]:
+    """The run's outcome in ``train_summary.json``: best epoch and losses, epochs, seconds, why it stopped."""
+    return {
+        "best_epoch": state.best_epoch,
+        "best_train_loss": state.best_train,
+        "best_val_loss": state.best_val,
+        "initial_val_loss": state.initial_val,
+        "epochs_run": state.epoch,
+        "train_seconds": state.seconds,
+        "stop_reason": stop,
+        "resumed_from_epoch": resumed_from,
+    }
+
+
+@dataclass
+class _Epochs:
+    """One training run's live objects and its epoch (Algorithm 1's inner loop)."""
+
+    data: SkillData
+    train: TrainConfig
+    net: StableVectorField
+    opt: torch.optim.Optimizer
+    gen: torch.Generator
+    obj_tr: Objective
+    obj_val: Objective
+    progress: Progress | None = None
+    task: TaskID | None = None
+
+    def __post_init__(self) -> None:
+        self.per_epoch = self.obj_tr.epoch_items(self.train.epoch_samples)
+        self.n_batches = max(1, math.ceil(self.per_epoch / self.obj_tr.batch))
+
+    def show_on(self, progress: Progress | None, state: TrainState) -> None:
+        """Add this run's task to a rich progress display (``None``: no display)."""
+        if progress is not None:
+            self.progress = progress
+            self.task = progress.add_task(
+                f"train {self.data.name}", total=self.train.epochs, completed=state.epoch
+            )
+
+    def validate(self) -> float:
+        """The validation loss of the current weights (the network in eval mode)."""
+        return self.obj_val.evaluate(self.net, _val_limit(self.obj_val, self.train))
+
+    def epoch(self, state: TrainState) -> EpochMetrics:
+        """Train one epoch at its scheduled rate, validate, and record it in ``state``.
+
+        Raises:
+            TrainingError: the training or validation loss became non-finite.
+        """
+        t0 = time.perf_counter()
+        lr = scheduled_lr(self.train, state.epoch, state.seconds)
+        for group in self.opt.param_groups:
+            group["lr"] = lr
+        train_loss = self._train_pass(state.epoch + 1)
+        self.net.eval()
+        val_loss = self.validate()
+        if not math.isfinite(val_loss):
+            raise TrainingError(
+                f"skill {self.data.name!r}: the validation loss became {val_loss} "
+                f"in epoch {state.epoch + 1}"
+            )
+        state.epoch += 1
+        if val_loss < state.best_val:
+            if val_loss < state.best_val * (1 - self.train.min_delta):
+                state.last_improvement = state.epoch
+            state.best_val, state.best_train, state.best_epoch = val_loss, train_loss, state.epoch
+            state.best_weights = _clone_weights(self.net)
+        seconds = time.perf_counter() - t0
+        state.seconds += seconds
+        m: EpochMetrics = {
+            "epoch": state.epoch,
+            "train_loss": train_loss,
+            "val_loss": val_loss,
+            "lr": float(self.opt.param_groups[0]["lr"]),
+            "seconds": seconds,
+        }
+        state.metrics.append(m)
+        if self.progress is not None and self.task is not None:
+            self.progress.update(
+                self.task,
+                completed=state.epoch,
+                description=(
+                    f"train {self.data.name} epoch {state.epoch} loss {train_loss:.4g} val {val_loss:.4g}"
+                ),
+            )
+        return m
+
+    def _train_pass(self, epoch: int) -> float:
+        """One pass of Adamax steps over the epoch's shuffled mini-batches; the mean training loss."""
+        self.net.train()
+        tot = 0.0
+        for sel in self.obj_tr.batches(self.gen, self.per_epoch):
+            loss = self.obj_tr.loss(self.net, sel)
+            if not torch.isfinite(loss):
+                raise TrainingError(
+                    f"skill {self.data.name!r}: the training loss became {float(loss)} "
+                    f"in epoch {epoch}; "
+                    f"lower train.lr (now {self.train.lr}) or check the data"
+                )
+            self.opt.zero_grad(set_to_none=True)
+            loss.backward()  # type: ignore[no-untyped-call]
+            self.opt.step()
+            tot += float(loss.detach()) * sel.shape[0]
+            if self.progress is not None and self.task is not None:
+                self.progress.advance(self.task, 1.0 / self.n_batches)
+        return tot / self.per_epoch
 
 
 def _stop_reason(state: TrainState, train: TrainConfig) -> str | None:
