@@ -14,6 +14,7 @@ import typer
 
 from lieskill.cli.app import app
 from lieskill.errors import InputError
+from lieskill.stages.trained import TrainedSkillDir
 
 __all__ = ["app"]
 
@@ -51,7 +52,7 @@ def report_command(
     from lieskill.reports.report import report_skill
     from lieskill.stages.skilldata import SkillData
 
-    if not (path / "field_spec.json").is_file():
+    if not TrainedSkillDir(path).is_trained():
         raise InputError(
             f"{path}: neither a workspace ({CONFIG_FILE}) nor a train output folder (field_spec.json); "
             "run `lieskill train` first"

@@ -27,6 +27,7 @@ from typing import Any
 
 from lieskill.digest import file_sha256
 from lieskill.errors import ArtifactError, ConfigError, LieskillError
+from lieskill.stages.trained import TrainedSkillDir
 
 __all__ = ["VerifyResult", "check_keep", "find_input", "recorded_path", "verify_artifact"]
 
@@ -151,7 +152,7 @@ def _compare(manifest: dict[str, Any], ws: Any, skill: str, tolerant: bool, res:
 
     if not same_data and not tolerant:
         fail("the re-segmented training data differs from the recorded one")
-    wh = file_sha256(ws.skill(skill) / "model.safetensors")
+    wh = file_sha256(TrainedSkillDir(ws.skill(skill)).model)
     rec_wh = manifest["files"]["model.safetensors"]
     same_w = wh == rec_wh
     res.lines.append(
@@ -159,7 +160,7 @@ def _compare(manifest: dict[str, Any], ws: Any, skill: str, tolerant: bool, res:
     )
     if not same_w and not tolerant:
         fail(f"the re-trained weights differ (sha256 {wh[:12]}… ≠ {rec_wh[:12]}…)")
-    summary = json.loads((ws.skill(skill) / "train_summary.json").read_text())
+    summary = json.loads(TrainedSkillDir(ws.skill(skill)).summary.read_text())
     tols: dict[str, float] = manifest.get("tolerances", {})
     for k, rec in manifest.get("metrics", {}).items():
         if not isinstance(rec, (int, float)) or k == "train_seconds":

@@ -33,6 +33,7 @@ from lieskill.reports.html import FigureRef, SkillLink, skill_page, task_page
 from lieskill.runtime.skill import VelocityLimits
 from lieskill.skill import StableVectorField
 from lieskill.stages.skilldata import SkillData
+from lieskill.stages.trained import TrainedSkillDir
 
 __all__ = ["Verdict", "assess", "report_skill", "report_task"]
 
@@ -317,7 +318,7 @@ def _read_json(path: Path) -> Any:
 
 
 def _loss_rows(train_dir: Path) -> list[dict[str, Any]]:
-    p = train_dir / "metrics.jsonl"
+    p = TrainedSkillDir(train_dir).metrics
     if not p.is_file():
         return []
     return [json.loads(line) for line in p.read_text().splitlines() if line.strip()]
@@ -443,8 +444,8 @@ def _provenance(
 ) -> dict[str, Any]:
     return {
         "train_dir": str(train_dir.resolve()),
-        "model_sha256": _sha256(train_dir / "model.safetensors"),
-        "field_spec_sha256": _sha256(train_dir / "field_spec.json"),
+        "model_sha256": _sha256(TrainedSkillDir(train_dir).model),
+        "field_spec_sha256": _sha256(TrainedSkillDir(train_dir).spec),
         "data_sha256": summary.get("data_sha256"),
         "data_sha256_reported": data_now,
         "run_key": summary.get("run_key"),
@@ -580,8 +581,8 @@ def report_skill(
 
     say = _progress_fn(progress, data.name)
     train_dir, out_dir = Path(train_dir), Path(out_dir)
-    spec_d = _read_json(train_dir / "field_spec.json")
-    summary: dict[str, Any] = _read_json(train_dir / "train_summary.json")
+    spec_d = _read_json(TrainedSkillDir(train_dir).spec)
+    summary: dict[str, Any] = _read_json(TrainedSkillDir(train_dir).summary)
     if model is None:
         _, model = load_trained(train_dir)
     model.eval()

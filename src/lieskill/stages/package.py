@@ -50,6 +50,7 @@ from lieskill.skill import FieldSpec, StableVectorField
 from lieskill.stages.skilldata import SkillData
 from lieskill.stages.train import load_trained
 from lieskill.stages.train.loop import data_hash
+from lieskill.stages.trained import TrainedSkillDir
 
 __all__ = [
     "ARTIFACT_SUFFIX",
@@ -65,7 +66,7 @@ __all__ = [
 ]
 
 ARTIFACT_SUFFIX = ".lieskill"
-MODEL_FILE = "model.safetensors"
+MODEL_FILE = TrainedSkillDir.MODEL  # the artifact keeps the train stage's name for the weights
 CONFIG_FILE = "config.json"
 REPORT_DIR = "report"
 #: Relative tolerances of the headline metrics for ``lieskill verify --tolerant`` (another machine).
@@ -337,8 +338,8 @@ def _read_train_outputs(
     """
     spec, net = load_trained(train_dir)
     try:
-        weights = (train_dir / MODEL_FILE).read_bytes()
-        summary: dict[str, Any] = json.loads((train_dir / "train_summary.json").read_text())
+        weights = TrainedSkillDir(train_dir).model.read_bytes()
+        summary: dict[str, Any] = json.loads(TrainedSkillDir(train_dir).summary.read_text())
     except (OSError, ValueError) as exc:
         raise ArtifactError(
             f"{train_dir}: cannot read the train outputs ({exc}); re-run `lieskill train`"

@@ -50,6 +50,7 @@ from lieskill.stages.train.checkpoint import TrainState, load_checkpoint, save_c
 from lieskill.stages.train.objective import Objective
 from lieskill.stages.train.select import CandidateScore, fidelity_score, replace_dir, write_selection
 from lieskill.stages.train.spec import build_field_spec_with_warnings
+from lieskill.stages.trained import TrainedSkillDir
 
 __all__ = [
     "EpochMetrics",
@@ -63,11 +64,11 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-MODEL_FILE = "model.safetensors"
-SPEC_FILE = "field_spec.json"
-METRICS_FILE = "metrics.jsonl"
-SUMMARY_FILE = "train_summary.json"
-CHECKPOINT_DIR = "checkpoint"
+MODEL_FILE = TrainedSkillDir.MODEL
+SPEC_FILE = TrainedSkillDir.SPEC
+METRICS_FILE = TrainedSkillDir.METRICS
+SUMMARY_FILE = TrainedSkillDir.SUMMARY
+CHECKPOINT_DIR = TrainedSkillDir.CHECKPOINT
 
 # The run key covers every TrainConfig key but checkpoint_every (when to save, not what is
 # trained). The stop keys (epochs, patience, max_seconds, min_delta) are in it: a checkpoint

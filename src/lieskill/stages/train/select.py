@@ -35,10 +35,11 @@ from lieskill.reports.fidelity import nearest_other, pairwise_path_distances, ro
 from lieskill.skill import GroupField, StableVectorField
 from lieskill.skill.fast import CompiledField
 from lieskill.stages.skilldata import SkillData
+from lieskill.stages.trained import TrainedSkillDir
 
 __all__ = ["SELECTION_FILE", "CandidateScore", "fidelity_score", "rollouts_from_starts"]
 
-SELECTION_FILE = "selection.json"
+SELECTION_FILE = TrainedSkillDir.SELECTION
 F64 = NDArray[np.float64]
 
 
