@@ -24,6 +24,7 @@ from lieskill.lie import LieGroup, group_from_spec, matrix_to_quat
 from lieskill.runtime.fastchart import DecoupledChart
 from lieskill.skill import FieldSpec, StableVectorField
 from lieskill.skill.fast import CompiledField
+from lieskill.skill.rollout import closed_loop
 
 __all__ = [
     "DEFAULT_VELOCITY_LIMITS",
@@ -477,16 +478,14 @@ class Skill:
             m = np.asarray(disturbance(t, x.reshape(*batch, -1)), dtype=np.float64)
             return self.state(m).reshape(-1, self.state_dim)
 
-        des = [x0.reshape(-1, self.state_dim)]
-        meas = [measure(0, des[0])]
-        for t in range(steps):
-            src = des[-1] if mode == "open_loop" else meas[-1]
+        def step(src: Array) -> Array:
             xt, _ = self._tensor(src)
-            nxt = self._step(xt, h).to(torch.float64).numpy()
-            des.append(nxt)
-            meas.append(measure(t + 1, nxt))
+            out: Array = self._step(xt, h).to(torch.float64).numpy()
+            return out
+
+        des, meas = closed_loop(x0.reshape(-1, self.state_dim), steps, mode, step, measure, np.stack)
         shape = (steps + 1, *batch, self.state_dim)
-        return Rollout(np.stack(des).reshape(shape), np.stack(meas).reshape(shape))
+        return Rollout(des.reshape(shape), meas.reshape(shape))
 
     def retarget(
         self, pose: ArrayLike, gripper: ArrayLike | None = None, robot: ArrayLike = (0.0, 0.0, 0.0)

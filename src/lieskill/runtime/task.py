@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from lieskill.errors import ArtifactError, ModelError
 from lieskill.runtime.skill import Array, Disturbance, Skill, _check_steps, check_dt
+from lieskill.skill.rollout import closed_loop
 
 __all__ = ["Task", "TaskRollout"]
 
@@ -111,15 +112,13 @@ class Task:
                 return x
             return self.skills[0].state(np.asarray(disturbance(t, x), dtype=np.float64)).reshape(x.shape)
 
-        des, meas = [x0], [measure(0, x0)]
-        act = np.zeros(batch, dtype=np.int64)
-        acts = []
-        for t in range(steps):
-            src = des[-1] if mode == "open_loop" else meas[-1]
-            act = self.advance(src, act)
-            acts.append(act.copy())
-            nxt = self.step(src, dt, act)
-            des.append(nxt)
-            meas.append(measure(t + 1, nxt))
-        acts.append(self.advance(des[-1] if mode == "open_loop" else meas[-1], act))
-        return TaskRollout(np.stack(des), np.stack(meas), np.stack(acts))
+        acts = [np.zeros(batch, dtype=np.int64)]
+
+        def step(src: Array) -> Array:
+            acts[-1] = self.advance(src, acts[-1])  # the skill active at this step
+            acts.append(acts[-1].copy())
+            return self.step(src, dt, acts[-2])
+
+        des, meas = closed_loop(x0, steps, mode, step, measure, np.stack)
+        acts[-1] = self.advance(des[-1] if mode == "open_loop" else meas[-1], acts[-1])
+        return TaskRollout(des, meas, np.stack(acts))

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, TypeVar
 
 import torch
 from torch import Tensor
@@ -18,7 +18,7 @@ from torch import Tensor
 from lieskill.errors import ModelError
 from lieskill.skill.field import StableVectorField
 
-__all__ = ["Disturbance", "GroupField", "Integrator", "RolloutResult"]
+__all__ = ["Disturbance", "GroupField", "Integrator", "RolloutResult", "closed_loop"]
 
 Integrator = Literal["euler", "rk4"]
 Disturbance = Callable[[int, Tensor], Tensor]
@@ -36,6 +36,43 @@ class RolloutResult:
 
     desired: Tensor
     measured: Tensor
+
+
+_S = TypeVar("_S")
+
+
+def closed_loop(
+    x0: _S,
+    steps: int,
+    mode: Literal["open_loop", "reactive"],
+    step: Callable[[_S], _S],
+    measure: Callable[[int, _S], _S],
+    stack: Callable[[list[_S]], _S],
+) -> tuple[_S, _S]:
+    """The execution loop of every rollout (thesis eq. 3.20 / 3.21): desired and measured states.
+
+    ``open_loop`` (eq. 3.20) steps the plan from itself, ``x_des(t+1) = step(x_des(t))``;
+    ``reactive`` (eq. 3.21) from the measured state ``x(t) = measure(t, x_des(t))``, so a
+    push is corrected. The same loop runs the maths' rollouts (torch tensors,
+    :meth:`GroupField.rollout`) and the runtime's (NumPy states, skills and tasks).
+
+    Args:
+        x0: the start state(s).
+        steps: number of steps.
+        mode: ``open_loop`` or ``reactive``.
+        step: one step of the policy from a state.
+        measure: the measured state at step t of a desired one (a push, or the identity).
+        stack: stacks the list of states along a new first axis (``torch.stack``, ``np.stack``).
+
+    Returns:
+        ``(desired, measured)``, each of ``steps + 1`` states along the first axis.
+    """
+    des, meas = [x0], [measure(0, x0)]
+    for t in range(steps):
+        nxt = step(des[-1] if mode == "open_loop" else meas[-1])
+        des.append(nxt)
+        meas.append(measure(t + 1, nxt))
+    return stack(des), stack(meas)
 
 
 class GroupField:
@@ -123,12 +160,12 @@ class GroupField:
             raise ModelError(f"rollout mode must be 'open_loop' or 'reactive', got {mode!r}")
         if dt <= 0 or steps < 0:
             raise ModelError(f"rollout needs dt > 0 and steps >= 0, got dt={dt}, steps={steps}")
+        def measure(t: int, x: Tensor) -> Tensor:
+            return x if disturbance is None else disturbance(t, x)
+
+        def step(x: Tensor) -> Tensor:
+            return self.step(x, dt, integrator)
+
         with torch.no_grad():
-            des = [start]
-            meas = [start if disturbance is None else disturbance(0, start)]
-            for t in range(steps):
-                src = des[-1] if mode == "open_loop" else meas[-1]
-                nxt = self.step(src, dt, integrator)
-                des.append(nxt)
-                meas.append(nxt if disturbance is None else disturbance(t + 1, nxt))
-        return RolloutResult(torch.stack(des), torch.stack(meas))
+            des, meas = closed_loop(start, steps, mode, step, measure, torch.stack)
+        return RolloutResult(des, meas)
