@@ -213,10 +213,17 @@ def check_gradients_finite(G: LieGroup, v: Tensor, x: Tensor, h: Tensor) -> None
         lambda u: G.body_to_chart(u, torch.ones_like(u)),
     ]
     for fn in maps:
-        u = v.clone().requires_grad_(True)
-        (grad,) = torch.autograd.grad(fn(u).sum(), u)
-        assert torch.isfinite(grad).all(), fn
+        _check_grad(fn, v)
     for fn in (G.log, lambda y: G.log_at(y, h), G.adjoint):
-        y = x.clone().requires_grad_(True)
-        (grad,) = torch.autograd.grad(fn(y).sum(), y)
-        assert torch.isfinite(grad).all(), fn
+        _check_grad(fn, x)
+
+
+def _check_grad(fn: Callable[[Tensor], Tensor], at: Tensor) -> None:
+    """The gradient of ``fn`` at ``at`` is finite; a map autograd cannot see into must be constant."""
+    u = at.clone().requires_grad_(True)
+    out = fn(u)
+    if not out.requires_grad:  # e.g. Rⁿ's Jacobians (identity matrices): the gradient is 0
+        assert torch.equal(fn(at + 1.0), out), fn
+        return
+    (grad,) = torch.autograd.grad(out.sum(), u)
+    assert torch.isfinite(grad).all(), fn
