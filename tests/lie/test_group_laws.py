@@ -81,7 +81,7 @@ def matrix_size(G: LieGroup) -> int:
 def batch_jacobian(f: Callable[[Tensor], Tensor], u: Tensor) -> Tensor:
     """Autograd Jacobian ``(..., k, m)`` of a map acting elementwise over the batch of ``u``."""
     k = f(u).shape[-1]
-    J = torch.autograd.functional.jacobian(lambda w: f(w).reshape(-1, k).sum(0), u)
+    J = torch.autograd.functional.jacobian(lambda w: f(w).reshape(-1, k).sum(0), u, vectorize=True)
     return J.movedim(0, -2)  # (k, ..., m) -> (..., k, m)
 
 

@@ -21,9 +21,7 @@ from lieskill.lie import SE3, SO3, ProductGroup, Rn, group_from_spec
         ("se3xr2", {"chart": "se3"}, "se3xr2", 8, 9),
     ],
 )
-def test_group_from_spec(
-    spec: str, kw: dict[str, object], name: str, dim: int, rep_dim: int
-) -> None:
+def test_group_from_spec(spec: str, kw: dict[str, object], name: str, dim: int, rep_dim: int) -> None:
     G = group_from_spec(spec, **kw)
     assert (G.name, G.dim, G.rep_dim) == (name, dim, rep_dim)
     # the name round-trips

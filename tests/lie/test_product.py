@@ -1,57 +1,15 @@
+"""Product specifics: layout, names, blockwise maps, the first factor's action, the first cover.
+
+The group laws over products (se3xr1, se3xr2-se3, so3xr3, r2xso3xse3) are in test_group_laws.py.
+"""
+
 from __future__ import annotations
 
 import pytest
 import torch
-from hypothesis import given
-from lie_helpers import (
-    F64,
-    PROPERTY,
-    batch_shapes,
-    check_adjoint,
-    check_axioms,
-    check_chart,
-    check_chart_velocity,
-    check_exp_log,
-    check_float32,
-    check_gradients_finite,
-    check_jacobians,
-    check_karcher,
-    gen,
-    sample_tangent,
-    seeds,
-)
+from lie_helpers import F64, check_gradients_finite, gen, sample_tangent
 
 from lieskill.lie import SE3, SO3, ProductGroup, Rn, se3_rk
-
-GROUPS = [
-    se3_rk(1),
-    se3_rk(2, chart="se3"),
-    ProductGroup([SO3(), Rn(3)]),
-    ProductGroup([Rn(2), SO3(), SE3()]),
-]
-IDS = ["se3xr1", "se3xr2-se3", "so3xr3", "r2xso3xse3"]
-
-
-@pytest.mark.parametrize("G", GROUPS, ids=IDS)
-@PROPERTY
-@given(shape=batch_shapes, seed=seeds)
-def test_group_properties(G: ProductGroup, shape: tuple[int, ...], seed: int) -> None:
-    g = gen(seed)
-    check_axioms(G, shape, g)
-    check_exp_log(G, shape, g)
-    check_jacobians(G, shape, g)
-    check_adjoint(G, shape, g)
-
-
-@pytest.mark.parametrize("G", GROUPS, ids=IDS)
-@PROPERTY
-@given(shape=batch_shapes, seed=seeds)
-def test_charts_and_numerics(G: ProductGroup, shape: tuple[int, ...], seed: int) -> None:
-    g = gen(seed)
-    check_chart(G, shape, g)
-    check_chart_velocity(G, shape, g)
-    check_float32(G, shape, g)
-    check_karcher(G, shape, g)
 
 
 def test_layout_and_names() -> None:
@@ -76,9 +34,7 @@ def test_blockwise_equals_factorwise() -> None:
     assert torch.allclose(G.log_at(x, h)[..., :6], se3.log_at(x[..., :7], h[..., :7]))
     assert torch.allclose(G.log_at(x, h)[..., 6:], x[..., 7:] - h[..., 7:])
     assert torch.allclose(G.exp_at(v, h)[..., 7:], h[..., 7:] + v[..., 6:])
-    assert torch.allclose(
-        G.chart_to_body(v, vd)[..., :6], se3.chart_to_body(v[..., :6], vd[..., :6])
-    )
+    assert torch.allclose(G.chart_to_body(v, vd)[..., :6], se3.chart_to_body(v[..., :6], vd[..., :6]))
     assert torch.allclose(G.chart_to_body(v, vd)[..., 6:], vd[..., 6:])
     J = G.jr(v)
     assert torch.allclose(J[..., :6, :6], se3.jr(v[..., :6]))

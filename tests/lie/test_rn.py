@@ -1,42 +1,15 @@
+"""Rⁿ specifics: the chart is a difference, the matrix is a translation, the mean an average.
+
+The group laws over Rⁿ (r1, r2, r3) are in test_group_laws.py.
+"""
+
 from __future__ import annotations
 
 import pytest
 import torch
-from hypothesis import given
-from lie_helpers import (
-    F64,
-    PROPERTY,
-    batch_shapes,
-    check_adjoint,
-    check_axioms,
-    check_chart,
-    check_chart_velocity,
-    check_exp_log,
-    check_float32,
-    check_jacobians,
-    check_karcher,
-    gen,
-    seeds,
-)
+from lie_helpers import F64, gen
 
 from lieskill.lie import Rn
-
-GROUPS = [Rn(1), Rn(2), Rn(3)]
-
-
-@pytest.mark.parametrize("G", GROUPS, ids=lambda G: G.name)
-@PROPERTY
-@given(shape=batch_shapes, seed=seeds)
-def test_properties(G: Rn, shape: tuple[int, ...], seed: int) -> None:
-    g = gen(seed)
-    check_axioms(G, shape, g)
-    check_exp_log(G, shape, g)
-    check_jacobians(G, shape, g)
-    check_adjoint(G, shape, g)
-    check_chart(G, shape, g)
-    check_chart_velocity(G, shape, g)
-    check_float32(G, shape, g)
-    check_karcher(G, shape, g)
 
 
 def test_chart_is_difference_and_velocity_identity() -> None:

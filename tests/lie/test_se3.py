@@ -1,28 +1,15 @@
+"""SE(3) specifics: the two charts' formulas, Barfoot's Q matrix, angles near 0 and π.
+
+The group laws over SE(3) (both charts) are in test_group_laws.py.
+"""
+
 from __future__ import annotations
 
 import math
 
 import pytest
 import torch
-from hypothesis import given
-from lie_helpers import (
-    F64,
-    PROPERTY,
-    batch_shapes,
-    check_adjoint,
-    check_axioms,
-    check_chart,
-    check_chart_velocity,
-    check_exp_log,
-    check_float32,
-    check_gradients_finite,
-    check_jacobians,
-    check_karcher,
-    fd_jacobian,
-    gen,
-    sample_tangent,
-    seeds,
-)
+from lie_helpers import F64, check_gradients_finite, fd_jacobian, gen, sample_tangent
 
 from lieskill.lie import SE3, SO3
 from lieskill.lie.se3 import se3_q_matrix
@@ -31,43 +18,6 @@ from lieskill.lie.so3 import so3_jl
 CHARTS = ["decoupled", "se3"]
 GROUPS = [SE3(chart=c) for c in CHARTS]
 SO = SO3()
-
-
-@pytest.mark.parametrize("G", GROUPS, ids=CHARTS)
-@PROPERTY
-@given(shape=batch_shapes, seed=seeds)
-def test_group_properties(G: SE3, shape: tuple[int, ...], seed: int) -> None:
-    g = gen(seed)
-    check_axioms(G, shape, g)
-    check_exp_log(G, shape, g)
-    check_adjoint(G, shape, g)
-
-
-@PROPERTY
-@given(shape=batch_shapes, seed=seeds)
-def test_jacobians(shape: tuple[int, ...], seed: int) -> None:
-    check_jacobians(GROUPS[0], shape, gen(seed))
-
-
-@pytest.mark.parametrize("G", GROUPS, ids=CHARTS)
-@PROPERTY
-@given(shape=batch_shapes, seed=seeds)
-def test_charts(G: SE3, shape: tuple[int, ...], seed: int) -> None:
-    check_chart(G, shape, gen(seed))
-    check_chart_velocity(G, shape, gen(seed))
-
-
-@pytest.mark.parametrize("G", GROUPS, ids=CHARTS)
-@PROPERTY
-@given(shape=batch_shapes, seed=seeds)
-def test_float32_agrees(G: SE3, shape: tuple[int, ...], seed: int) -> None:
-    check_float32(G, shape, gen(seed))
-
-
-@PROPERTY
-@given(shape=batch_shapes, seed=seeds)
-def test_karcher_mean(shape: tuple[int, ...], seed: int) -> None:
-    check_karcher(GROUPS[0], shape, gen(seed))
 
 
 def test_exp_matches_matrix_exponential() -> None:
@@ -150,9 +100,7 @@ def test_pure_translation_and_pure_rotation() -> None:
     assert torch.allclose(x[:3], torch.zeros(3, dtype=F64))
 
 
-@pytest.mark.parametrize(
-    "angle", [0.0, 1e-9, 1e-4, 0.6, 0.9, 1.0, 1.6, 1.8, 2.5, 2.8, 3.0, math.pi - 1e-6]
-)
+@pytest.mark.parametrize("angle", [0.0, 1e-9, 1e-4, 0.6, 0.9, 1.0, 1.6, 1.8, 2.5, 2.8, 3.0, math.pi - 1e-6])
 def test_q_matrix_branches(angle: float) -> None:
     """Q (Barfoot 7.86) matches finite differences and float32 around every Taylor threshold."""
     G = SE3()

@@ -1,76 +1,21 @@
+"""SO(3) specifics: matrix exponential, hat/vee, angles near 0 and π, Haar sampling, quaternions.
+
+The group laws over SO(3) are in test_group_laws.py.
+"""
+
 from __future__ import annotations
 
 import math
 
 import pytest
 import torch
-from hypothesis import given
-from lie_helpers import (
-    F64,
-    PROPERTY,
-    batch_shapes,
-    check_adjoint,
-    check_axioms,
-    check_chart,
-    check_chart_velocity,
-    check_exp_log,
-    check_float32,
-    check_gradients_finite,
-    check_jacobians,
-    check_karcher,
-    gen,
-    sample_tangent,
-    seeds,
-)
+from lie_helpers import F64, check_gradients_finite, gen, sample_tangent
 
 from lieskill.lie import SO3
 from lieskill.lie.so3 import hat, so3_jl, so3_jl_inv, vee
 
 G = SO3()
 DTYPES = [torch.float32, torch.float64]
-
-
-@PROPERTY
-@given(shape=batch_shapes, seed=seeds)
-def test_axioms(shape: tuple[int, ...], seed: int) -> None:
-    check_axioms(G, shape, gen(seed))
-
-
-@PROPERTY
-@given(shape=batch_shapes, seed=seeds)
-def test_exp_log(shape: tuple[int, ...], seed: int) -> None:
-    check_exp_log(G, shape, gen(seed))
-
-
-@PROPERTY
-@given(shape=batch_shapes, seed=seeds)
-def test_jacobians(shape: tuple[int, ...], seed: int) -> None:
-    check_jacobians(G, shape, gen(seed))
-
-
-@PROPERTY
-@given(shape=batch_shapes, seed=seeds)
-def test_adjoint(shape: tuple[int, ...], seed: int) -> None:
-    check_adjoint(G, shape, gen(seed))
-
-
-@PROPERTY
-@given(shape=batch_shapes, seed=seeds)
-def test_chart(shape: tuple[int, ...], seed: int) -> None:
-    check_chart(G, shape, gen(seed))
-    check_chart_velocity(G, shape, gen(seed))
-
-
-@PROPERTY
-@given(shape=batch_shapes, seed=seeds)
-def test_float32_agrees(shape: tuple[int, ...], seed: int) -> None:
-    check_float32(G, shape, gen(seed))
-
-
-@PROPERTY
-@given(shape=batch_shapes, seed=seeds)
-def test_karcher_mean(shape: tuple[int, ...], seed: int) -> None:
-    check_karcher(G, shape, gen(seed))
 
 
 def test_exp_matches_matrix_exponential() -> None:
