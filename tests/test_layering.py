@@ -14,10 +14,12 @@ rank    layer                                  may import (besides its own modul
         ``__version__``), ``lieskill.errors``,
         ``lieskill.atomic``, ``lieskill.digest``
 1       ``lie``                                nothing of lieskill, not even the utilities
-1       ``schemas``, ``datasets``              utilities
+1       ``datasets``                           utilities
 2       ``skill``                              ``lie`` + utilities only
 3       ``runtime``                            ``skill``, ``lie`` + utilities only
-4       ``sim``, ``ros``                       lower ranks (both run a runtime skill)
+4       ``sim``, ``ros``, ``schemas``          lower ranks (sim and ros run a runtime skill;
+                                               the artifact manifest schema takes the
+                                               runtime's manifest constants)
 5       ``stages``                             lower ranks
 6       ``reports``                            lower ranks, and of ``stages`` only the public
                                                modules ``lieskill.stages.<x>`` (a stage
@@ -48,12 +50,12 @@ UTILITY_MODULES = frozenset({"errors", "atomic", "digest"})  # top-level modules
 RANK: dict[str, int] = {
     UTILITIES: 0,
     "lie": 1,
-    "schemas": 1,
     "datasets": 1,
     "skill": 2,
     "runtime": 3,
     "sim": 4,
     "ros": 4,
+    "schemas": 4,
     "stages": 5,
     "reports": 6,
     "pipeline": 7,
