@@ -72,9 +72,6 @@ STAGE_INTERNALS_DEPTH = 4  # lieskill.stages.<x>.<y>: internal to stage <x>
 _ISSUE_14 = "issue 14: to be removed"
 # importer module -> imported module: the breaches of today, to be removed (issue 14).
 ALLOWED: dict[tuple[str, str], str] = {
-    # reports imports a stage's internals: the trained skill's data hash lives in the train
-    # loop (the trained-skill dataset class is to own it)
-    ("lieskill.reports.report", "lieskill.stages.train.loop"): _ISSUE_14,
     # stages imports reports (above it): model selection scores candidates with the report's
     # fidelity distances (the report stage is to move into stages/ and the shared metrics below)
     ("lieskill.stages.train.select", "lieskill.reports.fidelity"): _ISSUE_14,

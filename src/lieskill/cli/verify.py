@@ -135,10 +135,9 @@ def _rel_diff(recorded: float, now: float) -> float:
 def _compare(manifest: dict[str, Any], ws: Any, skill: str, tolerant: bool, res: VerifyResult) -> None:
     """Compare one re-trained skill in workspace ``ws`` with its manifest (appends to ``res``)."""
     from lieskill.stages.skilldata import SkillData
-    from lieskill.stages.train.loop import data_hash
 
     name = str(manifest["name"])
-    fp = data_hash(SkillData.load(ws.skill_data(skill)))
+    fp = SkillData.load(ws.skill_data(skill)).fingerprint()
     rec_fp = (manifest.get("dataset") or {}).get("fingerprint")
     same_data = fp == rec_fp
     res.lines.append(

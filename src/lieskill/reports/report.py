@@ -301,15 +301,6 @@ def _sha256(path: Path) -> str | None:
     return file_sha256(path) if path.is_file() else None
 
 
-def _data_hash(data: SkillData) -> str | None:
-    """The train stage's content hash of the skill data (``None`` if unavailable)."""
-    try:
-        from lieskill.stages.train.loop import data_hash
-    except ImportError:  # pragma: no cover - the train stage is part of the package
-        return None
-    return data_hash(data)
-
-
 def _read_json(path: Path) -> Any:
     try:
         return json.loads(path.read_text())
@@ -619,7 +610,7 @@ def _judge(
         "train_warnings": summary.get("warnings", []),
     }
     verdict = assess(metrics, checks, ev.settings, context, ev.fidelity)
-    data_now = _data_hash(data)
+    data_now = data.fingerprint()
     if summary.get("data_sha256") and data_now and data_now != summary["data_sha256"]:
         verdict.warnings.append(
             "Provenance: the skill data differs from the data the model was trained on "

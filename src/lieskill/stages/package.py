@@ -49,7 +49,6 @@ from lieskill.schemas.manifest import (
 from lieskill.skill import FieldSpec, StableVectorField
 from lieskill.stages.skilldata import SkillData
 from lieskill.stages.train import load_trained
-from lieskill.stages.train.loop import data_hash
 from lieskill.stages.trained import TrainedSkillDir
 
 __all__ = [
@@ -344,7 +343,7 @@ def _read_train_outputs(
         raise ArtifactError(
             f"{train_dir}: cannot read the train outputs ({exc}); re-run `lieskill train`"
         ) from None
-    fingerprint = data_hash(data)
+    fingerprint = data.fingerprint()
     recorded = summary.get("data_sha256")
     if recorded is not None and recorded != fingerprint:
         raise ArtifactError(

@@ -7,6 +7,7 @@ the skill's group and chart at the skill's target x_H (DESIGN "The method" 1).
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -96,6 +97,16 @@ class SkillData:
     def demo_slices(self) -> list[NDArray[np.int64]]:
         """Sample indices of each demo, in time order."""
         return [np.flatnonzero(self.demo_index == i) for i in range(len(self.demo_names))]
+
+    def fingerprint(self) -> str:
+        """sha256 of the arrays and metadata training reads (recorded by training as ``data_sha256``)."""
+        h = hashlib.sha256()
+        for a in (self.states, self.velocities, self.demo_index, self.target):
+            arr = np.ascontiguousarray(a)
+            h.update(f"{arr.dtype}{arr.shape}".encode())
+            h.update(arr.tobytes())
+        h.update(json.dumps([self.name, self.group, self.chart, self.demo_names]).encode())
+        return h.hexdigest()
 
     def save(self, folder: Path) -> None:
         """Write ``data.safetensors`` and ``meta.json`` into ``folder`` (created)."""

@@ -98,17 +98,6 @@ class TrainResult:
     warnings: list[str] = field(default_factory=list)
 
 
-def data_hash(data: SkillData) -> str:
-    """sha256 of the arrays and metadata training reads."""
-    h = hashlib.sha256()
-    for a in (data.states, data.velocities, data.demo_index, data.target):
-        arr = np.ascontiguousarray(a)
-        h.update(f"{arr.dtype}{arr.shape}".encode())
-        h.update(arr.tobytes())
-    h.update(json.dumps([data.name, data.group, data.chart, data.demo_names]).encode())
-    return h.hexdigest()
-
-
 def run_key(data: SkillData, model: ModelConfig, train: TrainConfig) -> str:
     """The key a checkpoint must carry to be resumed: version, configs, data.
 
@@ -126,7 +115,7 @@ def run_key(data: SkillData, model: ModelConfig, train: TrainConfig) -> str:
             "version": __version__,
             "model": model.model_dump(mode="json"),
             "train": tcfg,
-            "data": data_hash(data),
+            "data": data.fingerprint(),
         },
         sort_keys=True,
     )
@@ -398,7 +387,7 @@ def _train_one(
         "param_count": int(sum(p.numel() for p in net.parameters())),
         "seed": train.seed,
         "run_key": key,
-        "data_sha256": data_hash(data),
+        "data_sha256": data.fingerprint(),
         "lieskill_version": __version__,
         "warnings": warnings,
     }
