@@ -37,7 +37,7 @@ from numpy.typing import ArrayLike
 
 from lieskill.errors import ConfigError, ModelError
 from lieskill.ros import geometry as G
-from lieskill.runtime import Skill, Task, VelocityLimits, operator_frame
+from lieskill.runtime import Skill, Task, Velocity, VelocityLimits, operator_frame
 from lieskill.runtime.fastchart import DecoupledChart
 
 __all__ = ["ACTIVE", "STATES", "Command", "ControlSettings", "Controller", "Decision", "Measurement"]
@@ -362,45 +362,20 @@ class Controller:
         """
         if not self.moving:
             return Decision(None, False)
-        s = self.settings
         if meas is None:
             return self._stop("error", missing or "no end-effector pose", now)
-        if not G.is_valid_pose(meas.pose):
-            vals = np.round(np.asarray(meas.pose, dtype=np.float64), 4).tolist()
-            return self._stop(
-                "error", f"the end-effector pose is not finite or has a zero quaternion: {vals}", now
-            )
-        age = now - meas.stamp
-        if age > s.tf_timeout:
-            return self._stop(
-                "error", f"stale end-effector pose: {age:.3f} s old (tf_timeout {s.tf_timeout:g} s)", now
-            )
-        pose = np.concatenate([meas.pose[:3], meas.pose[3:] / np.linalg.norm(meas.pose[3:])])
-        jump = self._jump(pose, meas.stamp)
-        if jump:
-            return self._stop("error", jump, now)
-        g = self._grip if meas.gripper is None else np.asarray(meas.gripper, dtype=np.float64).reshape(-1)
-        if g.shape != (self.gripper_dims,) or not np.isfinite(g).all():
-            return self._stop(
-                "error",
-                f"gripper values {np.asarray(g).tolist()} are not {self.gripper_dims} finite numbers",
-                now,
-            )
+        checked = self._checked(meas, now)
+        if isinstance(checked, str):
+            return self._stop("error", checked, now)
+        pose, g = checked
         x = np.concatenate([pose, g])
         try:
-            active, n = self.active, len(self._task.skills)
-            # the runtime's switching rule (Task.advance: on when ‖Log‖ ≤ the switch tolerance),
-            # asked when the active skill may have arrived (it switches on nothing else)
-            if active < n - 1 and self.skill_distance(active, x) <= 1.001 * self._tolerances[active] + 1e-9:
-                active = int(self._task.advance(x, active))
-            skill = self._task.skills[active]
-            vel = skill.velocity(x)
-            dist = self.skill_distance(active, x)
+            active, vel, dist = self._query(x)
         except ModelError as exc:
             return self._stop("error", f"the skill refused the pose: {exc}", now)
         # Skill.converged's rule (‖Log‖ ≤ tolerance, never for a limit cycle) on the distance at hand
         last = active == len(self._task.skills) - 1
-        conv = last and not skill.is_cycle and dist <= self.tolerance
+        conv = last and not self._task.skills[active].is_cycle and dist <= self.tolerance
         if not math.isfinite(dist):
             return self._stop("error", "the distance to the target is not finite", now)
         if active != self.active:
@@ -411,13 +386,55 @@ class Controller:
         self.distance = dist
         self._last = Measurement(pose, meas.stamp, meas.gripper)
         self._x = x
+        stop = self._transition(conv, dist, now)
+        if stop is not None:
+            return stop
+        return Decision(self._command(meas, pose, g, xi, now), False)
+
+    def _checked(self, meas: Measurement, now: float) -> tuple[Array, Array] | str:
+        """The measured pose (unit quaternion) and gripper values, or why they cannot be used."""
+        s = self.settings
+        if not G.is_valid_pose(meas.pose):
+            vals = np.round(np.asarray(meas.pose, dtype=np.float64), 4).tolist()
+            return f"the end-effector pose is not finite or has a zero quaternion: {vals}"
+        age = now - meas.stamp
+        if age > s.tf_timeout:
+            return f"stale end-effector pose: {age:.3f} s old (tf_timeout {s.tf_timeout:g} s)"
+        pose = np.concatenate([meas.pose[:3], meas.pose[3:] / np.linalg.norm(meas.pose[3:])])
+        jump = self._jump(pose, meas.stamp)
+        if jump:
+            return jump
+        g = self._grip if meas.gripper is None else np.asarray(meas.gripper, dtype=np.float64).reshape(-1)
+        if g.shape != (self.gripper_dims,) or not np.isfinite(g).all():
+            return f"gripper values {np.asarray(g).tolist()} are not {self.gripper_dims} finite numbers"
+        return pose, g
+
+    def _query(self, x: Array) -> tuple[int, Velocity, float]:
+        """The skill to run at state ``x`` (the runtime's switching rule), its velocity and distance.
+
+        Raises:
+            ModelError: the runtime refuses the state.
+        """
+        active, n = self.active, len(self._task.skills)
+        # the runtime's switching rule (Task.advance: on when ‖Log‖ ≤ the switch tolerance),
+        # asked when the active skill may have arrived (it switches on nothing else)
+        if active < n - 1 and self.skill_distance(active, x) <= 1.001 * self._tolerances[active] + 1e-9:
+            active = int(self._task.advance(x, active))
+        vel = self._task.skills[active].velocity(x)
+        return active, vel, self.skill_distance(active, x)
+
+    def _transition(self, conv: bool, dist: float, now: float) -> Decision | None:
+        """``running`` ↔ ``converged``; the stop when converged without ``hold``, else None."""
         if self.state == "running" and conv:
             self._set("converged", "", now)
-            if not s.hold:
+            if not self.settings.hold:
                 return self._stop("converged", "", now)
         elif self.state == "converged" and dist > 2.0 * self.tolerance:
             self._set("running", f"moved away from the target ({dist:.4f} > 2 × {self.tolerance:g})", now)
-        k = self.gripper_dims
+        return None
+
+    def _command(self, meas: Measurement, pose: Array, g: Array, xi: Array, now: float) -> Command:
+        """The command of the limited twist ``xi``; integrates an unmeasured gripper, keeps ``xi``."""
         due = now + self.horizon
         h = max(due - meas.stamp, self.horizon)
         cmd = Command(
@@ -429,12 +446,12 @@ class Controller:
             stamp=meas.stamp,
             due=due,
         )
-        if meas.gripper is None and k:
+        if meas.gripper is None and self.gripper_dims:
             dt = self.period if self._prev_t is None else min(max(now - self._prev_t, 0.0), 2 * self.period)
             self._grip = g + dt * xi[6:]
         self._prev, self._prev_t = xi, now
         self.step += 1
-        return Decision(cmd, False)
+        return cmd
 
     def _jump(self, pose: Array, stamp: float) -> str:
         """Why the pose jumped since the last sample ('' when it did not)."""
