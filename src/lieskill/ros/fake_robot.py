@@ -25,7 +25,7 @@ from typing import Any
 from lieskill.errors import ConfigError
 from lieskill.ros.fake_arm import FakeArm
 from lieskill.ros.params import FAKE_ROBOT_PARAMS, read_params
-from lieskill.ros.rosimport import import_ros, require_master
+from lieskill.ros.rosimport import import_ros, require_master, spin_at
 
 __all__ = ["FakeRobotNode", "fake_robot"]
 
@@ -132,16 +132,12 @@ class FakeRobotNode:
 
     def spin(self) -> None:
         """Run until ROS shuts down."""
-        rospy = self.ros.rospy
-        rate = rospy.Rate(self.p["rate"])
-        while not rospy.is_shutdown():
+
+        def step() -> bool:
             self.step()
-            try:
-                rate.sleep()
-            except rospy.ROSInterruptException:
-                break
-            except rospy.ROSTimeMovedBackwardsException:
-                continue
+            return True
+
+        spin_at(self.ros.rospy, self.p["rate"], step)
 
 
 def fake_robot(ros_args: Sequence[str], name: str = "fake_robot") -> None:

@@ -39,7 +39,7 @@ from lieskill.errors import ConfigError, LieskillError
 from lieskill.ros import geometry as G
 from lieskill.ros.controller import Command, Controller, ControlSettings, Measurement
 from lieskill.ros.params import SERVE_PARAMS, read_params
-from lieskill.ros.rosimport import import_ros, require_master
+from lieskill.ros.rosimport import import_ros, require_master, spin_at
 from lieskill.ros.signals import StopSignals
 from lieskill.runtime import Skill, Task, VelocityLimits, load
 
@@ -384,19 +384,15 @@ class SkillNode:
 
     def spin(self, stop: StopSignals | None = None) -> None:
         """Run the control loop until ROS shuts down or ``stop`` is requested (then stop the skill)."""
-        rospy = self.rospy
-        rate = rospy.Rate(self.p["rate"])
-        while not rospy.is_shutdown():
+
+        def step() -> bool:
             if stop is not None and stop.requested:
                 self.shutdown(f"the node is shutting down ({stop.name})")
-                break
+                return False
             self.cycle()
-            try:
-                rate.sleep()
-            except rospy.ROSInterruptException:
-                break
-            except rospy.ROSTimeMovedBackwardsException:
-                continue
+            return True
+
+        spin_at(self.rospy, self.p["rate"], step)
 
 
 def serve_ros(artifact: str | None, ros_args: Sequence[str], name: str = "lieskill") -> None:

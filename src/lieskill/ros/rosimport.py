@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Callable
 from types import SimpleNamespace
 from typing import Any
 
 from lieskill.errors import RosError
 
-__all__ = ["HOW_TO_GET_ROS", "import_ros", "require_master"]
+__all__ = ["HOW_TO_GET_ROS", "import_ros", "require_master", "spin_at"]
 
 HOW_TO_GET_ROS = (
     "on Debian run `make ros` in the lieskill checkout (as root: it apt-installs ROS 1 and makes .venv-ros, "
@@ -65,3 +66,21 @@ def require_master(ros: Any) -> None:
     if not rosgraph.is_master_online():
         uri = os.environ.get("ROS_MASTER_URI", "http://localhost:11311 (ROS_MASTER_URI is not set)")
         raise RosError(f"no ROS master answers at {uri}: start roscore, or set ROS_MASTER_URI to the robot's")
+
+
+def spin_at(rospy: Any, rate_hz: float, step: Callable[[], bool]) -> None:
+    """Call ``step`` at ``rate_hz`` until ROS shuts down or ``step`` returns False.
+
+    A clock that moved backwards (simulated time restarted) skips that sleep; an
+    interrupted sleep (ROS shutting down) ends the loop.
+    """
+    rate = rospy.Rate(rate_hz)
+    while not rospy.is_shutdown():
+        if not step():
+            break
+        try:
+            rate.sleep()
+        except rospy.ROSInterruptException:
+            break
+        except rospy.ROSTimeMovedBackwardsException:
+            continue
