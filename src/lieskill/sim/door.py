@@ -218,8 +218,7 @@ def _box(name: str, size: Array, xyz: Array, rpy: Array, rgba: str, collide: boo
     col = f"<collision name='{name}'>{org}{geo}</collision>" if collide else ""
     return (
         f"<visual name='{name}'>{org}{geo}<material name='{name}_m'><color rgba='{rgba}'/></material>"
-        "</visual>"
-        + col
+        "</visual>" + col
     )
 
 
@@ -229,6 +228,29 @@ def _inertial(mass: float, size: Array, xyz: Array) -> str:
     return (
         f"<inertial><origin xyz='{_v(xyz)}'/><mass value='{mass}'/>"
         f"<inertia ixx='{ixx:.6g}' ixy='0' ixz='0' iyy='{iyy:.6g}' iyz='0' izz='{izz:.6g}'/></inertial>"
+    )
+
+
+def _joint(
+    name: str,
+    links: tuple[str, str],
+    xyz: str,
+    axis: str,
+    upper: float,
+    effort: int,
+    velocity: int,
+    damping: float,
+) -> str:
+    """A revolute joint of ``links`` (parent, child) from 0 to ``upper`` (rad), placed at ``xyz``."""
+    parent, child = links
+    return (
+        f"  <joint name='{name}' type='revolute'>\n"
+        f"    <parent link='{parent}'/><child link='{child}'/>\n"
+        f"    <origin xyz='{xyz}' rpy='0 0 0'/>\n"
+        f"    <axis xyz='{axis}'/>\n"
+        f"    <limit lower='0' upper='{upper:.6f}' effort='{effort}' velocity='{velocity}'/>\n"
+        f"    <dynamics damping='{damping}' friction='0.0'/>\n"
+        "  </joint>"
     )
 
 
@@ -290,24 +312,12 @@ def door_urdf(door: DoorGeometry, floor_z: float = 0.0) -> str:
     {_inertial(8.0, leaf_size, leaf_c)}
     {_box("leaf", leaf_size, leaf_c, np.zeros(3), "0.76 0.6 0.42 1")}
   </link>
-  <joint name='hinge' type='revolute'>
-    <parent link='frame'/><child link='leaf'/>
-    <origin xyz='0 0 0' rpy='0 0 0'/>
-    <axis xyz='0 0 {hinge_sign:.1f}'/>
-    <limit lower='0' upper='{math.radians(100):.6f}' effort='1000' velocity='3'/>
-    <dynamics damping='2.0' friction='0.0'/>
-  </joint>
+{_joint("hinge", ("frame", "leaf"), "0 0 0", f"0 0 {hinge_sign:.1f}", math.radians(100), 1000, 3, 2.0)}
   <link name='lever'>
     {_inertial(0.3, lever_size, lever_c)}
     {_box("spindle", spindle_size, np.array([-STANDOFF / 2, 0.0, 0.0]), np.zeros(3), "0.6 0.6 0.62 1")}
     {_box("lever", lever_size, lever_c, np.array([yaw, 0.0, 0.0]), "0.8 0.8 0.82 1")}
   </link>
-  <joint name='handle' type='revolute'>
-    <parent link='leaf'/><child link='lever'/>
-    <origin xyz='{_v(pivot)}' rpy='0 0 0'/>
-    <axis xyz='{_v(twist_axis)}'/>
-    <limit lower='0' upper='{twist_lim:.6f}' effort='100' velocity='5'/>
-    <dynamics damping='0.05' friction='0.0'/>
-  </joint>
+{_joint("handle", ("leaf", "lever"), _v(pivot), _v(twist_axis), twist_lim, 100, 5, 0.05)}
 </robot>
 """
