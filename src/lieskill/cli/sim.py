@@ -8,17 +8,77 @@ extent and 0.2 rad at the report's push time.
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from lieskill.cli.app import app
 from lieskill.errors import SimError
 
-__all__ = ["app", "report_defaults"]
+if TYPE_CHECKING:
+    from lieskill.sim.options import PushSpec
+
+__all__ = ["app"]
+
+Artifact_ = Annotated[Path, typer.Argument(help="A skill or task artifact (folder or .lieskill zip).")]
+Out_ = Annotated[
+    Path | None,
+    typer.Option("--out", help="Output folder (default sim-<name>; replaced if a simulation's)."),
+]
+Robot_ = Annotated[str, typer.Option("--robot", help="The simulated arm.")]
+Start_ = Annotated[
+    str | None,
+    typer.Option("--start", help="Start pose x,y,z,qx,qy,qz,qw (default: 20 cm back from the first target)."),
+]
+StartGripper_ = Annotated[
+    float | None,
+    typer.Option("--start-gripper", help="Start gripper opening (m; default: the last target's)."),
+]
+Perturb_ = Annotated[
+    bool,
+    typer.Option(
+        "--perturb",
+        help="Perturb the start pose (the report's size) and the posture (toward a joint limit).",
+    ),
+]
+Pushes_ = Annotated[int, typer.Option("--pushes", min=0, max=100, help="Pushes on the end effector.")]
+PushAt_ = Annotated[
+    float | None,
+    typer.Option("--push-at", min=0.0, help="First push (s; default: the report's push time)."),
+]
+PushEvery_ = Annotated[float, typer.Option("--push-every", min=0.01, help="Seconds between pushes.")]
+PushDuration_ = Annotated[float, typer.Option("--push-duration", min=0.001, help="Each push's length (s).")]
+PushForce_ = Annotated[
+    float | None,
+    typer.Option("--push-force", min=0.0, help="Force (N; default: the report's push size)."),
+]
+PushTorque_ = Annotated[
+    float | None,
+    typer.Option("--push-torque", min=0.0, help="Torque (N m; default: the report's 0.2 rad)."),
+]
+PushDirection_ = Annotated[
+    str | None,
+    typer.Option("--push-direction", help="Force direction x,y,z (default: random, not downward)."),
+]
+Seed_ = Annotated[int, typer.Option("--seed", min=0, max=2**32 - 1, help="Seed of every random choice.")]
+Duration_ = Annotated[
+    float | None,
+    typer.Option("--duration", help="Simulated seconds (default: cycle 20 s; else until arrival)."),
+]
+Rate_ = Annotated[float, typer.Option("--rate", help="Control rate (Hz).")]
+Nullspace_ = Annotated[
+    bool,
+    typer.Option("--nullspace/--no-nullspace", help="The nullspace posture term (off: see why it is there)."),
+]
+Base_ = Annotated[str | None, typer.Option("--base", help="The arm's base x,y,z,yaw (default: searched).")]
+Scene_ = Annotated[str, typer.Option("--scene", help="auto, none, table or door.")]
+Frames_ = Annotated[int, typer.Option("--frames", min=0, max=1000, help="Animation frames (0: none).")]
+Key_ = Annotated[
+    list[Path] | None,
+    typer.Option("--key", help="Trusted public key: load only an artifact signed by it."),
+]
 
 
 def _numbers(text: str | None, n: int, option: str) -> tuple[float, ...] | None:
@@ -33,133 +93,53 @@ def _numbers(text: str | None, n: int, option: str) -> tuple[float, ...] | None:
     return vals
 
 
-def _report_json(files: dict[str, bytes], prefix: str) -> dict[str, Any] | None:
-    raw = files.get(f"{prefix}report/metrics.json")
-    if raw is None:
-        return None
-    try:
-        rep = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, ValueError, RecursionError):
-        return None
-    return rep if isinstance(rep, dict) else None
+def _push_spec(
+    count: int,
+    first_s: float | None,
+    every_s: float,
+    duration_s: float,
+    force_n: float | None,
+    torque_nm: float | None,
+    direction: str | None,
+) -> PushSpec:
+    """The pushes asked for (``--push-*``); their default time and size come from the report."""
+    from lieskill.sim.options import PushSpec
 
-
-def _num(d: Any, *path: str) -> float | None:
-    for k in path:
-        if not isinstance(d, dict):
-            return None
-        d = d.get(k)
-    if isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d):
-        return None
-    return float(d)
-
-
-def report_defaults(files: dict[str, bytes], manifest: dict[str, Any]) -> dict[str, float]:
-    """The push and perturbation sizes and the push time of an artifact's report (those it has).
-
-    For a task, its first skill's report. Keys: ``push_m``, ``push_rad``, ``push_s``,
-    ``perturb_m``, ``perturb_rad``.
-    """
-    prefix = ""
-    if manifest.get("kind") == "task":
-        skills = manifest.get("skills")
-        first = skills[0] if isinstance(skills, list) and skills else None
-        name = first.get("name") if isinstance(first, dict) else None
-        if not isinstance(name, str):
-            return {}
-        prefix = f"skills/{name}/"
-    rep = _report_json(files, prefix)
-    if rep is None:
-        return {}
-    out: dict[str, float] = {}
-    extent = _num(rep, "checks", "pos_extent_m")
-    for key, frac in (("push_m", "push_pos_frac"), ("perturb_m", "perturb_pos_frac")):
-        f = _num(rep, "settings", frac)
-        if extent is not None and f is not None and extent * f > 0:
-            out[key] = extent * f
-    for key, name in (("push_rad", "push_rot_rad"), ("perturb_rad", "perturb_rot_rad")):
-        v = _num(rep, "settings", name)
-        if v is not None and v > 0:
-            out[key] = v
-    step, dt = _num(rep, "checks", "push_step"), _num(rep, "provenance", "dt")
-    if step is not None and dt is not None and step * dt > 0:
-        out["push_s"] = step * dt
-    return out
+    d = _numbers(direction, 3, "--push-direction")
+    return PushSpec(
+        count=count,
+        first_s=first_s,
+        every_s=every_s,
+        duration_s=duration_s,
+        force_n=force_n,
+        torque_nm=torque_nm,
+        direction=(d[0], d[1], d[2]) if d else None,
+    )
 
 
 @app.command("sim")
 def sim_command(
-    artifact: Annotated[Path, typer.Argument(help="A skill or task artifact (folder or .lieskill zip).")],
-    out: Annotated[
-        Path | None,
-        typer.Option("--out", help="Output folder (default sim-<name>; replaced if a simulation's)."),
-    ] = None,
-    robot: Annotated[str, typer.Option("--robot", help="The simulated arm.")] = "panda",
-    start: Annotated[
-        str | None,
-        typer.Option(
-            "--start", help="Start pose x,y,z,qx,qy,qz,qw (default: 20 cm back from the first target)."
-        ),
-    ] = None,
-    start_gripper: Annotated[
-        float | None,
-        typer.Option("--start-gripper", help="Start gripper opening (m; default: the last target's)."),
-    ] = None,
-    perturb: Annotated[
-        bool,
-        typer.Option(
-            "--perturb",
-            help="Perturb the start pose (the report's size) and the posture (toward a joint limit).",
-        ),
-    ] = False,
-    pushes: Annotated[int, typer.Option("--pushes", min=0, max=100, help="Pushes on the end effector.")] = 1,
-    push_at: Annotated[
-        float | None,
-        typer.Option("--push-at", min=0.0, help="First push (s; default: the report's push time)."),
-    ] = None,
-    push_every: Annotated[
-        float, typer.Option("--push-every", min=0.01, help="Seconds between pushes.")
-    ] = 4.0,
-    push_duration: Annotated[
-        float, typer.Option("--push-duration", min=0.001, help="Each push's length (s).")
-    ] = 0.2,
-    push_force: Annotated[
-        float | None,
-        typer.Option("--push-force", min=0.0, help="Force (N; default: the report's push size)."),
-    ] = None,
-    push_torque: Annotated[
-        float | None,
-        typer.Option("--push-torque", min=0.0, help="Torque (N m; default: the report's 0.2 rad)."),
-    ] = None,
-    push_direction: Annotated[
-        str | None,
-        typer.Option("--push-direction", help="Force direction x,y,z (default: random, not downward)."),
-    ] = None,
-    seed: Annotated[
-        int, typer.Option("--seed", min=0, max=2**32 - 1, help="Seed of every random choice.")
-    ] = 0,
-    duration: Annotated[
-        float | None,
-        typer.Option("--duration", help="Simulated seconds (default: cycle 20 s; else until arrival)."),
-    ] = None,
-    rate: Annotated[float, typer.Option("--rate", help="Control rate (Hz).")] = 100.0,
-    nullspace: Annotated[
-        bool,
-        typer.Option(
-            "--nullspace/--no-nullspace", help="The nullspace posture term (off: see why it is there)."
-        ),
-    ] = True,
-    base: Annotated[
-        str | None, typer.Option("--base", help="The arm's base x,y,z,yaw (default: searched).")
-    ] = None,
-    scene: Annotated[str, typer.Option("--scene", help="auto, none, table or door.")] = "auto",
-    frames: Annotated[
-        int, typer.Option("--frames", min=0, max=1000, help="Animation frames (0: none).")
-    ] = 60,
-    key: Annotated[
-        list[Path] | None,
-        typer.Option("--key", help="Trusted public key: load only an artifact signed by it."),
-    ] = None,
+    artifact: Artifact_,
+    out: Out_ = None,
+    robot: Robot_ = "panda",
+    start: Start_ = None,
+    start_gripper: StartGripper_ = None,
+    perturb: Perturb_ = False,
+    pushes: Pushes_ = 1,
+    push_at: PushAt_ = None,
+    push_every: PushEvery_ = 4.0,
+    push_duration: PushDuration_ = 0.2,
+    push_force: PushForce_ = None,
+    push_torque: PushTorque_ = None,
+    push_direction: PushDirection_ = None,
+    seed: Seed_ = 0,
+    duration: Duration_ = None,
+    rate: Rate_ = 100.0,
+    nullspace: Nullspace_ = True,
+    base: Base_ = None,
+    scene: Scene_ = "auto",
+    frames: Frames_ = 60,
+    key: Key_ = None,
 ) -> None:
     """Execute a skill or a task on a simulated Franka Panda and measure it (sim.json, CSV, MCAP, GIF)."""
     from lieskill.sim.bullet import available, bullet
@@ -167,26 +147,15 @@ def sim_command(
     if not available():
         bullet()  # raises the one-line SimError saying how to install it
     from lieskill.runtime import load, read_artifact
+    from lieskill.sim.defaults import report_defaults, with_report_defaults
     from lieskill.sim.metrics import summarize
-    from lieskill.sim.options import PushSpec, SimOptions
+    from lieskill.sim.options import SimOptions
     from lieskill.sim.outputs import write_outputs
     from lieskill.sim.run import simulate
 
     art = read_artifact(artifact, key)
     defaults = report_defaults(art.files, art.manifest)
-    direction = _numbers(push_direction, 3, "--push-direction")
-    spec = PushSpec(
-        count=pushes,
-        first_s=push_at,
-        default_s=defaults.get("push_s"),
-        every_s=push_every,
-        duration_s=push_duration,
-        force_n=push_force,
-        torque_nm=push_torque,
-        direction=(direction[0], direction[1], direction[2]) if direction else None,
-        push_m=defaults.get("push_m", PushSpec.push_m),
-        push_rad=defaults.get("push_rad", PushSpec.push_rad),
-    )
+    spec = _push_spec(pushes, push_at, push_every, push_duration, push_force, push_torque, push_direction)
     base_v = _numbers(base, 4, "--base")
     options = SimOptions(
         robot=robot,
@@ -198,8 +167,6 @@ def sim_command(
         start=_numbers(start, 7, "--start"),
         start_gripper=start_gripper,
         perturb=perturb,
-        perturb_m=defaults.get("perturb_m", SimOptions.perturb_m),
-        perturb_rad=defaults.get("perturb_rad", SimOptions.perturb_rad),
         pushes=spec,
         base=(base_v[0], base_v[1], base_v[2], base_v[3]) if base_v else None,
         scene=scene,  # type: ignore[arg-type]  # checked by SimOptions
@@ -207,7 +174,9 @@ def sim_command(
     )
     policy = load(artifact, trusted_keys=key)
     folder = out if out is not None else Path(f"sim-{policy.name}")
-    run = simulate(policy, options, progress=lambda m: typer.echo(f"  sim: {m}"))
+    run = simulate(
+        policy, with_report_defaults(options, defaults), progress=lambda m: typer.echo(f"  sim: {m}")
+    )
     summary = summarize(run)
     write_outputs(run, summary, folder)
     _print_summary(summary)
