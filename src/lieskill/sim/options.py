@@ -28,9 +28,9 @@ class PushSpec:
     A push is a constant force (and, when asked for, a torque) on the tool centre point
     for ``duration_s``. Its size defaults to the report's push (``push_m``: 15 % of the
     demos' extent): the force that moves a free hand that far against the controller's
-    velocity loop in ``duration_s`` (:func:`lieskill.sim.run.push_wrench`). A push on a
-    hand is a force: the hand turns as the arm's dynamics make it, so the torque is 0
-    unless ``torque_nm`` is given.
+    velocity loop in ``duration_s`` (:func:`lieskill.sim.loop.push_acceleration`,
+    :func:`lieskill.sim.loop.point_mass`). A push on a hand is a force: the hand turns
+    as the arm's dynamics make it, so the torque is 0 unless ``torque_nm`` is given.
 
     Attributes:
         count: how many pushes (0: none).

@@ -43,7 +43,7 @@ class Table:
     """A table slab under a cycle: its top ``clearance`` below the demos' cycle plane.
 
     The clearance is :data:`TABLE_CLEARANCE` plus how far the commanded motion dips below
-    the plane (:func:`lieskill.sim.run.table_clearance`).
+    the plane (:func:`lieskill.sim.world.table_clearance`).
 
     Attributes:
         centre: the plane's centre (on the cycle plane, world).
