@@ -219,145 +219,26 @@ def summarize(run: SimRun, tolerance_m: float = 0.01) -> dict[str, Any]:
     Returns:
         A JSON-ready dict.
     """
-    t = run.t
-    p, c = run.state[:, :3], run.commanded[:, :3]
-    first_push = run.pushes[0].start_s if run.pushes else math.inf
-    pre = t < first_push
-    e_pos = np.linalg.norm(p - c, axis=1)
-    e_rot = _angle(run.state[:, 3:7], run.commanded[:, 3:7])
-    dist = path_distance(p, c)
     pushes, excluded = _pushes(run, tolerance_m)
-    keep = ~excluded
-
-    margins = np.minimum(run.q - run.lower, run.upper - run.q)
-    k_min, j_min = np.unravel_index(int(np.argmin(margins)), margins.shape)
-    min_margin = float(margins[k_min, j_min])
-    rng = run.upper - run.lower
-    qd_peak = np.abs(run.qd).max(axis=0)
-    qd_cmd_peak = np.abs(run.qd_cmd).max(axis=0)
-    tau_peak = np.abs(run.tau).max(axis=0)
-
-    contacts = [e.to_dict() for e in run.contacts]
-    n_coll = sum(1 for e in run.contacts if e.kind == "collision")
-    n_self = sum(1 for e in run.contacts if e.kind == "self")
-
-    cycle = _cycle(run, excluded)
-    door = _door(run)
-    last = run.targets[-1]
-    final_pos = float(np.linalg.norm(p[-1] - last[:3]))
-    final_rot = float(_angle(run.state[-1:, 3:7], last[None, 3:7])[0])
-
-    failures: list[str] = []
-    if run.refused:
-        failures.append(run.refused)
-    for e in run.contacts:
-        if e.kind in ("collision", "self"):
-            failures.append(
-                f"{e.kind}: {e.robot_link} with {e.other} {e.other_link} at {e.start_s:.2f}–{e.end_s:.2f} s "
-                f"(up to {e.peak_force_n:.1f} N)"
-            )
-    if min_margin < LIMIT_REACHED:
-        failures.append(
-            f"joint limit reached: {run.joint_names[j_min]} {min_margin:.3f} rad from its limit "
-            f"at {t[k_min]:.2f} s"
-        )
-    for i, pu in enumerate(pushes):
-        if not pu["recovered"]:
-            failures.append(
-                f"push {i + 1} at {pu['start_s']:.2f} s: not back within {tolerance_m} m of the motion"
-            )
-    if cycle is not None and cycle["laps"] < MIN_LAPS:
-        failures.append(f"the cycle: {cycle['laps']:.2f} laps on the cycle, fewer than {MIN_LAPS}")
-    if door is not None and not door["opened"]:
-        failures.append(
-            f"the door opened by {door['final_deg']:.1f}° of the demonstrated "
-            f"{door['demonstrated_open_deg']:.1f}° (needs {100 * DOOR_SUCCESS:.0f} %)"
-        )
-    if cycle is None and door is None and final_pos > tolerance_m:
-        failures.append(
-            f"the hand ends {1000 * final_pos:.1f} mm from the target (> {1000 * tolerance_m:.0f} mm)"
-        )
-
-    sim_s = float(t[-1])
+    figures = {
+        "tracking": _tracking(run, ~excluded),
+        "pushes": pushes,
+        "joint_limits": _joint_limits(run),
+        "joint_velocity": _joint_velocity(run),
+        "torque": _torque(run),
+        "contacts": _contacts(run),
+        "cycle": _cycle(run, excluded),
+        "door": _door(run),
+    }
+    failures = _failures(run, figures, tolerance_m)
+    sim_s = float(run.t[-1])
     return {
         "schema": SCHEMA,
         "schema_version": 1,
         "policy": {"name": run.name, "kind": run.kind, "skills": run.skills, "cycle": run.is_cycle},
-        "robot": {
-            "name": run.options.robot,
-            "base_position": run.base.position.tolist(),
-            "base_yaw_rad": run.base.yaw,
-            "base_chosen_by": run.base.chosen_by,
-            "base_candidates": run.base.candidates,
-            "base_path_min_margin_rad": run.base.min_margin,
-            "joint_names": run.joint_names,
-            "lower_rad": run.lower.tolist(),
-            "upper_rad": run.upper.tolist(),
-            "velocity_limit_rad_s": run.velocity_max.tolist(),
-            "torque_limit_nm": run.torque_max.tolist(),
-            "comfort_posture_rad": run.comfort.tolist(),
-        },
-        "run": {
-            "simulated_s": sim_s,
-            "control_hz": 1.0 / run.dt,
-            "physics_hz": 1.0 / run.physics_dt,
-            "seed": run.options.seed,
-            "nullspace": run.options.nullspace,
-            "scene": run.scene,
-            "perturbed_start": run.options.perturb,
-            "start_pose": run.start_pose.tolist(),
-            "start_posture_rad": run.start_posture.tolist(),
-            "start_margin_rad": float(
-                np.minimum(run.start_posture - run.lower, run.upper - run.start_posture).min()
-            ),
-            "pybullet": bullet_version(),
-        },
-        "tracking": {
-            "time_aligned_until_s": float(t[pre][-1]) if pre.any() else 0.0,
-            "time_aligned_position_m": _stats(e_pos[pre]),
-            "time_aligned_rotation_rad": _stats(e_rot[pre]),
-            "path_position_m": _stats(dist[keep]),
-            "final_position_to_target_m": final_pos,
-            "final_rotation_to_target_rad": final_rot,
-        },
-        "pushes": pushes,
-        "joint_limits": {
-            "min_margin_rad": min_margin,
-            "min_margin_joint": run.joint_names[j_min],
-            "min_margin_at_s": float(t[k_min]),
-            "min_margin_fraction_of_range": float(margins[k_min, j_min] / rng[j_min]),
-            "per_joint_min_margin_rad": margins.min(axis=0).tolist(),
-            "reached": bool(min_margin < LIMIT_REACHED),
-            "reached_below_rad": LIMIT_REACHED,
-            "safety_bound_active_s": float(run.limited.sum() * run.dt),
-        },
-        "joint_velocity": {
-            "peak_rad_s": qd_peak.tolist(),
-            "peak_fraction_of_limit": (qd_peak / run.velocity_max).tolist(),
-            "max_fraction_of_limit": float((qd_peak / run.velocity_max).max()),
-            "commanded_peak_rad_s": qd_cmd_peak.tolist(),
-            "commanded_max_fraction_of_limit": float((qd_cmd_peak / run.velocity_max).max()),
-            "commanded_within_limits": bool(np.all(qd_cmd_peak <= run.velocity_max * (1 + 1e-9))),
-            "outside_pushes_max_fraction_of_limit": float(
-                (np.abs(run.qd[~_push_windows(run)]).max(axis=0) / run.velocity_max).max()
-            )
-            if (~_push_windows(run)).any()
-            else None,
-        },
-        "torque": {
-            "peak_nm": tau_peak.tolist(),
-            "peak_fraction_of_limit": (tau_peak / run.torque_max).tolist(),
-            "at_limit_s": float(run.torque_saturated.sum() * run.dt),
-        },
-        "contacts": {
-            "collisions": n_coll,
-            "self_collisions": n_self,
-            "grasp_contacts": sum(1 for e in run.contacts if e.kind == "grasp"),
-            "events": contacts[:200],
-            "events_total": len(contacts),
-        },
-        "cycle": cycle,
-        "door": door,
+        "robot": _robot(run),
+        "run": _run_settings(run),
+        **figures,
         "task": {"switches": [{"skill": s, "at_s": round(a, 4)} for s, a in run.switches]},
         "success": not failures,
         "failures": failures,
@@ -368,3 +249,158 @@ def summarize(run: SimRun, tolerance_m: float = 0.01) -> dict[str, Any]:
             "realtime_factor": sim_s / run.wall_s if run.wall_s > 0 else None,
         },
     }
+
+
+def _tracking(run: SimRun, keep: NDArray[np.bool_]) -> dict[str, Any]:
+    """Time-aligned errors to the first push, path distances at ``keep``, the end's offset to the target."""
+    t = run.t
+    p, c = run.state[:, :3], run.commanded[:, :3]
+    first_push = run.pushes[0].start_s if run.pushes else math.inf
+    pre = t < first_push
+    e_pos = np.linalg.norm(p - c, axis=1)
+    e_rot = _angle(run.state[:, 3:7], run.commanded[:, 3:7])
+    dist = path_distance(p, c)
+    last = run.targets[-1]
+    return {
+        "time_aligned_until_s": float(t[pre][-1]) if pre.any() else 0.0,
+        "time_aligned_position_m": _stats(e_pos[pre]),
+        "time_aligned_rotation_rad": _stats(e_rot[pre]),
+        "path_position_m": _stats(dist[keep]),
+        "final_position_to_target_m": float(np.linalg.norm(p[-1] - last[:3])),
+        "final_rotation_to_target_rad": float(_angle(run.state[-1:, 3:7], last[None, 3:7])[0]),
+    }
+
+
+def _joint_limits(run: SimRun) -> dict[str, Any]:
+    """Joint-limit margins: the smallest (which joint, when), each joint's; the safety bound's time."""
+    margins = np.minimum(run.q - run.lower, run.upper - run.q)
+    k_min, j_min = np.unravel_index(int(np.argmin(margins)), margins.shape)
+    min_margin = float(margins[k_min, j_min])
+    rng = run.upper - run.lower
+    return {
+        "min_margin_rad": min_margin,
+        "min_margin_joint": run.joint_names[j_min],
+        "min_margin_at_s": float(run.t[k_min]),
+        "min_margin_fraction_of_range": float(margins[k_min, j_min] / rng[j_min]),
+        "per_joint_min_margin_rad": margins.min(axis=0).tolist(),
+        "reached": bool(min_margin < LIMIT_REACHED),
+        "reached_below_rad": LIMIT_REACHED,
+        "safety_bound_active_s": float(run.limited.sum() * run.dt),
+    }
+
+
+def _joint_velocity(run: SimRun) -> dict[str, Any]:
+    """Peak measured and commanded joint speeds against their limits (also outside the pushes)."""
+    qd_peak = np.abs(run.qd).max(axis=0)
+    qd_cmd_peak = np.abs(run.qd_cmd).max(axis=0)
+    calm = ~_push_windows(run)
+    return {
+        "peak_rad_s": qd_peak.tolist(),
+        "peak_fraction_of_limit": (qd_peak / run.velocity_max).tolist(),
+        "max_fraction_of_limit": float((qd_peak / run.velocity_max).max()),
+        "commanded_peak_rad_s": qd_cmd_peak.tolist(),
+        "commanded_max_fraction_of_limit": float((qd_cmd_peak / run.velocity_max).max()),
+        "commanded_within_limits": bool(np.all(qd_cmd_peak <= run.velocity_max * (1 + 1e-9))),
+        "outside_pushes_max_fraction_of_limit": float(
+            (np.abs(run.qd[calm]).max(axis=0) / run.velocity_max).max()
+        )
+        if calm.any()
+        else None,
+    }
+
+
+def _torque(run: SimRun) -> dict[str, Any]:
+    """Peak joint torques against their limits, and the time at the limits."""
+    tau_peak = np.abs(run.tau).max(axis=0)
+    return {
+        "peak_nm": tau_peak.tolist(),
+        "peak_fraction_of_limit": (tau_peak / run.torque_max).tolist(),
+        "at_limit_s": float(run.torque_saturated.sum() * run.dt),
+    }
+
+
+def _contacts(run: SimRun) -> dict[str, Any]:
+    """The contact events by kind (the first 200 listed)."""
+    events = [e.to_dict() for e in run.contacts]
+    return {
+        "collisions": sum(1 for e in run.contacts if e.kind == "collision"),
+        "self_collisions": sum(1 for e in run.contacts if e.kind == "self"),
+        "grasp_contacts": sum(1 for e in run.contacts if e.kind == "grasp"),
+        "events": events[:200],
+        "events_total": len(events),
+    }
+
+
+def _robot(run: SimRun) -> dict[str, Any]:
+    """The arm: where its base stands (and why), its joints' limits, its comfort posture."""
+    return {
+        "name": run.options.robot,
+        "base_position": run.base.position.tolist(),
+        "base_yaw_rad": run.base.yaw,
+        "base_chosen_by": run.base.chosen_by,
+        "base_candidates": run.base.candidates,
+        "base_path_min_margin_rad": run.base.min_margin,
+        "joint_names": run.joint_names,
+        "lower_rad": run.lower.tolist(),
+        "upper_rad": run.upper.tolist(),
+        "velocity_limit_rad_s": run.velocity_max.tolist(),
+        "torque_limit_nm": run.torque_max.tolist(),
+        "comfort_posture_rad": run.comfort.tolist(),
+    }
+
+
+def _run_settings(run: SimRun) -> dict[str, Any]:
+    """How the run ran: rates, seed, scene, its start."""
+    return {
+        "simulated_s": float(run.t[-1]),
+        "control_hz": 1.0 / run.dt,
+        "physics_hz": 1.0 / run.physics_dt,
+        "seed": run.options.seed,
+        "nullspace": run.options.nullspace,
+        "scene": run.scene,
+        "perturbed_start": run.options.perturb,
+        "start_pose": run.start_pose.tolist(),
+        "start_posture_rad": run.start_posture.tolist(),
+        "start_margin_rad": float(
+            np.minimum(run.start_posture - run.lower, run.upper - run.start_posture).min()
+        ),
+        "pybullet": bullet_version(),
+    }
+
+
+def _failures(run: SimRun, figures: dict[str, Any], tolerance_m: float) -> list[str]:
+    """Why the run is no success (module doc), from its ``figures`` (the sections of ``sim.json``)."""
+    failures: list[str] = []
+    if run.refused:
+        failures.append(run.refused)
+    for e in run.contacts:
+        if e.kind in ("collision", "self"):
+            failures.append(
+                f"{e.kind}: {e.robot_link} with {e.other} {e.other_link} at {e.start_s:.2f}–{e.end_s:.2f} s "
+                f"(up to {e.peak_force_n:.1f} N)"
+            )
+    jl = figures["joint_limits"]
+    if jl["reached"]:
+        failures.append(
+            f"joint limit reached: {jl['min_margin_joint']} {jl['min_margin_rad']:.3f} rad from its limit "
+            f"at {jl['min_margin_at_s']:.2f} s"
+        )
+    for i, pu in enumerate(figures["pushes"]):
+        if not pu["recovered"]:
+            failures.append(
+                f"push {i + 1} at {pu['start_s']:.2f} s: not back within {tolerance_m} m of the motion"
+            )
+    cycle, door = figures["cycle"], figures["door"]
+    if cycle is not None and cycle["laps"] < MIN_LAPS:
+        failures.append(f"the cycle: {cycle['laps']:.2f} laps on the cycle, fewer than {MIN_LAPS}")
+    if door is not None and not door["opened"]:
+        failures.append(
+            f"the door opened by {door['final_deg']:.1f}° of the demonstrated "
+            f"{door['demonstrated_open_deg']:.1f}° (needs {100 * DOOR_SUCCESS:.0f} %)"
+        )
+    final_pos = figures["tracking"]["final_position_to_target_m"]
+    if cycle is None and door is None and final_pos > tolerance_m:
+        failures.append(
+            f"the hand ends {1000 * final_pos:.1f} mm from the target (> {1000 * tolerance_m:.0f} mm)"
+        )
+    return failures
