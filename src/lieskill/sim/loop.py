@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 from types import ModuleType
 from typing import Any, NamedTuple
 
@@ -24,7 +23,7 @@ from lieskill.runtime import Velocity
 from lieskill.sim.control import ControlCommand, dls_step
 from lieskill.sim.options import Push, PushSpec
 from lieskill.sim.panda import Panda
-from lieskill.sim.record import ContactEvent, RunPlan
+from lieskill.sim.record import ContactEvent, RunPlan, StepRecord
 from lieskill.sim.scene import BasePlacement
 from lieskill.sim.world import World
 
@@ -32,7 +31,6 @@ __all__ = [
     "FEED_FORWARD",
     "ControlLoop",
     "PlannedPush",
-    "Recording",
     "plan_pushes",
     "point_mass",
     "push_acceleration",
@@ -183,52 +181,6 @@ def _frame(pb: ModuleType, client: int, cam: tuple[Any, Any], size: tuple[int, i
     return out
 
 
-@dataclass
-class Recording:
-    """What the loop records, one row per control step (the :class:`~lieskill.sim.record.SimRun` arrays)."""
-
-    q: Array
-    qd: Array
-    tau: Array
-    qd_cmd: Array
-    state: Array
-    gripper_cmd: Array
-    opening: Array
-    sigma_min: Array
-    vscale: Array
-    door_angle: Array
-    handle_angle: Array
-    links: Array
-    limited: NDArray[np.bool_]
-    torque_saturated: NDArray[np.bool_]
-    push_on: NDArray[np.bool_]
-    latched: NDArray[np.bool_]
-    active: NDArray[np.int64]
-
-    @classmethod
-    def empty(cls, rows: int, gripper_dims: int) -> Recording:
-        """``rows`` rows of zeros (the velocity scale 1, the door's angles NaN)."""
-        return cls(
-            q=np.zeros((rows, 7)),
-            qd=np.zeros((rows, 7)),
-            tau=np.zeros((rows, 7)),
-            qd_cmd=np.zeros((rows, 7)),
-            state=np.zeros((rows, 7 + gripper_dims)),
-            gripper_cmd=np.zeros(rows),
-            opening=np.zeros(rows),
-            sigma_min=np.zeros(rows),
-            vscale=np.ones(rows),
-            door_angle=np.full(rows, np.nan),
-            handle_angle=np.full(rows, np.nan),
-            links=np.zeros((rows, 11, 3)),
-            limited=np.zeros(rows, dtype=bool),
-            torque_saturated=np.zeros(rows, dtype=bool),
-            push_on=np.zeros(rows, dtype=bool),
-            latched=np.zeros(rows, dtype=bool),
-            active=np.zeros(rows, dtype=np.int64),
-        )
-
-
 class ControlLoop:
     """One run's closed loop on the arm (module doc), and the state it carries from step to step.
 
@@ -242,7 +194,7 @@ class ControlLoop:
     def __init__(self, world: World, plan: RunPlan, start: Array, pushes: list[PlannedPush]) -> None:
         self.world, self.plan, self.planned = world, plan, pushes
         opts = plan.options
-        self.rec = Recording.empty(plan.steps + 1, plan.gripper_dims)
+        self.rec = StepRecord.empty(plan.steps + 1, plan.gripper_dims)
         self.contacts = _Contacts(world.pb, world.client, world.robot, world.names, (world.door_id, 1))
         self.frames: list[NDArray[np.uint8]] = []
         self.frame_times: list[float] = []

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -13,7 +13,7 @@ from lieskill.sim.door import DoorGeometry
 from lieskill.sim.options import Push, SimOptions
 from lieskill.sim.scene import BasePlacement, Table
 
-__all__ = ["ContactEvent", "CyclePlane", "RunPlan", "SimRun"]
+__all__ = ["ContactEvent", "CyclePlane", "RunPlan", "SimRun", "StepRecord"]
 
 Array = NDArray[np.float64]
 
@@ -75,8 +75,78 @@ class CyclePlane:
 
 
 @dataclass
-class SimRun:
-    """What a run recorded, one row per control step (``t = k · dt``)."""
+class StepRecord:
+    """What a run records at every control step, one row per step.
+
+    Attributes:
+        q: the arm's joints (rad).
+        qd: their velocities (rad/s).
+        tau: the joint torques applied (N m, after the limits).
+        qd_cmd: the commanded joint velocities.
+        state: the state the skill was asked at (the hand's pose, the commanded gripper).
+        gripper_cmd: the commanded gripper opening (NaN without a gripper).
+        opening: the fingers' measured opening (m).
+        sigma_min: the Jacobian's smallest singular value.
+        vscale: the velocity-limit factor of the command (1: none).
+        door_angle: the door's hinge angle (rad; NaN without a door).
+        handle_angle: its lever's angle (rad).
+        links: the arm's link positions (11 × 3).
+        limited: whether the joint-limit safety bound changed the command.
+        torque_saturated: whether a torque reached its limit.
+        push_on: whether a push acted.
+        latched: whether the door's latch held.
+        active: the task's active skill.
+    """
+
+    q: Array
+    qd: Array
+    tau: Array
+    qd_cmd: Array
+    state: Array
+    gripper_cmd: Array
+    opening: Array
+    sigma_min: Array
+    vscale: Array
+    door_angle: Array
+    handle_angle: Array
+    links: Array
+    limited: NDArray[np.bool_]
+    torque_saturated: NDArray[np.bool_]
+    push_on: NDArray[np.bool_]
+    latched: NDArray[np.bool_]
+    active: NDArray[np.int64]
+
+    @classmethod
+    def empty(cls, rows: int, gripper_dims: int) -> StepRecord:
+        """``rows`` rows of zeros (the velocity scale 1, the door's angles NaN)."""
+        return cls(
+            q=np.zeros((rows, 7)),
+            qd=np.zeros((rows, 7)),
+            tau=np.zeros((rows, 7)),
+            qd_cmd=np.zeros((rows, 7)),
+            state=np.zeros((rows, 7 + gripper_dims)),
+            gripper_cmd=np.zeros(rows),
+            opening=np.zeros(rows),
+            sigma_min=np.zeros(rows),
+            vscale=np.ones(rows),
+            door_angle=np.full(rows, np.nan),
+            handle_angle=np.full(rows, np.nan),
+            links=np.zeros((rows, 11, 3)),
+            limited=np.zeros(rows, dtype=bool),
+            torque_saturated=np.zeros(rows, dtype=bool),
+            push_on=np.zeros(rows, dtype=bool),
+            latched=np.zeros(rows, dtype=bool),
+            active=np.zeros(rows, dtype=np.int64),
+        )
+
+    def head(self, n: int) -> dict[str, Any]:
+        """Every record's first ``n`` rows, by name (the steps a run ran)."""
+        return {f.name: getattr(self, f.name)[:n] for f in fields(StepRecord)}
+
+
+@dataclass
+class SimRun(StepRecord):
+    """What a run recorded, one row per control step (``t = k · dt``): its :class:`StepRecord` and more."""
 
     name: str
     kind: str
@@ -88,25 +158,8 @@ class SimRun:
     dt: float
     physics_dt: float
     t: Array
-    q: Array
-    qd: Array
-    tau: Array
-    qd_cmd: Array
-    state: Array
     commanded: Array
     commanded_active: NDArray[np.int64]
-    active: NDArray[np.int64]
-    gripper_cmd: Array
-    opening: Array
-    sigma_min: Array
-    limited: NDArray[np.bool_]
-    vscale: Array
-    torque_saturated: NDArray[np.bool_]
-    push_on: NDArray[np.bool_]
-    door_angle: Array
-    handle_angle: Array
-    latched: NDArray[np.bool_]
-    links: Array
     contacts: list[ContactEvent]
     pushes: list[Push]
     base: BasePlacement
