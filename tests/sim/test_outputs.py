@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
-from collections.abc import Sequence
+import sys
 from pathlib import Path
 
 import pytest
@@ -13,17 +13,11 @@ from PIL import Image
 
 from lieskill.cli import main
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "cli"))
+
+from cli_helpers import run_cli as _cli
+
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("sim")]
-
-
-def _cli(args: Sequence[object], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    code = 0
-    try:
-        main([str(a) for a in args])
-    except SystemExit as exc:
-        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 @pytest.fixture(scope="module")
