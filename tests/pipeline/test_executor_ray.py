@@ -205,6 +205,14 @@ def _lock_matches_files(root: Path) -> None:
         assert rec["outputs"] == {k: content_hash(root / k) for k in rec["outputs"]}
 
 
+def _selection(ws: Path, skill: str) -> dict[str, Any]:
+    """The model selection's record without its wall-clock seconds."""
+    doc = json.loads((ws / "skills" / skill / "selection.json").read_text())
+    for c in doc["candidates"]:
+        c.pop("train_seconds")
+    return doc  # type: ignore[no-any-return]
+
+
 def test_ray_run_equals_local_run(
     ray_head: tuple[str, int],
     tmp_path: Path,
@@ -222,6 +230,9 @@ def test_ray_run_equals_local_run(
     for name in ("train:approach", "train:grasp_twist_pull"):
         assert f"  {name}: ran on " in out and "(1 CPU)" in out
     assert "  report:approach: ran on " in out
+    for skill in ("approach", "grasp_twist_pull"):  # model selection's candidates: nested Ray tasks
+        assert f"  train: skill {skill}: 2 candidates as Ray tasks" in out
+        assert _selection(a, skill) == _selection(b, skill)
     assert _weights(a) == _weights(b) and len(_weights(a)) == 2
     for skill in ("approach", "grasp_twist_pull"):
         assert _figures(a, skill) == _figures(b, skill)

@@ -82,6 +82,35 @@ def _not_shared(root: Path, host: str, what: str) -> PipelineError:
     )
 
 
+def _ray_candidates(cpus: int, max_retries: int) -> Any:
+    """On a Ray worker: a map that trains model selection's candidates as nested Ray tasks.
+
+    Each candidate declares ``cpus`` (its ``train.threads``) and is retried like a stage
+    when its worker dies; while the stage's task waits for them Ray lends its CPU to
+    them. Outside Ray (``ray`` not initialised here): ``None``, one after another.
+    """
+    try:
+        import ray
+    except ImportError:  # pragma: no cover - execute() runs on Ray workers
+        return None
+    if not ray.is_initialized():
+        return None
+
+    def run(fn: Any, jobs: list[Any]) -> list[Any]:
+        task = ray.remote(num_cpus=cpus, max_retries=max_retries, retry_exceptions=False)(_threaded_candidate)
+        return list(ray.get([task.remote(fn, job, cpus) for job in jobs]))
+
+    return run
+
+
+def _threaded_candidate(fn: Any, job: Any, cpus: int) -> Any:
+    """One candidate on a worker with ``cpus`` torch threads (train sets its own ``train.threads`` too)."""
+    import torch
+
+    torch.set_num_threads(cpus)
+    return fn(job)
+
+
 def check_workspace(root: Path, inputs: dict[str, str], what: str, version: str) -> None:
     """Refuse to work where the driver's workspace is not: another version, path or content.
 
@@ -148,7 +177,8 @@ def execute(
     torch.set_num_threads(work.cpus)  # the declared CPUs (train sets its own train.threads too)
     t0 = time.perf_counter()
     if work.kind == "train":
-        run_train(ws, cfg, work.skill, lines.append, resume=work.resume, progress=False)
+        cands = _ray_candidates(cfg.skill(work.skill).train.threads, cfg.run.ray.max_retries)
+        run_train(ws, cfg, work.skill, lines.append, resume=work.resume, progress=False, map_candidates=cands)
     elif work.kind == "report":
         run_report(ws, cfg, work.skill, lines.append)
     else:  # pragma: no cover - WorkKind is a closed set

@@ -110,6 +110,7 @@ def run_train(
     resume: bool = True,
     progress: bool = True,
     out: Path | None = None,
+    map_candidates: Any = None,
 ) -> None:
     """Train one skill from ``segments/skills/<skill>/`` into ``skills/<skill>/``.
 
@@ -117,7 +118,9 @@ def run_train(
     whose terminal nobody sees); the checkpoint of an interrupted run of the same
     configuration in ``skills/<skill>/checkpoint/`` is resumed by the train stage unless
     ``resume`` is false (``--force``: start fresh). ``out`` trains into another folder
-    (a sweep's trial) instead of ``skills/<skill>/``.
+    (a sweep's trial) instead of ``skills/<skill>/``. ``map_candidates`` trains model
+    selection's candidates elsewhere (a Ray worker's nested tasks,
+    :data:`~lieskill.stages.train.CandidateMap`; ``None``: one after another here).
     """
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -138,7 +141,11 @@ def run_train(
         with Progress(*columns, transient=False) as bar:
             result = train.train_skill(data, sc.model, sc.train, target, progress=bar, resume=resume)
     else:
-        result = train.train_skill(data, sc.model, sc.train, target, progress=None, resume=resume)
+        result = train.train_skill(
+            data, sc.model, sc.train, target, progress=None, resume=resume, map_candidates=map_candidates
+        )
+        if map_candidates is not None and sc.train.candidates:
+            echo(f"  train: skill {skill}: {1 + len(sc.train.candidates)} candidates as Ray tasks")
     summary: dict[str, Any] = dict(getattr(result, "summary", {}) or {})
     keys = ("epochs_run", "best_epoch", "best_val_loss", "stop_reason", "train_seconds")
     shown = ", ".join(

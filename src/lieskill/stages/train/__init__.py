@@ -6,21 +6,27 @@
 """
 
 from lieskill.stages.train.loop import (
+    CandidateJob,
+    CandidateMap,
     EpochMetrics,
     TrainResult,
     load_trained,
     run_key,
     split_demos,
+    train_candidate,
     train_skill,
 )
 from lieskill.stages.train.spec import build_field_spec
 
 __all__ = [
+    "CandidateJob",
+    "CandidateMap",
     "EpochMetrics",
     "TrainResult",
     "build_field_spec",
     "load_trained",
     "run_key",
     "split_demos",
+    "train_candidate",
     "train_skill",
 ]

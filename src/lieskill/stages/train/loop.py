@@ -28,7 +28,7 @@ import logging
 import math
 import shutil
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -53,12 +53,15 @@ from lieskill.stages.train.spec import build_field_spec_with_warnings
 from lieskill.stages.trained import TrainedSkillDir
 
 __all__ = [
+    "CandidateJob",
+    "CandidateMap",
     "EpochMetrics",
     "TrainResult",
     "load_trained",
     "run_key",
     "scheduled_lr",
     "split_demos",
+    "train_candidate",
     "train_skill",
 ]
 
@@ -257,6 +260,34 @@ def _write_outputs(
         (tmp / SUMMARY_FILE).write_text(json.dumps(summary, indent=2, sort_keys=True))
 
 
+@dataclass(frozen=True)
+class CandidateJob:
+    """One candidate of model selection, as a unit of work another process can run.
+
+    Attributes:
+        data: the skill's training pairs.
+        model: model configuration.
+        train: the candidate's training configuration (its overrides applied, no candidates).
+        out_dir: its own resumable folder (``.NAME.candidate-K`` next to the skill's).
+        resume: continue an interrupted run of it.
+    """
+
+    data: SkillData
+    model: ModelConfig
+    train: TrainConfig
+    out_dir: Path
+    resume: bool = True
+
+
+def train_candidate(job: CandidateJob) -> TrainResult:
+    """Train one candidate (:func:`_train_one`, no progress display): what a Ray task runs."""
+    return _train_one(job.data, job.model, job.train, job.out_dir, None, None, job.resume)
+
+
+CandidateMap = Callable[[Callable[[CandidateJob], TrainResult], list[CandidateJob]], Iterable[TrainResult]]
+"""``map(train_candidate, jobs)`` run elsewhere (e.g. one Ray task per job); results in order."""
+
+
 def train_skill(
     data: SkillData,
     model: ModelConfig,
@@ -265,6 +296,7 @@ def train_skill(
     progress: Progress | None = None,
     callback: Callable[[EpochMetrics], None] | None = None,
     resume: bool = True,
+    map_candidates: CandidateMap | None = None,
 ) -> TrainResult:
     """Train one skill (:func:`_train_one`), or select among ``train.candidates``.
 
@@ -275,7 +307,18 @@ def train_skill(
     the best one's outputs become ``out_dir`` (atomically), with ``selection.json``
     listing every candidate, and the candidates' folders are removed.
 
-    Args: as :func:`_train_one`.
+    Args:
+        data: as :func:`_train_one`.
+        model: as :func:`_train_one`.
+        train: as :func:`_train_one`; its ``candidates`` are the overrides tried.
+        out_dir: as :func:`_train_one`.
+        progress: as :func:`_train_one`.
+        callback: as :func:`_train_one`.
+        resume: as :func:`_train_one`.
+        map_candidates: trains the candidates elsewhere, e.g. as Ray tasks side by side
+            (:func:`train_candidate` over :class:`CandidateJob`); then without progress
+            display or callback. ``None``: one after another in this process. The
+            weights are the same either way (each candidate is seeded and deterministic).
 
     Returns:
         The selected candidate's :class:`TrainResult` (at ``out_dir``).
@@ -289,9 +332,17 @@ def train_skill(
     _, val, _ = split_demos(data, base)
     scores: list[CandidateScore] = []
     works = [out_dir.with_name(f".{out_dir.name}.candidate-{k}") for k in range(len(configs))]
+    if map_candidates is None:
+        trained = [
+            _train_one(data, model, cfg, work, progress, callback, resume)
+            for cfg, work in zip(configs, works, strict=True)
+        ]
+    else:
+        pairs = zip(configs, works, strict=True)
+        jobs = [CandidateJob(data, model, cfg, work, resume) for cfg, work in pairs]
+        trained = list(map_candidates(train_candidate, jobs))
     results: list[TrainResult] = []
-    for k, (cfg, work) in enumerate(zip(configs, works, strict=True)):
-        res = _train_one(data, model, cfg, work, progress, callback, resume)
+    for k, (cfg, work, res) in enumerate(zip(configs, works, trained, strict=True)):
         _, net = load_trained(work)
         with _torch_settings(cfg.threads):  # the same threads wherever it runs (bit-equal scores)
             score, ratios = fidelity_score(net, data, val)
