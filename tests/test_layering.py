@@ -26,10 +26,11 @@ rank    layer                                  may import (besides its own modul
                                                package or a top-level stage module), never
                                                an internal ``lieskill.stages.<x>.<y>``
 7       ``pipeline``                           lower ranks
-8       ``cli``                                everything
+8       ``artifacts``                          lower ranks (what the artifact commands do)
+9       ``cli``                                everything
 ======  =====================================  ===========================================
 
-So ``lie ← skill ← runtime ← stages ← reports ← pipeline ← cli``. Today's breaches are
+So ``lie ← skill ← runtime ← stages ← reports ← pipeline ← artifacts ← cli``. Today's breaches are
 listed in :data:`ALLOWED`, each with its reason; a test checks that every entry is still a
 real import that still breaks a rule, so the list can only shrink. The runtime's isolation
 is also checked at run time, in ``tests/runtime/test_isolation.py``.
@@ -59,7 +60,8 @@ RANK: dict[str, int] = {
     "stages": 5,
     "reports": 6,
     "pipeline": 7,
-    "cli": 8,
+    "artifacts": 8,
+    "cli": 9,
 }
 # layers restricted to a list of what they may import, beyond the order
 ONLY: dict[str, frozenset[str]] = {

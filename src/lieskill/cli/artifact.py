@@ -544,7 +544,7 @@ def verify_command(
     key: Keys_ = None,
 ) -> None:
     """Re-run the recorded pipeline from the recorded inputs and compare; exit 1 when anything differs."""
-    from lieskill.cli.verify import verify_artifact
+    from lieskill.artifacts.verify import verify_artifact
 
     result = verify_artifact(
         artifact, workspace, tolerant=tolerant, keep=keep, echo=_echo, trusted_keys=key
