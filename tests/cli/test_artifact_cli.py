@@ -100,6 +100,23 @@ def test_rollout_csv_and_retarget(swipe_ws: Path, tmp_path: Path, capsys: pytest
     assert rows2[5] != rows[5]
 
 
+def test_rollout_reports_the_distance_to_the_target_it_ran_to(
+    swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """With --target the printed final distance is to the new x_H (it was to the packaged one)."""
+    from lieskill.runtime import load_skill
+
+    art = swipe_ws / "artifacts" / "swipe"
+    out = tmp_path / "moved.csv"
+    printed = _ok(["rollout", str(art), "--start", START, "--steps", "20", "--target", "0.1,0.2,0.3",
+                   "--out", str(out)], capsys)  # fmt: skip
+    last = np.loadtxt(out, delimiter=",", skiprows=1)[-1, 1:]
+    skill = load_skill(art)
+    new, old = float(skill.retarget([0.1, 0.2, 0.3]).distance(last)), float(skill.distance(last))
+    assert f"{new:.4g}" != f"{old:.4g}"
+    assert printed.strip().endswith(f"final distance to x_H {new:.4g}")
+
+
 def test_rollout_mcap_file_and_bag(
     swipe_ws: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -276,13 +276,12 @@ def rollout_command(
 ) -> None:
     """Execute a skill or task from a start pose and write the trajectory (CSV or ROS 2 MCAP)."""
     from lieskill.artifacts.export import roll_out, write_trajectory
-    from lieskill.runtime import Skill, load
+    from lieskill.runtime import load
 
     if mode not in ("open_loop", "reactive"):
         raise ConfigError(f"--mode: got {mode!r}; allowed: open_loop, reactive")
     _check_rollout_out(out)
-    loaded = load(artifact)
-    obj, x0, grip = _start_state(loaded, start, gripper, target)
+    obj, x0, grip = _start_state(load(artifact), start, gripper, target)
     traj = roll_out(obj, x0, grip, dt, steps, cast(Literal["open_loop", "reactive"], mode))
     if not traj.finite:
         raise ModelError(f"the rollout from {start!r} left the finite numbers; nothing was written to {out}")
@@ -290,7 +289,7 @@ def rollout_command(
     if out.suffix != ".csv" and not traj.has_poses:
         raise ConfigError(f"--out: MCAP poses need an SE(3) skill; {traj.group} rolls out to CSV only")
     write_trajectory(out, traj)
-    d = float(loaded.distance(traj.states[-1])) if isinstance(loaded, Skill) else None
+    d = traj.final_distance
     tail = "" if d is None else f", final distance to x_H {d:.4g}"
     _echo(f"wrote {steps + 1} states ({steps * dt:.3g} s) to {out}{tail}")
 
