@@ -149,73 +149,112 @@ def write_store(demos: Sequence[Demo], root: Path) -> Path:
     """
     _check_demos(demos)
     root = Path(root)
-    fps = demos[0].fps
-    names = list(demos[0].state_names)
-    dim = len(names)
     task_of: dict[str, int] = {}
     for d in demos:
         task_of.setdefault(d.task, len(task_of))
-    bytes_per_frame = 12 * dim + 4 + 4 * 8
-    limit = DATA_FILES_SIZE_IN_MB * 1024 * 1024
     with atomic_directory(root, replaceable=is_store) as tmp:
-        chunk, file, file_bytes = 0, 0, 0
-        writer: pq.ParquetWriter | None = None
-        episode_rows: list[dict[str, Any]] = []
-        all_cols: dict[str, list[NDArray[Any]]] = {}
-        start = 0
-        try:
-            for ep, demo in enumerate(demos):
-                ep_bytes = bytes_per_frame * len(demo)
-                if writer is not None and file_bytes + ep_bytes > limit:
-                    writer.close()
-                    writer = None
-                    file, file_bytes = file + 1, 0
-                    if file == CHUNKS_SIZE:
-                        chunk, file = chunk + 1, 0
-                cols = _episode_columns(demo, ep, start, task_of[demo.task])
-                table = _to_table(cols)
-                if writer is None:
-                    path = tmp / DATA_PATH.format(chunk_index=chunk, file_index=file)
-                    path.parent.mkdir(parents=True, exist_ok=True)
-                    writer = pq.ParquetWriter(path, table.schema, compression="snappy")
-                writer.write_table(table)  # one row group per episode
-                file_bytes += ep_bytes
-                row = _episode_row(demo, ep, start, chunk, file, cols)
-                episode_rows.append(row)
-                for key, value in cols.items():
-                    all_cols.setdefault(key, []).append(value)
-                start += len(demo)
-        finally:
-            if writer is not None:
-                writer.close()
-        episodes = pd.DataFrame(episode_rows)
-        ep_path = tmp / EPISODES_PATH.format(chunk_index=0, file_index=0)
-        ep_path.parent.mkdir(parents=True, exist_ok=True)
-        pq.write_table(pa.Table.from_pandas(episodes, preserve_index=False), ep_path)
-        tasks = pd.DataFrame(
-            {"task_index": np.arange(len(task_of), dtype=np.int64)},
-            index=pd.Index(list(task_of), name="task"),
-        )
-        tasks.to_parquet(tmp / TASKS_PATH)
-        stats = {k: feature_stats(np.concatenate(v)) for k, v in all_cols.items()}
-        write_json(stats, tmp / STATS_PATH)
-        info = {
-            "codebase_version": CODEBASE_VERSION,
-            "robot_type": None,
-            "total_episodes": len(demos),
-            "total_frames": start,
-            "total_tasks": len(task_of),
-            "chunks_size": CHUNKS_SIZE,
-            "data_files_size_in_mb": DATA_FILES_SIZE_IN_MB,
-            "video_files_size_in_mb": VIDEO_FILES_SIZE_IN_MB,
-            "fps": fps,
-            "splits": {"train": f"0:{len(demos)}"},
-            "data_path": DATA_PATH,
-            "video_path": None,
-            "features": _features(dim, names),
-        }
-        write_json(info, tmp / INFO_PATH)
+        episode_rows, all_cols = _write_data(demos, tmp, task_of)
+        _write_meta(demos, tmp, task_of, episode_rows, all_cols)
     return root
+
+
+class _DataFiles:
+    """The ``data/`` parquet files being written, one row group per episode.
+
+    A new file starts when the next episode would take the current one past
+    ``DATA_FILES_SIZE_IN_MB``, and a new chunk after ``CHUNKS_SIZE`` files.
+    """
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        self.limit = DATA_FILES_SIZE_IN_MB * 1024 * 1024
+        self.chunk, self.file, self.size = 0, 0, 0
+        self.writer: pq.ParquetWriter | None = None
+
+    def write(self, table: pa.Table, n_bytes: int) -> tuple[int, int]:
+        """Append one episode's table (estimated ``n_bytes``); return its ``(chunk, file)``."""
+        if self.writer is not None and self.size + n_bytes > self.limit:
+            self.close()
+            self.file, self.size = self.file + 1, 0
+            if self.file == CHUNKS_SIZE:
+                self.chunk, self.file = self.chunk + 1, 0
+        if self.writer is None:
+            path = self.root / DATA_PATH.format(chunk_index=self.chunk, file_index=self.file)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self.writer = pq.ParquetWriter(path, table.schema, compression="snappy")
+        self.writer.write_table(table)
+        self.size += n_bytes
+        return self.chunk, self.file
+
+    def close(self) -> None:
+        """Close the current file, if any."""
+        if self.writer is not None:
+            self.writer.close()
+            self.writer = None
+
+
+def _write_data(
+    demos: Sequence[Demo], tmp: Path, task_of: dict[str, int]
+) -> tuple[list[dict[str, Any]], dict[str, list[NDArray[Any]]]]:
+    """Write the episodes' frames; return their ``meta/episodes`` rows and every column's values."""
+    bytes_per_frame = 12 * len(demos[0].state_names) + 4 + 4 * 8
+    files = _DataFiles(tmp)
+    episode_rows: list[dict[str, Any]] = []
+    all_cols: dict[str, list[NDArray[Any]]] = {}
+    start = 0
+    try:
+        for ep, demo in enumerate(demos):
+            cols = _episode_columns(demo, ep, start, task_of[demo.task])
+            chunk, file = files.write(_to_table(cols), bytes_per_frame * len(demo))
+            episode_rows.append(_episode_row(demo, ep, start, chunk, file, cols))
+            for key, value in cols.items():
+                all_cols.setdefault(key, []).append(value)
+            start += len(demo)
+    finally:
+        files.close()
+    return episode_rows, all_cols
+
+
+def _write_meta(
+    demos: Sequence[Demo],
+    tmp: Path,
+    task_of: dict[str, int],
+    episode_rows: list[dict[str, Any]],
+    all_cols: dict[str, list[NDArray[Any]]],
+) -> None:
+    """Write ``meta/``: the episodes, the tasks, the feature statistics and ``info.json``."""
+    episodes = pd.DataFrame(episode_rows)
+    ep_path = tmp / EPISODES_PATH.format(chunk_index=0, file_index=0)
+    ep_path.parent.mkdir(parents=True, exist_ok=True)
+    pq.write_table(pa.Table.from_pandas(episodes, preserve_index=False), ep_path)
+    tasks = pd.DataFrame(
+        {"task_index": np.arange(len(task_of), dtype=np.int64)},
+        index=pd.Index(list(task_of), name="task"),
+    )
+    tasks.to_parquet(tmp / TASKS_PATH)
+    stats = {k: feature_stats(np.concatenate(v)) for k, v in all_cols.items()}
+    write_json(stats, tmp / STATS_PATH)
+    write_json(_info(demos, len(task_of)), tmp / INFO_PATH)
+
+
+def _info(demos: Sequence[Demo], n_tasks: int) -> dict[str, Any]:
+    """``meta/info.json`` of a store of ``demos``."""
+    names = list(demos[0].state_names)
+    return {
+        "codebase_version": CODEBASE_VERSION,
+        "robot_type": None,
+        "total_episodes": len(demos),
+        "total_frames": sum(len(d) for d in demos),
+        "total_tasks": n_tasks,
+        "chunks_size": CHUNKS_SIZE,
+        "data_files_size_in_mb": DATA_FILES_SIZE_IN_MB,
+        "video_files_size_in_mb": VIDEO_FILES_SIZE_IN_MB,
+        "fps": demos[0].fps,
+        "splits": {"train": f"0:{len(demos)}"},
+        "data_path": DATA_PATH,
+        "video_path": None,
+        "features": _features(len(names), names),
+    }
 
 
 def _episode_row(
