@@ -306,8 +306,19 @@ def swipe_trajectories(
     """
     params = params or SwipeParams()
     oval = _Oval(params)
+    truth = _swipe_truth(params, oval, seed, rate_hz, noise)
+    trajectories: list[DemoTrajectory] = []
+    for i in range(n_demos):
+        traj, demo_truth = _swipe_demo(params, oval, seed, i, laps, rate_hz, noise)
+        trajectories.append(traj)
+        truth.demos.append(demo_truth)
+    return trajectories, truth
+
+
+def _swipe_truth(params: SwipeParams, oval: _Oval, seed: int, rate_hz: int, noise: bool) -> SwipeTruth:
+    """The ground truth of a swipe set, without its demos."""
     major, minor = oval.u, oval.v
-    truth = SwipeTruth(
+    return SwipeTruth(
         example="swipe",
         conventions=_CONVENTIONS,
         seed=seed,
@@ -332,47 +343,52 @@ def swipe_trajectories(
         sigma_pos_m=params.sigma_pos_m if noise else 0.0,
         sigma_rot_deg=params.sigma_rot_deg if noise else 0.0,
     )
-    trajectories: list[DemoTrajectory] = []
-    for i in range(n_demos):
-        name = f"swipe_{i:03d}"
-        plan_rng, sensor_rng = demo_rngs(seed, i)
-        plan = _plan(params, oval, plan_rng, laps)
-        n = int(np.floor(plan.duration * rate_hz)) + 1
-        start_ns = _EPOCH_NS + i * _DEMO_SPACING_NS
-        jitter = params.stamp_jitter_s if noise else 0.0
-        stamps = stamps_ns(sensor_rng, n, rate_hz, start_ns, jitter)
-        t = np.asarray((stamps - start_ns) * 1e-9, dtype=np.float64)
-        p, q, _ = _evaluate(params, oval, plan, t)
-        if noise:
-            sigma_rot = np.deg2rad(params.sigma_rot_deg)
-            p_rec, q_rec = add_pose_noise(sensor_rng, p, q, params.sigma_pos_m, sigma_rot)
-        else:
-            p_rec, q_rec = p.copy(), q.copy()
-        log_ns = receive_times(sensor_rng if noise else None, stamps, 1.5e-3, 0.3e-3)
-        trajectories.append(DemoTrajectory(name, stamps, p_rec, q_rec, p, q, log_ns=log_ns))
-        s = _arc_length(plan, np.array([plan.t_rest + plan.t_conv, float(t[-1])]))
-        nominal = Rotation.from_quat(_tool_quat(params))
-        truth.demos.append(
-            SwipeDemoTruth(
-                name=name,
-                file=name,
-                n_samples=n,
-                start_stamp_ns=int(stamps[0]),
-                duration_s=float(t[-1]),
-                t_motion_start_s=plan.t_rest,
-                t_converged_s=plan.t_rest + plan.t_conv,
-                period_s=oval.perimeter / plan.v0,
-                laps_total=float((s[1] - plan.s0) / oval.perimeter),
-                laps_on_cycle=float((s[1] - s[0]) / oval.perimeter),
-                start_position=_triple(p[0]),
-                start_quat_xyzw=_quad(q[0]),
-                start_distance_to_cycle_m=oval.distance(p[0]),
-                start_angle_deg=float(
-                    np.rad2deg((nominal.inv() * Rotation.from_quat(q[0])).magnitude())
-                ),
-            )
-        )
-    return trajectories, truth
+
+
+def _swipe_demo(
+    params: SwipeParams, oval: _Oval, seed: int, i: int, laps: float, rate_hz: int, noise: bool
+) -> tuple[DemoTrajectory, SwipeDemoTruth]:
+    """Demo ``i`` of a set: its recorded (and clean) samples and what it did."""
+    name = f"swipe_{i:03d}"
+    plan_rng, sensor_rng = demo_rngs(seed, i)
+    plan = _plan(params, oval, plan_rng, laps)
+    n = int(np.floor(plan.duration * rate_hz)) + 1
+    start_ns = _EPOCH_NS + i * _DEMO_SPACING_NS
+    jitter = params.stamp_jitter_s if noise else 0.0
+    stamps = stamps_ns(sensor_rng, n, rate_hz, start_ns, jitter)
+    t = np.asarray((stamps - start_ns) * 1e-9, dtype=np.float64)
+    p, q, _ = _evaluate(params, oval, plan, t)
+    if noise:
+        sigma_rot = np.deg2rad(params.sigma_rot_deg)
+        p_rec, q_rec = add_pose_noise(sensor_rng, p, q, params.sigma_pos_m, sigma_rot)
+    else:
+        p_rec, q_rec = p.copy(), q.copy()
+    log_ns = receive_times(sensor_rng if noise else None, stamps, 1.5e-3, 0.3e-3)
+    traj = DemoTrajectory(name, stamps, p_rec, q_rec, p, q, log_ns=log_ns)
+    return traj, _demo_truth(params, oval, plan, traj)
+
+
+def _demo_truth(params: SwipeParams, oval: _Oval, plan: _SwipePlan, traj: DemoTrajectory) -> SwipeDemoTruth:
+    """What demo ``traj`` (planned by ``plan``) did, from its clean samples."""
+    t, p, q = traj.t, traj.true_position, traj.true_quat
+    s = _arc_length(plan, np.array([plan.t_rest + plan.t_conv, float(t[-1])]))
+    nominal = Rotation.from_quat(_tool_quat(params))
+    return SwipeDemoTruth(
+        name=traj.name,
+        file=traj.name,
+        n_samples=len(t),
+        start_stamp_ns=int(traj.stamps_ns[0]),
+        duration_s=float(t[-1]),
+        t_motion_start_s=plan.t_rest,
+        t_converged_s=plan.t_rest + plan.t_conv,
+        period_s=oval.perimeter / plan.v0,
+        laps_total=float((s[1] - plan.s0) / oval.perimeter),
+        laps_on_cycle=float((s[1] - s[0]) / oval.perimeter),
+        start_position=_triple(p[0]),
+        start_quat_xyzw=_quad(q[0]),
+        start_distance_to_cycle_m=oval.distance(p[0]),
+        start_angle_deg=float(np.rad2deg((nominal.inv() * Rotation.from_quat(q[0])).magnitude())),
+    )
 
 
 def _triple(v: FloatArray) -> tuple[float, float, float]:

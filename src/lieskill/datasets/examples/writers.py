@@ -142,50 +142,11 @@ def write_tf_bag_ros1(
         latency_ns: Log-time latency of ``/tf`` and ``/joint_states``.
     """
     ts = _ros1_typestore()
-    T = ts.types
-    Time, Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
-    Vec, Quat = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
-    Transform, Stamped = T["geometry_msgs/msg/Transform"], T["geometry_msgs/msg/TransformStamped"]
-    TFMessage, JointState = T[_TF], T[_JOINTS]
-
-    def stamped(seq: int, ns: int, parent: str, child: str, t: Any, q: Any) -> Any:
-        sec, nsec = _split(ns)
-        return Stamped(
-            header=Header(seq=seq, stamp=Time(sec=sec, nanosec=nsec), frame_id=parent),
-            child_frame_id=child,
-            transform=Transform(
-                translation=Vec(x=float(t[0]), y=float(t[1]), z=float(t[2])),
-                rotation=Quat(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])),
-            ),
-        )
-
-    records: list[tuple[int, int, int, bytes]] = []  # (log time, topic order, index, data)
-    static_ns = int(tf_stamps_ns[0]) - 50_000_000
-    msg = TFMessage(
-        transforms=[stamped(0, static_ns, s.parent, s.child, s.translation, s.quat) for s in static]
-    )
-    records.append((static_ns, 0, 0, bytes(ts.serialize_ros1(msg, _TF))))
-    for k in range(tf_stamps_ns.shape[0]):
-        ns = int(tf_stamps_ns[k])
-        msg = TFMessage(
-            transforms=[
-                stamped(0, ns, d.parent, d.child, d.translation[k], d.quat[k]) for d in dynamic
-            ]
-        )
-        records.append((ns + latency_ns[0], 1, k, bytes(ts.serialize_ros1(msg, _TF))))
-    for k in range(joints.stamps_ns.shape[0]):
-        sec, nsec = _split(int(joints.stamps_ns[k]))
-        msg = JointState(
-            header=Header(seq=k, stamp=Time(sec=sec, nanosec=nsec), frame_id=joints.frame_id),
-            name=list(joints.names),
-            position=np.ascontiguousarray(joints.position[k], dtype=np.float64),
-            velocity=np.ascontiguousarray(joints.velocity[k], dtype=np.float64),
-            effort=np.zeros(0, dtype=np.float64),
-        )
-        log = int(joints.stamps_ns[k]) + latency_ns[1]
-        records.append((log, 2, k, bytes(ts.serialize_ros1(msg, _JOINTS))))
+    records = [
+        *_tf_records(ts, tf_stamps_ns, static, dynamic, latency_ns[0]),
+        *_joint_records(ts, joints, latency_ns[1]),
+    ]
     records.sort()
-
     with Writer1(path) as writer:
         conns = [
             writer.add_connection(
@@ -198,3 +159,63 @@ def write_tf_bag_ros1(
         ]
         for log, topic, _, data in records:
             writer.write(conns[topic], log, data)
+
+
+# A bag record: (log time, topic index: 0 /tf_static, 1 /tf, 2 /joint_states, message index, data).
+_Record = tuple[int, int, int, bytes]
+
+
+def _transform(ts: Any, ns: int, parent: str, child: str, t: Any, q: Any) -> Any:
+    """A ``geometry_msgs/TransformStamped`` (header seq 0) of ``child`` in ``parent`` at ``ns``."""
+    T = ts.types
+    sec, nsec = _split(ns)
+    return T["geometry_msgs/msg/TransformStamped"](
+        header=T["std_msgs/msg/Header"](
+            seq=0, stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=parent
+        ),
+        child_frame_id=child,
+        transform=T["geometry_msgs/msg/Transform"](
+            translation=T["geometry_msgs/msg/Vector3"](x=float(t[0]), y=float(t[1]), z=float(t[2])),
+            rotation=T["geometry_msgs/msg/Quaternion"](
+                x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])
+            ),
+        ),
+    )
+
+
+def _tf_records(
+    ts: Any, stamps_ns: IntArray, static: list[StaticTransform], dynamic: list[TfTrack], latency: int
+) -> list[_Record]:
+    """The ``/tf_static`` message (50 ms before the first stamp) and one ``/tf`` message per stamp."""
+    TFMessage = ts.types[_TF]
+    static_ns = int(stamps_ns[0]) - 50_000_000
+    msg = TFMessage(
+        transforms=[_transform(ts, static_ns, s.parent, s.child, s.translation, s.quat) for s in static]
+    )
+    records = [(static_ns, 0, 0, bytes(ts.serialize_ros1(msg, _TF)))]
+    for k in range(stamps_ns.shape[0]):
+        ns = int(stamps_ns[k])
+        msg = TFMessage(
+            transforms=[_transform(ts, ns, d.parent, d.child, d.translation[k], d.quat[k]) for d in dynamic]
+        )
+        records.append((ns + latency, 1, k, bytes(ts.serialize_ros1(msg, _TF))))
+    return records
+
+
+def _joint_records(ts: Any, joints: JointStates, latency: int) -> list[_Record]:
+    """One ``/joint_states`` message per joint sample (header seq = its index)."""
+    T = ts.types
+    records: list[_Record] = []
+    for k in range(joints.stamps_ns.shape[0]):
+        sec, nsec = _split(int(joints.stamps_ns[k]))
+        msg = T[_JOINTS](
+            header=T["std_msgs/msg/Header"](
+                seq=k, stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=joints.frame_id
+            ),
+            name=list(joints.names),
+            position=np.ascontiguousarray(joints.position[k], dtype=np.float64),
+            velocity=np.ascontiguousarray(joints.velocity[k], dtype=np.float64),
+            effort=np.zeros(0, dtype=np.float64),
+        )
+        records.append((int(joints.stamps_ns[k]) + latency, 2, k, bytes(ts.serialize_ros1(msg, _JOINTS))))
+    return records
