@@ -20,6 +20,8 @@ from typing import Any
 from lieskill.errors import InputError
 from lieskill.pipeline import Workspace
 from lieskill.pipeline.workspace import CONFIG_FILE
+from lieskill.runtime.artifact import MANIFEST_FILE
+from lieskill.stages.trained import TrainedSkillDir
 
 __all__ = ["PackageJob", "package_tasks_of", "plan_package", "run_package_stages", "workspace_of"]
 
@@ -112,7 +114,7 @@ def plan_package(
     """Resolve what packaging ``train_dir`` needs (defaults from its workspace).
 
     Args:
-        train_dir: A train output folder (has ``field_spec.json``).
+        train_dir: A train output folder (:class:`~lieskill.stages.trained.TrainedSkillDir`).
         data: Its skill data (default: the workspace's ``segments/skills/<name>/``).
         out: The artifacts folder (default: the workspace's ``artifacts/``).
         report: A report folder to bundle (default: the workspace's report of the
@@ -128,9 +130,10 @@ def plan_package(
             default is needed and there is no workspace.
         ConfigError: The workspace's configuration is invalid.
     """
-    if not (train_dir / "field_spec.json").is_file():
+    if not TrainedSkillDir(train_dir).is_trained():
         raise InputError(
-            f"{train_dir}: neither a workspace ({CONFIG_FILE}) nor a train output folder (field_spec.json); "
+            f"{train_dir}: neither a workspace ({CONFIG_FILE}) nor a train output folder "
+            f"({TrainedSkillDir.SPEC}); "
             "run `lieskill train` first"
         )
     root = workspace.resolve() if workspace is not None else workspace_of(train_dir)
@@ -171,7 +174,7 @@ def package_tasks_of(ws: Workspace, out: Path, skill: str, echo: Echo, sign_key:
     for task in cfg.tasks:
         if skill not in task.skills:
             continue
-        missing = [s for s in task.skills if not (out / s / "manifest.json").is_file()]
+        missing = [s for s in task.skills if not (out / s / MANIFEST_FILE).is_file()]
         if missing:
             echo(f"task {task.name}: waiting for {', '.join(missing)} to be packaged")
             continue
