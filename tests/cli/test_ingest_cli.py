@@ -175,9 +175,7 @@ def test_bad_input_is_one_line_nonzero_and_leaves_nothing(tmp_path, capsys, case
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert len(lines) == 1, err
     assert lines[0].startswith("lieskill: error: ")
-    assert message.replace("\\", "") in lines[0] or __import__("re").search(message, lines[0]), (
-        lines[0]
-    )
+    assert message.replace("\\", "") in lines[0] or __import__("re").search(message, lines[0]), lines[0]
     assert "Traceback" not in err + stdout
     assert list(work.iterdir()) == []  # no store, no temp directory
 

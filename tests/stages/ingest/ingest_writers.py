@@ -14,9 +14,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from scipy.spatial.transform import Rotation
 
 ROS1 = get_typestore(Stores.ROS1_NOETIC)
-ROS1.register(
-    get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage")
-)
+ROS1.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"))
 ROS2 = get_typestore(Stores.ROS2_HUMBLE)
 T0_NS = 1_700_000_000_000_000_000
 
@@ -296,9 +294,7 @@ def rostopic_csv(path: Path, t_ns, poses, stamp: bool = True) -> Path:
     for i, (t, v) in enumerate(zip(t_ns, poses, strict=True)):
         st = int(t) if stamp else 0
         lines.append(
-            ",".join(
-                [str(int(t) + 3_000_000), str(i), str(st), "world"] + [repr(float(x)) for x in v]
-            )
+            ",".join([str(int(t) + 3_000_000), str(i), str(st), "world"] + [repr(float(x)) for x in v])
         )
     path.write_text("\n".join(lines) + "\n")
     return path

@@ -71,9 +71,7 @@ def test_gripper_from_joint_state_and_float64(tmp_path, kind):
     assert demo.gripper_names == ("finger_a",)
     assert close(demo.gripper[:, 0], g)
     assert demo.provenance.gripper_source.startswith("/joint_states")
-    src2 = write_pose_bag(
-        _bag_path(tmp_path / "f", kind), kind, t, p, gripper=g, gripper_kind="float"
-    )
+    src2 = write_pose_bag(_bag_path(tmp_path / "f", kind), kind, t, p, gripper=g, gripper_kind="float")
     demo2 = load_demos([src2], IngestOptions(gripper_topic="/gripper"))[0]
     assert demo2.gripper_names == ("gripper",)
     assert close(demo2.gripper[:, 0], g)

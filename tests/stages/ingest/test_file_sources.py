@@ -75,9 +75,7 @@ def test_motive_errors(tmp_path):
         IngestError, match=r"several rigid bodies; choose one with --rigid-body: tool, Rigid Body 2"
     ):
         load_demos([path], IngestOptions())
-    with pytest.raises(
-        IngestError, match=r"no rigid body 'hand'; rigid bodies: tool, Rigid Body 2"
-    ):
+    with pytest.raises(IngestError, match=r"no rigid body 'hand'; rigid bodies: tool, Rigid Body 2"):
         load_demos([path], IngestOptions(rigid_body="hand"))
     euler = motive_csv(tmp_path / "e.csv", bodies, t, rotation_type="XYZ")
     with pytest.raises(IngestError, match=r"Rotation Type 'XYZ'.*Quaternion"):

@@ -97,9 +97,7 @@ def test_downsampling_and_interpolating_resampling(tmp_path):
     t, p, _ = trajectory(101, rate=100.0)
     half = load_demos([_csv(tmp_path, t, p)], IngestOptions(fps=50))[0]
     assert close(half.poses, p[::2])
-    assert "resampled by time from 100 Hz (101 samples) to 50 fps (51 frames)" in (
-        half.provenance.fixes
-    )
+    assert "resampled by time from 100 Hz (101 samples) to 50 fps (51 frames)" in (half.provenance.fixes)
     t60, p60, _ = trajectory(61, rate=60.0, seed=2)
     demo = load_demos([_csv(tmp_path, t60, p60, "s.csv")], IngestOptions(fps=50))[0]
     src = (t60 - t60[0]) / 1e9

@@ -30,9 +30,7 @@ def test_an_orientation_only_table_needs_no_position_columns(tmp_path):
     opts = IngestOptions(format="table", table=TableMapping(position_columns=None))
     demo = load_demos([path], opts)[0]
     assert np.all(demo.positions == 0.0) and close(demo.quaternions, p[:, 3:])
-    assert "no position columns: positions stored as 0 (orientation-only data)" in (
-        demo.provenance.fixes
-    )
+    assert "no position columns: positions stored as 0 (orientation-only data)" in (demo.provenance.fixes)
     assert demo.provenance.selector == "no position columns + qx, qy, qz, qw"
 
 

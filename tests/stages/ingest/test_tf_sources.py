@@ -12,12 +12,8 @@ from lieskill.schemas.ingest import IngestOptions
 from lieskill.stages.ingest import inspect_source, load_demos
 
 STATIC = {
-    ("world", "base"): np.array(
-        [0.1, 0.2, 0.0, *Rotation.from_euler("z", 30, degrees=True).as_quat()]
-    ),
-    ("tool", "tcp"): np.array(
-        [0.0, 0.0, 0.12, *Rotation.from_euler("x", 180, degrees=True).as_quat()]
-    ),
+    ("world", "base"): np.array([0.1, 0.2, 0.0, *Rotation.from_euler("z", 30, degrees=True).as_quat()]),
+    ("tool", "tcp"): np.array([0.0, 0.0, 0.12, *Rotation.from_euler("x", 180, degrees=True).as_quat()]),
     ("base", "camera"): np.array(
         [0.5, -0.1, 0.8, *Rotation.from_euler("xyz", [10, 20, 30], degrees=True).as_quat()]
     ),
@@ -104,9 +100,7 @@ def test_dynamic_links_at_different_rates_are_interpolated(tmp_path):
     ts = t_link[keep]
     slerp = Slerp((t_tool - t_tool[0]) / 1e9, Rotation.from_quat(tool_v[:, 3:]))
     rel = (ts - t_tool[0]) / 1e9
-    tool_p = np.stack(
-        [np.interp(rel, (t_tool - t_tool[0]) / 1e9, tool_v[:, k]) for k in range(3)], 1
-    )
+    tool_p = np.stack([np.interp(rel, (t_tool - t_tool[0]) / 1e9, tool_v[:, k]) for k in range(3)], 1)
     T = _chain((link_v[keep, :3], Rotation.from_quat(link_v[keep, 3:])), (tool_p, slerp(rel)))
     assert demo.fps == 100
     assert len(demo) == keep.sum()
@@ -150,9 +144,7 @@ def test_tf_with_a_non_unit_rotation_names_the_message(tmp_path):
     bad = v.copy()
     bad[7, 3:] *= 1.5
     path = _write_tf(tmp_path / "bad.bag", "ros1", t, bad, t, v)
-    with pytest.raises(
-        DataError, match=r"bad.bag: transform base->link1: message \d+: rotation norm 1.5"
-    ):
+    with pytest.raises(DataError, match=r"bad.bag: transform base->link1: message \d+: rotation norm 1.5"):
         load_demos([path], IngestOptions(frame=("world", "tcp")))
 
 

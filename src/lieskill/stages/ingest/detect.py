@@ -57,8 +57,7 @@ def detect_format(path: Path, forced: str = "auto") -> str:
         if (path / "meta" / "info.json").is_file() and forced in ("auto", "lerobot"):
             return "lerobot"
         raise IngestError(
-            f"{path}: folder is neither a ROS2 bag (metadata.yaml) nor a LeRobot dataset "
-            "(meta/info.json)"
+            f"{path}: folder is neither a ROS2 bag (metadata.yaml) nor a LeRobot dataset (meta/info.json)"
         )
     if path.stat().st_size == 0:
         raise IngestError(f"{path}: empty file")
@@ -102,6 +101,5 @@ def detect_format(path: Path, forced: str = "auto") -> str:
         if head.startswith(magic):
             raise IngestError(f"{path}: looks like {kind}; rename it to end in {ext}")
     raise IngestError(
-        f"{path}: unknown format (suffix {suffix or '(none)'!r}); supported: {_SUPPORTED}; "
-        "or pass --format"
+        f"{path}: unknown format (suffix {suffix or '(none)'!r}); supported: {_SUPPORTED}; or pass --format"
     )

@@ -105,8 +105,7 @@ def _check_applicable(path: Path, fmt: str, opts: IngestOptions) -> None:
         if getattr(opts, key) is not None and fmt not in formats:
             flag = "--" + key.replace("_", "-")
             raise IngestError(
-                f"{path}: {flag} does not apply to a {fmt} source (it applies to "
-                f"{', '.join(formats)})"
+                f"{path}: {flag} does not apply to a {fmt} source (it applies to {', '.join(formats)})"
             )
 
 

@@ -29,9 +29,7 @@ def _times_ns(timestamp: NDArray[Any], frame_index: NDArray[Any], fps: int) -> N
     return np.round(use * 1e9).astype(np.int64)
 
 
-def read_lerobot(
-    path: Path, opts: IngestOptions, progress: ProgressFn | None = None
-) -> list[RawTrack]:
+def read_lerobot(path: Path, opts: IngestOptions, progress: ProgressFn | None = None) -> list[RawTrack]:
     """Read every episode of a LeRobot v3 dataset as one raw track.
 
     Args:
@@ -60,9 +58,7 @@ def read_lerobot(
             f"{m.pose_offset}, gripper {list(m.gripper_indices)}) needs {need}"
         )
     names = [str(n) for n in (feats[m.state_feature].get("names") or [])]
-    grip_names = tuple(
-        names[i] if i < len(names) else f"{m.state_feature}[{i}]" for i in m.gripper_indices
-    )
+    grip_names = tuple(names[i] if i < len(names) else f"{m.state_feature}[{i}]" for i in m.gripper_indices)
     scale = 1e-3 if opts.length_unit == "mm" else 1.0
     tracks: list[RawTrack] = []
     total = len(ds.episodes)

@@ -43,9 +43,7 @@ def mcap_profile(path: Path) -> str | None:
 
 def _corrupt(path: Path, exc: BaseException) -> IngestError:
     detail = str(exc).strip() or type(exc).__name__
-    return IngestError(
-        f"{path}: cannot read the MCAP file ({detail}); it is truncated or corrupted"
-    )
+    return IngestError(f"{path}: cannot read the MCAP file ({detail}); it is truncated or corrupted")
 
 
 def _channels(reader: McapReader, path: Path) -> dict[str, tuple[str, str, int]]:
@@ -103,9 +101,7 @@ def _transforms(msg: dict[str, Any], schema: str) -> Iterator[dict[str, Any]]:
         yield msg
 
 
-def _select(
-    path: Path, channels: dict[str, tuple[str, str, int]], opts: IngestOptions
-) -> list[str]:
+def _select(path: Path, channels: dict[str, tuple[str, str, int]], opts: IngestOptions) -> list[str]:
     non_json = sorted(t for t, (_, enc, _) in channels.items() if enc != "json")
     if non_json and len(non_json) == len(channels):
         raise IngestError(
@@ -141,9 +137,7 @@ def _select(
     return [opts.topic]
 
 
-def read_mcap_json(
-    path: Path, opts: IngestOptions, progress: ProgressFn | None = None
-) -> list[RawTrack]:
+def read_mcap_json(path: Path, opts: IngestOptions, progress: ProgressFn | None = None) -> list[RawTrack]:
     """Read a pose channel or a FrameTransform frame pair of a foxglove JSON MCAP file.
 
     Args:
@@ -177,9 +171,7 @@ def read_mcap_json(
                 try:
                     msg = json.loads(message.data)
                 except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-                    raise IngestError(
-                        f"{path}: {_ch.topic}: message {n}: not valid JSON ({exc})"
-                    ) from None
+                    raise IngestError(f"{path}: {_ch.topic}: message {n}: not valid JSON ({exc})") from None
                 if name in TF_SCHEMAS:
                     for tf in _transforms(msg, name):
                         t = message.log_time if use_log else _stamp(tf, message.log_time)
@@ -195,9 +187,7 @@ def read_mcap_json(
                     continue
                 pose = msg.get("pose", {})
                 t = message.log_time if use_log else _stamp(msg, message.log_time)
-                buf.append(
-                    t, _xyz(pose.get("position", {})) + _quat(pose.get("orientation", {})), n
-                )
+                buf.append(t, _xyz(pose.get("position", {})) + _quat(pose.get("orientation", {})), n)
             if progress is not None:
                 progress(str(path), n, total)
     except IngestError:
@@ -246,13 +236,7 @@ def inspect_mcap_json(path: Path) -> SourceSummary:
             channels = _channels(reader, path)
             table = SummaryTable("channels", ("topic", "schema", "encoding", "messages", "use"))
             for topic, (schema, enc, count) in sorted(channels.items()):
-                use = (
-                    "--topic"
-                    if schema in POSE_SCHEMAS
-                    else "--frame"
-                    if schema in TF_SCHEMAS
-                    else ""
-                )
+                use = "--topic" if schema in POSE_SCHEMAS else "--frame" if schema in TF_SCHEMAS else ""
                 table.rows.append((topic, schema, enc, str(count), use))
             summary.tables.append(table)
             summary.facts.append(("profile", mcap_profile(path) or "(none)"))

@@ -84,6 +84,7 @@ class _Header:
         self.types = labelled.get("Type", described[0])
         self.names = labelled.get("Name", described[1])
         self.component = described[-1]
+
     def bodies(self) -> list[str]:
         out: list[str] = []
         for i, typ in enumerate(self.types):
@@ -120,9 +121,7 @@ def _open_rows(path: Path) -> tuple[Any, IO[str]]:
     return csv.reader(fh), fh
 
 
-def read_motive(
-    path: Path, opts: IngestOptions, progress: ProgressFn | None = None
-) -> list[RawTrack]:
+def read_motive(path: Path, opts: IngestOptions, progress: ProgressFn | None = None) -> list[RawTrack]:
     """Read one rigid body of a Motive CSV export.
 
     Args:
@@ -152,9 +151,7 @@ def read_motive(
         else:
             unit = header.meta.get("Length Units", "Meters")
             if unit.lower() not in _UNITS:
-                raise IngestError(
-                    f"{path}: Length Units {unit!r} not understood; pass --length-unit m|mm"
-                )
+                raise IngestError(f"{path}: Length Units {unit!r} not understood; pass --length-unit m|mm")
             scale = _UNITS[unit.lower()]
         bodies = header.bodies()
         if not bodies:
@@ -167,8 +164,7 @@ def read_motive(
         if body is None:
             if len(bodies) > 1:
                 raise IngestError(
-                    f"{path}: several rigid bodies; choose one with --rigid-body: "
-                    f"{', '.join(bodies)}"
+                    f"{path}: several rigid bodies; choose one with --rigid-body: {', '.join(bodies)}"
                 )
             body = bodies[0]
         elif body not in bodies:

@@ -142,9 +142,7 @@ def clean_track(track: RawTrack, opts: IngestOptions) -> CleanTrack:
     finite = np.isfinite(poses).all(axis=1)
     if not finite.all():
         i = int(np.argmin(finite))
-        raise DataError(
-            f"{_row(track, rows, i)}: pose has NaN or infinite values; fix or drop that sample"
-        )
+        raise DataError(f"{_row(track, rows, i)}: pose has NaN or infinite values; fix or drop that sample")
     order, n_sorted = _order(track, t, rows, opts)
     if n_sorted:
         t, poses, rows = t[order], poses[order], rows[order]
@@ -160,8 +158,7 @@ def clean_track(track: RawTrack, opts: IngestOptions) -> CleanTrack:
         keep = (rel >= a) & (rel <= b)
         if not keep.any():
             raise DataError(
-                f"{track.where}: no samples inside --time-window {a} {b} "
-                f"(the track spans {rel[-1]:.3f} s)"
+                f"{track.where}: no samples inside --time-window {a} {b} (the track spans {rel[-1]:.3f} s)"
             )
         fixes.append(f"kept time window [{a:g}, {b:g}] s ({int((~keep).sum())} samples cut)")
         t, poses, rows = t[keep], poses[keep], rows[keep]
@@ -224,9 +221,7 @@ def _slerp_lerp(
         p0, p1 = poses[idx], poses[idx + 1]
         blk = out[start : start + g.size]
         blk[:, :3] = p0[:, :3] + w[:, None] * (p1[:, :3] - p0[:, :3])
-        q = quat_slerp(
-            torch.from_numpy(p0[:, 3:]), torch.from_numpy(p1[:, 3:]), torch.from_numpy(w)
-        )
+        q = quat_slerp(torch.from_numpy(p0[:, 3:]), torch.from_numpy(p1[:, 3:]), torch.from_numpy(w))
         blk[:, 3:] = q.numpy()
         exact0, exact1 = w == 0.0, w == 1.0  # keep exact samples bit-identical
         blk[exact0] = p0[exact0]
@@ -282,8 +277,7 @@ def resample_piece(clean: CleanTrack, piece: tuple[int, int], fps: int) -> Piece
     fixes = list(clean.fixes)
     if abs(clean.rate_hz - fps) > _SAME_RATE * fps:
         fixes.append(
-            f"resampled by time from {clean.rate_hz:.6g} Hz ({hi - lo} samples) to {fps} fps "
-            f"({n_out} frames)"
+            f"resampled by time from {clean.rate_hz:.6g} Hz ({hi - lo} samples) to {fps} fps ({n_out} frames)"
         )
     sig = clean.track.gripper
     if sig is None:

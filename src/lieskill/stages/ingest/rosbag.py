@@ -99,9 +99,7 @@ def _listing(topics: dict[str, tuple[str, int, list[Connection]]], types: Any = 
     return ", ".join(items) if items else "none"
 
 
-def _pose_topic(
-    path: Path, topics: dict[str, tuple[str, int, list[Connection]]], opts: IngestOptions
-) -> str:
+def _pose_topic(path: Path, topics: dict[str, tuple[str, int, list[Connection]]], opts: IngestOptions) -> str:
     candidates = {t for t, (m, _, _) in topics.items() if m in POSE_TYPES}
     if opts.topic is None:
         if len(candidates) == 1:
@@ -124,8 +122,7 @@ def _pose_topic(
     msgtype = topics[opts.topic][0]
     if msgtype in TF_TYPES:
         raise IngestError(
-            f"{path}: topic {opts.topic!r} is {msgtype}; use --frame PARENT CHILD to pick a "
-            "frame pair"
+            f"{path}: topic {opts.topic!r} is {msgtype}; use --frame PARENT CHILD to pick a frame pair"
         )
     if msgtype not in POSE_TYPES:
         raise IngestError(
@@ -149,8 +146,7 @@ def _gripper_topic(
         )
     if topics[topic][0] not in GRIPPER_TYPES:
         raise IngestError(
-            f"{path}: gripper topic {topic!r} is {topics[topic][0]}, not one of "
-            f"{', '.join(GRIPPER_TYPES)}"
+            f"{path}: gripper topic {topic!r} is {topics[topic][0]}, not one of {', '.join(GRIPPER_TYPES)}"
         )
     return topic
 
@@ -198,9 +194,7 @@ class _Gripper:
             self.buf.append(t, [float(pos[i]) for i in idx])
 
 
-def read_rosbag(
-    path: Path, opts: IngestOptions, progress: ProgressFn | None = None
-) -> list[RawTrack]:
+def read_rosbag(path: Path, opts: IngestOptions, progress: ProgressFn | None = None) -> list[RawTrack]:
     """Read the pose track (topic or TF frame pair) and optional gripper of a bag.
 
     Args:
@@ -224,8 +218,7 @@ def read_rosbag(
             tf_topics = [t for t, (m, _, _) in topics.items() if m in TF_TYPES]
             if not tf_topics:
                 raise IngestError(
-                    f"{path}: no TF topic (tf2_msgs/TFMessage) to resolve --frame; "
-                    f"topics: {_listing(topics)}"
+                    f"{path}: no TF topic (tf2_msgs/TFMessage) to resolve --frame; topics: {_listing(topics)}"
                 )
             selected = tf_topics
             selector = f"{opts.frame[0]}->{opts.frame[1]}"

@@ -52,9 +52,7 @@ def _time_ns(cell: str) -> int:
     return int(cell)
 
 
-def read_rostopic_csv(
-    path: Path, opts: IngestOptions, progress: ProgressFn | None = None
-) -> list[RawTrack]:
+def read_rostopic_csv(path: Path, opts: IngestOptions, progress: ProgressFn | None = None) -> list[RawTrack]:
     """Read the pose columns of a ``rostopic echo -p`` CSV.
 
     Args:

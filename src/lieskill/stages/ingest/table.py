@@ -65,15 +65,12 @@ def _numeric(path: Path, df: pd.DataFrame, col: str, offset: int) -> np.ndarray:
     bad = np.flatnonzero(np.isnan(values) & ~raw_missing)
     if bad.size:
         raise IngestError(
-            f"{path}: row {int(bad[0]) + offset}: column {col!r} holds {df[col].iloc[bad[0]]!r}, "
-            "not a number"
+            f"{path}: row {int(bad[0]) + offset}: column {col!r} holds {df[col].iloc[bad[0]]!r}, not a number"
         )
     return values
 
 
-def read_table(
-    path: Path, opts: IngestOptions, progress: ProgressFn | None = None
-) -> list[RawTrack]:
+def read_table(path: Path, opts: IngestOptions, progress: ProgressFn | None = None) -> list[RawTrack]:
     """Read a CSV or Parquet table through the options' column mapping.
 
     Args:

@@ -179,9 +179,7 @@ class TfTree:
         bad = np.flatnonzero(np.abs(norms - 1) > self.quat_tolerance)
         if bad.size:
             i = int(bad[0])
-            raise DataError(
-                f"{name}: message {int(rows[i])}: rotation norm {norms[i]:.6g} is not 1"
-            )
+            raise DataError(f"{name}: message {int(rows[i])}: rotation norm {norms[i]:.6g} is not 1")
         v[:, 3:] /= norms[:, None]
         order = np.argsort(t, kind="stable")
         t, v, rows = t[order], v[order], rows[order]
@@ -238,8 +236,7 @@ class TfTree:
         times, rows = rd.t[keep], rd.rows[keep]
         if times.size == 0:
             raise IngestError(
-                f"{self.source}: the dynamic transforms from {parent!r} to {child!r} never "
-                "overlap in time"
+                f"{self.source}: the dynamic transforms from {parent!r} to {child!r} never overlap in time"
             )
         pos = torch.zeros((times.size, 3), dtype=torch.float64)
         rot = torch.zeros((times.size, 4), dtype=torch.float64)
