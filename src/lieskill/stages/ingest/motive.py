@@ -21,10 +21,11 @@ from __future__ import annotations
 import csv
 from collections.abc import Iterator
 from pathlib import Path
-from typing import IO, Any
+from typing import Any, NamedTuple
 
 from lieskill.errors import IngestError
 from lieskill.schemas.ingest import IngestOptions
+from lieskill.stages.ingest.reading import open_text, single_track, tick
 from lieskill.stages.ingest.summary import SourceSummary, SummaryTable
 from lieskill.stages.ingest.track import PoseBuffer, ProgressFn, RawTrack
 
@@ -113,12 +114,95 @@ class _Header:
         raise IngestError(f"{self.path}: the axis row has no 'Time (Seconds)' column")
 
 
-def _open_rows(path: Path) -> tuple[Any, IO[str]]:
-    try:
-        fh = path.open(newline="", encoding="utf-8-sig")
-    except OSError as exc:
-        raise IngestError(f"{path}: cannot open ({exc})") from None
-    return csv.reader(fh), fh
+class _Body(NamedTuple):
+    """The rigid body read and where its values are."""
+
+    name: str
+    columns: list[int]  # x, y, z, qx, qy, qz, qw
+    time: int
+    scale: float  # to metres
+
+
+def _position_scale(path: Path, header: _Header, opts: IngestOptions) -> float:
+    """Metres per position unit (``--length-unit`` overrides the header); quaternions only."""
+    rot = header.meta.get("Rotation Type", "Quaternion")
+    if rot.lower() != "quaternion":
+        raise IngestError(
+            f"{path}: Rotation Type {rot!r} (Euler angles) is not supported; re-export from "
+            "Motive with Rotation Type = Quaternion"
+        )
+    if opts.length_unit is not None:
+        return 1.0 if opts.length_unit == "m" else 1e-3
+    unit = header.meta.get("Length Units", "Meters")
+    if unit.lower() not in _UNITS:
+        raise IngestError(f"{path}: Length Units {unit!r} not understood; pass --length-unit m|mm")
+    return _UNITS[unit.lower()]
+
+
+def _rigid_body(path: Path, header: _Header, opts: IngestOptions) -> str:
+    bodies = header.bodies()
+    if not bodies:
+        kinds = sorted({t for t in header.types[2:] if t})
+        raise IngestError(
+            f"{path}: the export holds no rigid bodies (Type 'Rigid Body'; its columns are "
+            f"{', '.join(kinds) or 'none'}); export rigid bodies from Motive"
+        )
+    body = opts.rigid_body
+    if body is None:
+        if len(bodies) > 1:
+            raise IngestError(
+                f"{path}: several rigid bodies; choose one with --rigid-body: {', '.join(bodies)}"
+            )
+        return bodies[0]
+    if body not in bodies:
+        raise IngestError(f"{path}: no rigid body {body!r}; rigid bodies: {', '.join(bodies)}")
+    return body
+
+
+def _select(path: Path, header: _Header, opts: IngestOptions) -> _Body:
+    scale = _position_scale(path, header, opts)
+    body = _rigid_body(path, header, opts)
+    cols = []
+    for comp, axis in _AXES:
+        c = header.column(body, comp, axis)
+        if c is None:
+            raise IngestError(
+                f"{path}: rigid body {body!r} has no {comp} {axis} column; export "
+                "rigid bodies with quaternion rotations"
+            )
+        cols.append(c)
+    return _Body(body, cols, header.time_column(), scale)
+
+
+def _read_rows(path: Path, reader: Any, body: _Body, progress: ProgressFn | None) -> tuple[PoseBuffer, int]:
+    """The body's samples in the data rows, and the number of occluded rows dropped."""
+    cols, tcol = body.columns, body.time
+    buf = PoseBuffer()
+    occluded = 0
+    need = max([*cols, tcol]) + 1
+    for row in reader:
+        line = reader.line_num
+        if not row or all(not c.strip() for c in row):
+            continue
+        if len(row) < need:
+            row = row + [""] * (need - len(row))
+        cells = [row[c].strip() for c in cols]
+        if any(not c for c in cells):
+            occluded += 1
+            continue
+        try:
+            values = [float(c) for c in cells]
+            t = float(row[tcol])
+        except ValueError:
+            raise IngestError(
+                f"{path}: line {line}: a cell of rigid body {body.name!r} or the time is not a "
+                "number; the file is corrupted"
+            ) from None
+        for k in range(3):
+            values[k] *= body.scale
+        buf.append(round(t * 1e9), values, line)
+        tick(progress, path, len(buf), None)
+    return buf, occluded
 
 
 def read_motive(path: Path, opts: IngestOptions, progress: ProgressFn | None = None) -> list[RawTrack]:
@@ -136,96 +220,20 @@ def read_motive(path: Path, opts: IngestOptions, progress: ProgressFn | None = N
         IngestError: Not a quaternion export, unknown units, missing rigid body (the
             message lists those present) or a malformed cell (naming the line).
     """
-    reader, fh = _open_rows(path)
+    fh = open_text(path)
+    reader = csv.reader(fh)
     try:
-        rows = iter(reader)
-        header = _Header(path, rows)
-        rot = header.meta.get("Rotation Type", "Quaternion")
-        if rot.lower() != "quaternion":
-            raise IngestError(
-                f"{path}: Rotation Type {rot!r} (Euler angles) is not supported; re-export from "
-                "Motive with Rotation Type = Quaternion"
-            )
-        if opts.length_unit is not None:
-            scale = 1.0 if opts.length_unit == "m" else 1e-3
-        else:
-            unit = header.meta.get("Length Units", "Meters")
-            if unit.lower() not in _UNITS:
-                raise IngestError(f"{path}: Length Units {unit!r} not understood; pass --length-unit m|mm")
-            scale = _UNITS[unit.lower()]
-        bodies = header.bodies()
-        if not bodies:
-            kinds = sorted({t for t in header.types[2:] if t})
-            raise IngestError(
-                f"{path}: the export holds no rigid bodies (Type 'Rigid Body'; its columns are "
-                f"{', '.join(kinds) or 'none'}); export rigid bodies from Motive"
-            )
-        body = opts.rigid_body
-        if body is None:
-            if len(bodies) > 1:
-                raise IngestError(
-                    f"{path}: several rigid bodies; choose one with --rigid-body: {', '.join(bodies)}"
-                )
-            body = bodies[0]
-        elif body not in bodies:
-            raise IngestError(f"{path}: no rigid body {body!r}; rigid bodies: {', '.join(bodies)}")
-        cols = []
-        for comp, axis in _AXES:
-            c = header.column(body, comp, axis)
-            if c is None:
-                raise IngestError(
-                    f"{path}: rigid body {body!r} has no {comp} {axis} column; export "
-                    "rigid bodies with quaternion rotations"
-                )
-            cols.append(c)
-        tcol = header.time_column()
-        buf = PoseBuffer()
-        occluded = 0
-        need = max([*cols, tcol]) + 1
-        for row in rows:
-            line = reader.line_num
-            if not row or all(not c.strip() for c in row):
-                continue
-            if len(row) < need:
-                row = row + [""] * (need - len(row))
-            cells = [row[c].strip() for c in cols]
-            if any(not c for c in cells):
-                occluded += 1
-                continue
-            try:
-                values = [float(c) for c in cells]
-                t = float(row[tcol])
-            except ValueError:
-                raise IngestError(
-                    f"{path}: line {line}: a cell of rigid body {body!r} or the time is not a "
-                    "number; the file is corrupted"
-                ) from None
-            for k in range(3):
-                values[k] *= scale
-            buf.append(round(t * 1e9), values, line)
-            if progress is not None and len(buf) % 8192 == 0:
-                progress(str(path), len(buf), None)
+        body = _select(path, _Header(path, reader), opts)
+        buf, occluded = _read_rows(path, reader, body, progress)
     except csv.Error as exc:
         raise IngestError(f"{path}: line {reader.line_num}: malformed CSV ({exc})") from None
     except UnicodeDecodeError:
         raise IngestError(f"{path}: not a UTF-8 text file; is it really a Motive CSV?") from None
     finally:
         fh.close()
-    t_ns, poses, lines = buf.arrays()
     fixes = [f"dropped {occluded} occluded frames"] if occluded else []
-    return [
-        RawTrack(
-            source=path,
-            fmt="motive",
-            selector=f"rigid body {body!r}",
-            t_ns=t_ns,
-            poses=poses,
-            rows=lines,
-            row_label="line",
-            fixes=fixes,
-            name=path.stem,
-        )
-    ]
+    selector = f"rigid body {body.name!r}"
+    return single_track(path, "motive", selector, buf.arrays(), "line", fixes=fixes, name=path.stem)
 
 
 def inspect_motive(path: Path) -> SourceSummary:
@@ -240,11 +248,11 @@ def inspect_motive(path: Path) -> SourceSummary:
     Raises:
         IngestError: The header cannot be parsed.
     """
-    reader, fh = _open_rows(path)
+    fh = open_text(path)
+    reader = csv.reader(fh)
     try:
-        rows = iter(reader)
-        header = _Header(path, rows)
-        n = sum(1 for r in rows if r)
+        header = _Header(path, reader)
+        n = sum(1 for r in reader if r)
     except (csv.Error, UnicodeDecodeError) as exc:
         raise IngestError(f"{path}: malformed CSV ({exc})") from None
     finally:

@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
+from typing import Any, NamedTuple
 
 from lieskill.errors import IngestError
 from lieskill.schemas.ingest import IngestOptions
+from lieskill.stages.ingest.reading import open_text, single_track, tick
 from lieskill.stages.ingest.summary import SourceSummary, SummaryTable
 from lieskill.stages.ingest.track import PoseBuffer, ProgressFn, RawTrack
 
@@ -52,6 +54,58 @@ def _time_ns(cell: str) -> int:
     return int(cell)
 
 
+class _Columns(NamedTuple):
+    """Where a ``rostopic echo -p`` CSV holds what is read."""
+
+    prefix: str
+    pose: list[int]
+    log: int | None  # %time
+    stamp: int | None  # field.header.stamp, unless the log time is asked for
+
+
+def _columns(path: Path, header: list[str], opts: IngestOptions) -> _Columns:
+    found = pose_columns(header)
+    if found is None:
+        raise IngestError(
+            f"{path}: no pose columns (…position.x … orientation.w or …translation.x … "
+            f"rotation.w); columns: {', '.join(header)}"
+        )
+    tcol = header.index("%time") if "%time" in header else None
+    scol = header.index("field.header.stamp") if "field.header.stamp" in header else None
+    if opts.time_source == "log" or scol is None:
+        scol = None
+    if tcol is None and scol is None:
+        raise IngestError(f"{path}: no %time or field.header.stamp column")
+    return _Columns(found[0], found[1], tcol, scol)
+
+
+def _read_rows(
+    path: Path, reader: Any, columns: _Columns, scale: float, progress: ProgressFn | None
+) -> PoseBuffer:
+    """The pose samples of the data rows (positions times ``scale``)."""
+    prefix, cols, tcol, scol = columns
+    buf = PoseBuffer()
+    for row in reader:
+        if not row:
+            continue
+        line = reader.line_num
+        try:
+            values = [float(row[c]) for c in cols]
+            t = _time_ns(row[scol]) if scol is not None else 0
+            if t == 0 and tcol is not None:
+                t = _time_ns(row[tcol])
+        except (ValueError, IndexError):
+            raise IngestError(
+                f"{path}: line {line}: a time or {prefix} cell is missing or not a "
+                "number; the file is truncated or corrupted"
+            ) from None
+        for k in range(3):
+            values[k] *= scale
+        buf.append(t, values, line)
+        tick(progress, path, len(buf), None)
+    return buf
+
+
 def read_rostopic_csv(path: Path, opts: IngestOptions, progress: ProgressFn | None = None) -> list[RawTrack]:
     """Read the pose columns of a ``rostopic echo -p`` CSV.
 
@@ -68,66 +122,20 @@ def read_rostopic_csv(path: Path, opts: IngestOptions, progress: ProgressFn | No
             cell (naming the line and column).
     """
     scale = 1e-3 if opts.length_unit == "mm" else 1.0
-    try:
-        fh = path.open(newline="", encoding="utf-8-sig")
-    except OSError as exc:
-        raise IngestError(f"{path}: cannot open ({exc})") from None
-    buf = PoseBuffer()
+    fh = open_text(path)
     try:
         with fh:
             reader = csv.reader(fh)
             header = [h.strip() for h in next(reader, [])]
             if not header:
                 raise IngestError(f"{path}: empty file")
-            found = pose_columns(header)
-            if found is None:
-                raise IngestError(
-                    f"{path}: no pose columns (…position.x … orientation.w or …translation.x … "
-                    f"rotation.w); columns: {', '.join(header)}"
-                )
-            prefix, cols = found
-            tcol = header.index("%time") if "%time" in header else None
-            scol = header.index("field.header.stamp") if "field.header.stamp" in header else None
-            if opts.time_source == "log" or scol is None:
-                scol = None
-            if tcol is None and scol is None:
-                raise IngestError(f"{path}: no %time or field.header.stamp column")
-            for row in reader:
-                if not row:
-                    continue
-                line = reader.line_num
-                try:
-                    values = [float(row[c]) for c in cols]
-                    t = _time_ns(row[scol]) if scol is not None else 0
-                    if t == 0 and tcol is not None:
-                        t = _time_ns(row[tcol])
-                except (ValueError, IndexError):
-                    raise IngestError(
-                        f"{path}: line {line}: a time or {prefix} cell is missing or not a "
-                        "number; the file is truncated or corrupted"
-                    ) from None
-                for k in range(3):
-                    values[k] *= scale
-                buf.append(t, values, line)
-                if progress is not None and len(buf) % 8192 == 0:
-                    progress(str(path), len(buf), None)
+            columns = _columns(path, header, opts)
+            buf = _read_rows(path, reader, columns, scale, progress)
     except csv.Error as exc:
         raise IngestError(f"{path}: malformed CSV ({exc})") from None
     except UnicodeDecodeError:
         raise IngestError(f"{path}: not a UTF-8 text file") from None
-    t_ns, poses, lines = buf.arrays()
-    return [
-        RawTrack(
-            source=path,
-            fmt="rostopic-csv",
-            selector=prefix,
-            t_ns=t_ns,
-            poses=poses,
-            rows=lines,
-            row_label="line",
-            name=path.stem,
-        )
-    ]
+    return single_track(path, "rostopic-csv", columns.prefix, buf.arrays(), "line", name=path.stem)
 
 
 def inspect_rostopic_csv(path: Path) -> SourceSummary:
