@@ -10,6 +10,7 @@ import contextlib
 import sqlite3
 import struct
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -23,10 +24,12 @@ from rosbags.typesys.store import Typestore
 
 from lieskill.errors import IngestError
 from lieskill.schemas.ingest import IngestOptions
+from lieskill.stages.ingest.reading import Samples, error_detail, sample_time, single_track, tick
 from lieskill.stages.ingest.ros_messages import (
     GRIPPER_TYPES,
     POSE_TYPES,
     TF_TYPES,
+    PoseValues,
     fast_pose_decoder,
     pose_of,
     stamp_ns,
@@ -34,11 +37,10 @@ from lieskill.stages.ingest.ros_messages import (
 )
 from lieskill.stages.ingest.summary import SourceSummary, SummaryTable
 from lieskill.stages.ingest.tf_tree import TfTree
-from lieskill.stages.ingest.track import PoseBuffer, ProgressFn, RawTrack, SignalBuffer
+from lieskill.stages.ingest.track import PoseBuffer, ProgressFn, RawTrack, Signal, SignalBuffer
 
 __all__ = ["default_typestore", "inspect_rosbag", "read_rosbag"]
 
-_PROGRESS_EVERY = 8192
 _READ_ERRORS = (
     AnyReaderError,
     Reader1Error,
@@ -61,9 +63,8 @@ def default_typestore() -> Typestore:
 
 
 def _corrupt(path: Path, exc: BaseException) -> IngestError:
-    detail = str(exc).strip() or type(exc).__name__
     return IngestError(
-        f"{path}: cannot read the bag ({detail}); the file is empty, truncated or corrupted "
+        f"{path}: cannot read the bag ({error_detail(exc)}); the file is empty, truncated or corrupted "
         "(re-record it, or for a ROS1 bag try `rosbag reindex`)"
     )
 
@@ -82,15 +83,19 @@ def _open(path: Path) -> Iterator[AnyReader]:
             reader.close()
 
 
-def _topics(reader: AnyReader) -> dict[str, tuple[str, int, list[Connection]]]:
-    out: dict[str, tuple[str, int, list[Connection]]] = {}
+#: ``topic → (message type, message count, connections)``.
+_Topics = dict[str, tuple[str, int, list[Connection]]]
+
+
+def _topics(reader: AnyReader) -> _Topics:
+    out: _Topics = {}
     for c in reader.connections:
         msgtype, count, conns = out.get(c.topic, (c.msgtype, 0, []))
         out[c.topic] = (msgtype, count + c.msgcount, [*conns, c])
     return out
 
 
-def _listing(topics: dict[str, tuple[str, int, list[Connection]]], types: Any = None) -> str:
+def _listing(topics: _Topics, types: Any = None) -> str:
     items = [
         f"{t} ({m.rsplit('/', 1)[-1]}, {n})"
         for t, (m, n, _) in sorted(topics.items())
@@ -99,7 +104,7 @@ def _listing(topics: dict[str, tuple[str, int, list[Connection]]], types: Any = 
     return ", ".join(items) if items else "none"
 
 
-def _pose_topic(path: Path, topics: dict[str, tuple[str, int, list[Connection]]], opts: IngestOptions) -> str:
+def _pose_topic(path: Path, topics: _Topics, opts: IngestOptions) -> str:
     candidates = {t for t, (m, _, _) in topics.items() if m in POSE_TYPES}
     if opts.topic is None:
         if len(candidates) == 1:
@@ -132,9 +137,7 @@ def _pose_topic(path: Path, topics: dict[str, tuple[str, int, list[Connection]]]
     return opts.topic
 
 
-def _gripper_topic(
-    path: Path, topics: dict[str, tuple[str, int, list[Connection]]], opts: IngestOptions
-) -> str | None:
+def _gripper_topic(path: Path, topics: _Topics, opts: IngestOptions) -> str | None:
     topic = opts.gripper_topic
     if topic is None:
         if opts.gripper_joints:
@@ -187,11 +190,123 @@ class _Gripper:
                     f"{missing[0]!r}; joints: {', '.join(names)}"
                 )
             idx = self._index[names] = [names.index(j) for j in self.joints]
-        stamp = stamp_ns(msg)
-        t = log_ns if use_log or stamp == 0 else stamp
+        t = sample_time(stamp_ns(msg), log_ns, use_log)
         pos = msg.position
         if self.buf is not None:
             self.buf.append(t, [float(pos[i]) for i in idx])
+
+    def signal(self) -> Signal:
+        """The values read, as a signal named after the topic and its joints."""
+        if self.buf is None or len(self.buf) == 0:
+            raise IngestError(f"{self.path}: gripper topic {self.topic!r} has no messages")
+        return self.buf.signal(self.names, f"{self.topic} {', '.join(self.names)}")
+
+
+@dataclass
+class _Plan:
+    """What one read of a bag takes: the connections to stream and what they are for."""
+
+    selector: str  # the pose topic, or PARENT->CHILD
+    connections: list[Connection]
+    total: int  # messages on them
+    gripper_topic: str | None
+
+
+def _plan(path: Path, topics: _Topics, opts: IngestOptions) -> _Plan:
+    grip_topic = _gripper_topic(path, topics, opts)
+    if opts.frame is not None:
+        tf_topics = [t for t, (m, _, _) in topics.items() if m in TF_TYPES]
+        if not tf_topics:
+            raise IngestError(
+                f"{path}: no TF topic (tf2_msgs/TFMessage) to resolve --frame; topics: {_listing(topics)}"
+            )
+        selected = tf_topics
+        selector = f"{opts.frame[0]}->{opts.frame[1]}"
+    else:
+        selected = [_pose_topic(path, topics, opts)]
+        selector = selected[0]
+    if grip_topic is not None and grip_topic not in selected:
+        selected.append(grip_topic)
+    conns = [c for t in selected for c in topics[t][2]]
+    return _Plan(selector, conns, sum(topics[t][1] for t in selected), grip_topic)
+
+
+def _add_transforms(tree: TfTree, msg: Any, topic: str, log_ns: int, row: int, use_log: bool) -> None:
+    """Add the transforms of one TF message to ``tree``."""
+    static = topic.endswith("tf_static")
+    for tf in msg.transforms:
+        tree.add(
+            tf.header.frame_id,
+            tf.child_frame_id,
+            sample_time(stamp_ns(tf), log_ns, use_log),
+            transform_values(tf.transform),
+            static=static,
+            row=row,
+        )
+
+
+class _Sink:
+    """Where the messages of one bag read go: the pose buffer, the TF tree, the gripper."""
+
+    def __init__(self, path: Path, opts: IngestOptions, gripper: _Gripper | None, ros1: bool) -> None:
+        self.tree = TfTree(str(path), opts.quat_tolerance)
+        self.buf = PoseBuffer()
+        self.gripper = gripper
+        self.use_log = opts.time_source == "log"
+        self.ros1 = ros1
+        self.zero_stamps = 0  # pose messages without a header stamp
+
+    def add(self, reader: AnyReader, conn: Connection, log_ns: int, raw: bytes, n: int) -> None:
+        """Decode message ``n`` (1-based) of ``conn`` and add it where it belongs."""
+        topic, msgtype = conn.topic, conn.msgtype
+        if self.gripper is not None and topic == self.gripper.topic:
+            self.gripper.add(reader.deserialize(raw, msgtype), log_ns, self.use_log)
+        elif msgtype in TF_TYPES:
+            _add_transforms(self.tree, reader.deserialize(raw, msgtype), topic, log_ns, n, self.use_log)
+        else:
+            stamp, values = self._pose(reader, msgtype, raw)
+            if stamp == 0:
+                self.zero_stamps += 1
+            self.buf.append(sample_time(stamp, log_ns, self.use_log), values, n)
+
+    def _pose(self, reader: AnyReader, msgtype: str, raw: bytes) -> tuple[int, PoseValues]:
+        """Header stamp and pose of a pose message (the fast decoder where it applies)."""
+        fast = fast_pose_decoder(msgtype, self.ros1)
+        if fast is not None:
+            try:
+                return fast(raw)
+            except (struct.error, ValueError):
+                pass
+        msg = reader.deserialize(raw, msgtype)
+        return stamp_ns(msg), pose_of(msg, msgtype)
+
+    def samples(self, path: Path, opts: IngestOptions) -> tuple[Samples, list[str]]:
+        """The pose track (from the buffer or resolved through TF) and its fixes."""
+        fixes: list[str] = []
+        if opts.frame is not None:
+            if self.tree.conflicts:
+                fixes.append("ignored TF links with a second parent: " + "; ".join(self.tree.conflicts[:3]))
+            t, poses, rows, notes = self.tree.resolve(*opts.frame)
+            return (t, poses, rows), fixes + notes
+        if self.zero_stamps and not self.use_log:
+            fixes.append(f"used the log time for {self.zero_stamps} messages without a header stamp")
+        return self.buf.arrays(), fixes
+
+
+def _stream(path: Path, reader: AnyReader, plan: _Plan, sink: _Sink, progress: ProgressFn | None) -> None:
+    """Feed the planned connections' messages to ``sink``."""
+    n = 0
+    try:
+        for conn, log_ns, raw in reader.messages(connections=plan.connections):
+            n += 1
+            tick(progress, path, n, plan.total)
+            sink.add(reader, conn, log_ns, raw, n)
+    except IngestError:
+        raise
+    except _READ_ERRORS as exc:
+        raise _corrupt(path, exc) from None
+    if progress is not None:
+        progress(str(path), n, plan.total)
 
 
 def read_rosbag(path: Path, opts: IngestOptions, progress: ProgressFn | None = None) -> list[RawTrack]:
@@ -212,105 +327,19 @@ def read_rosbag(path: Path, opts: IngestOptions, progress: ProgressFn | None = N
         topics = _topics(reader)
         if not topics:
             raise IngestError(f"{path}: the bag holds no topics")
-        use_log = opts.time_source == "log"
-        grip_topic = _gripper_topic(path, topics, opts)
-        if opts.frame is not None:
-            tf_topics = [t for t, (m, _, _) in topics.items() if m in TF_TYPES]
-            if not tf_topics:
-                raise IngestError(
-                    f"{path}: no TF topic (tf2_msgs/TFMessage) to resolve --frame; topics: {_listing(topics)}"
-                )
-            selected = tf_topics
-            selector = f"{opts.frame[0]}->{opts.frame[1]}"
-        else:
-            selected = [_pose_topic(path, topics, opts)]
-            selector = selected[0]
-        if grip_topic is not None and grip_topic not in selected:
-            selected.append(grip_topic)
-        conns = [c for t in selected for c in topics[t][2]]
-        total = sum(topics[t][1] for t in selected)
-        tree = TfTree(str(path), opts.quat_tolerance)
-        buf = PoseBuffer()
-        gripper = (
-            _Gripper(path, grip_topic, topics[grip_topic][0], opts.gripper_joints)
-            if grip_topic is not None
-            else None
-        )
-        ros1 = not reader.is2
-        zero_stamps = 0
-        n = 0
-        try:
-            for conn, log_ns, raw in reader.messages(connections=conns):
-                n += 1
-                if progress is not None and n % _PROGRESS_EVERY == 0:
-                    progress(str(path), n, total)
-                topic, msgtype = conn.topic, conn.msgtype
-                if gripper is not None and topic == grip_topic:
-                    gripper.add(reader.deserialize(raw, msgtype), log_ns, use_log)
-                    continue
-                if msgtype in TF_TYPES:
-                    static = topic.endswith("tf_static")
-                    for tf in reader.deserialize(raw, msgtype).transforms:  # type: ignore[attr-defined]
-                        st = stamp_ns(tf)
-                        tree.add(
-                            tf.header.frame_id,
-                            tf.child_frame_id,
-                            log_ns if use_log or st == 0 else st,
-                            transform_values(tf.transform),
-                            static=static,
-                            row=n,
-                        )
-                    continue
-                fast = fast_pose_decoder(msgtype, ros1)
-                stamp = 0
-                if fast is not None:
-                    try:
-                        stamp, values = fast(raw)
-                    except (struct.error, ValueError):
-                        fast = None
-                if fast is None:
-                    msg = reader.deserialize(raw, msgtype)
-                    stamp, values = stamp_ns(msg), pose_of(msg, msgtype)
-                if stamp == 0:
-                    zero_stamps += 1
-                buf.append(log_ns if use_log or stamp == 0 else stamp, values, n)
-        except IngestError:
-            raise
-        except _READ_ERRORS as exc:
-            raise _corrupt(path, exc) from None
-        if progress is not None:
-            progress(str(path), n, total)
-    fixes: list[str] = []
-    if opts.frame is not None:
-        if tree.conflicts:
-            fixes.append("ignored TF links with a second parent: " + "; ".join(tree.conflicts[:3]))
-        t, poses, rows, notes = tree.resolve(*opts.frame)
-        fixes += notes
-    else:
-        t, poses, rows = buf.arrays()
-        if zero_stamps and not use_log:
-            fixes.append(f"used the log time for {zero_stamps} messages without a header stamp")
-    if t.size == 0:
-        raise IngestError(f"{path}: {selector}: no messages on the selected topic")
-    signal = None
-    if gripper is not None:
-        if gripper.buf is None or len(gripper.buf) == 0:
-            raise IngestError(f"{path}: gripper topic {grip_topic!r} has no messages")
-        signal = gripper.buf.signal(gripper.names, f"{grip_topic} {', '.join(gripper.names)}")
-    return [
-        RawTrack(
-            source=path,
-            fmt="rosbag",
-            selector=selector,
-            t_ns=t,
-            poses=poses,
-            rows=rows,
-            row_label="message",
-            gripper=signal,
-            fixes=fixes,
-            name=path.stem if path.is_file() else path.name,
-        )
-    ]
+        plan = _plan(path, topics, opts)
+        grip = plan.gripper_topic
+        gripper = None if grip is None else _Gripper(path, grip, topics[grip][0], opts.gripper_joints)
+        sink = _Sink(path, opts, gripper, ros1=not reader.is2)
+        _stream(path, reader, plan, sink, progress)
+    samples, fixes = sink.samples(path, opts)
+    if samples[0].size == 0:
+        raise IngestError(f"{path}: {plan.selector}: no messages on the selected topic")
+    signal = gripper.signal() if gripper is not None else None
+    name = path.stem if path.is_file() else path.name
+    return single_track(
+        path, "rosbag", plan.selector, samples, "message", name=name, fixes=fixes, gripper=signal
+    )
 
 
 def inspect_rosbag(path: Path) -> SourceSummary:
@@ -352,16 +381,8 @@ def inspect_rosbag(path: Path) -> SourceSummary:
             # an empty connection list would mean "all messages"
             tf_stream = reader.messages(connections=tf_conns) if tf_conns else iter(())
             for n, (conn, log_ns, raw) in enumerate(tf_stream):
-                static = conn.topic.endswith("tf_static")
-                for tf in reader.deserialize(raw, conn.msgtype).transforms:  # type: ignore[attr-defined]
-                    tree.add(
-                        tf.header.frame_id,
-                        tf.child_frame_id,
-                        log_ns,
-                        transform_values(tf.transform),
-                        static=static,
-                        row=n,
-                    )
+                tfs = reader.deserialize(raw, conn.msgtype)
+                _add_transforms(tree, tfs, conn.topic, log_ns, n, use_log=True)
             for topic, cs in sorted(js_conns.items()):
                 for _conn, _t, raw in reader.messages(connections=cs):
                     msg: Any = reader.deserialize(raw, cs[0].msgtype)
