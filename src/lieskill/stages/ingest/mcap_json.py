@@ -16,6 +16,7 @@ from mcap.reader import McapReader, make_reader
 
 from lieskill.errors import IngestError
 from lieskill.schemas.ingest import IngestOptions
+from lieskill.stages.ingest.reading import error_detail, sample_time, single_track, tick
 from lieskill.stages.ingest.summary import SourceSummary, SummaryTable
 from lieskill.stages.ingest.tf_tree import TfTree
 from lieskill.stages.ingest.track import PoseBuffer, ProgressFn, RawTrack
@@ -42,8 +43,9 @@ def mcap_profile(path: Path) -> str | None:
 
 
 def _corrupt(path: Path, exc: BaseException) -> IngestError:
-    detail = str(exc).strip() or type(exc).__name__
-    return IngestError(f"{path}: cannot read the MCAP file ({detail}); it is truncated or corrupted")
+    return IngestError(
+        f"{path}: cannot read the MCAP file ({error_detail(exc)}); it is truncated or corrupted"
+    )
 
 
 def _channels(reader: McapReader, path: Path) -> dict[str, tuple[str, str, int]]:
@@ -72,13 +74,13 @@ def _listing(channels: dict[str, tuple[str, str, int]], schemas: tuple[str, ...]
     return ", ".join(items) if items else "none"
 
 
-def _stamp(msg: dict[str, Any], log_ns: int) -> int:
+def _time(msg: dict[str, Any], log_ns: int, use_log: bool) -> int:
+    """The sample time of a message: its ``timestamp`` (unless zero or ``use_log``), else ``log_ns``."""
+    if use_log:
+        return log_ns
     ts = msg.get("timestamp")
-    if isinstance(ts, dict):
-        t = int(ts.get("sec", 0)) * 1_000_000_000 + int(ts.get("nsec", 0))
-        if t:
-            return t
-    return log_ns
+    stamp = int(ts.get("sec", 0)) * 1_000_000_000 + int(ts.get("nsec", 0)) if isinstance(ts, dict) else 0
+    return sample_time(stamp, log_ns, use_log)
 
 
 def _xyz(d: dict[str, Any]) -> tuple[float, float, float]:
@@ -99,6 +101,30 @@ def _transforms(msg: dict[str, Any], schema: str) -> Iterator[dict[str, Any]]:
         yield from msg.get("transforms", [])
     else:
         yield msg
+
+
+def _add_transforms(
+    tree: TfTree, msg: dict[str, Any], schema: str, log_ns: int, row: int, use_log: bool
+) -> None:
+    """Add the transforms of one FrameTransform(s) message to ``tree``."""
+    for tf in _transforms(msg, schema):
+        t = _time(tf, log_ns, use_log)
+        values = _xyz(tf.get("translation", {})) + _quat(tf.get("rotation", {}))
+        tree.add(
+            str(tf.get("parent_frame_id", "")),
+            str(tf.get("child_frame_id", "")),
+            t,
+            values,
+            static=False,
+            row=row,
+        )
+
+
+def _json(path: Path, topic: str, n: int, data: bytes) -> Any:
+    try:
+        return json.loads(data)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise IngestError(f"{path}: {topic}: message {n}: not valid JSON ({exc})") from None
 
 
 def _select(path: Path, channels: dict[str, tuple[str, str, int]], opts: IngestOptions) -> list[str]:
@@ -137,6 +163,35 @@ def _select(path: Path, channels: dict[str, tuple[str, str, int]], opts: IngestO
     return [opts.topic]
 
 
+def _stream(
+    path: Path,
+    reader: McapReader,
+    topics: list[str],
+    total: int,
+    opts: IngestOptions,
+    progress: ProgressFn | None,
+) -> tuple[PoseBuffer, TfTree]:
+    """The pose samples and the transform tree of the selected channels' messages."""
+    use_log = opts.time_source == "log"
+    buf = PoseBuffer()
+    tree = TfTree(str(path), opts.quat_tolerance)
+    n = 0
+    for schema, channel, message in reader.iter_messages(topics=topics):
+        n += 1
+        tick(progress, path, n, total)
+        name = schema.name if schema is not None else ""
+        msg = _json(path, channel.topic, n, message.data)
+        if name in TF_SCHEMAS:
+            _add_transforms(tree, msg, name, message.log_time, n, use_log)
+            continue
+        pose = msg.get("pose", {})
+        t = _time(msg, message.log_time, use_log)
+        buf.append(t, _xyz(pose.get("position", {})) + _quat(pose.get("orientation", {})), n)
+    if progress is not None:
+        progress(str(path), n, total)
+    return buf, tree
+
+
 def read_mcap_json(path: Path, opts: IngestOptions, progress: ProgressFn | None = None) -> list[RawTrack]:
     """Read a pose channel or a FrameTransform frame pair of a foxglove JSON MCAP file.
 
@@ -153,67 +208,25 @@ def read_mcap_json(path: Path, opts: IngestOptions, progress: ProgressFn | None 
     """
     if opts.gripper_topic is not None:
         raise IngestError(f"{path}: --gripper-topic is not supported for foxglove JSON MCAP")
-    use_log = opts.time_source == "log"
-    buf = PoseBuffer()
-    tree = TfTree(str(path), opts.quat_tolerance)
     try:
         with path.open("rb") as fh:
             reader = make_reader(fh)
             channels = _channels(reader, path)
             topics = _select(path, channels, opts)
             total = sum(channels[t][2] for t in topics)
-            n = 0
-            for schema, _ch, message in reader.iter_messages(topics=topics):
-                n += 1
-                if progress is not None and n % 8192 == 0:
-                    progress(str(path), n, total)
-                name = schema.name if schema is not None else ""
-                try:
-                    msg = json.loads(message.data)
-                except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-                    raise IngestError(f"{path}: {_ch.topic}: message {n}: not valid JSON ({exc})") from None
-                if name in TF_SCHEMAS:
-                    for tf in _transforms(msg, name):
-                        t = message.log_time if use_log else _stamp(tf, message.log_time)
-                        values = _xyz(tf.get("translation", {})) + _quat(tf.get("rotation", {}))
-                        tree.add(
-                            str(tf.get("parent_frame_id", "")),
-                            str(tf.get("child_frame_id", "")),
-                            t,
-                            values,
-                            static=False,
-                            row=n,
-                        )
-                    continue
-                pose = msg.get("pose", {})
-                t = message.log_time if use_log else _stamp(msg, message.log_time)
-                buf.append(t, _xyz(pose.get("position", {})) + _quat(pose.get("orientation", {})), n)
-            if progress is not None:
-                progress(str(path), n, total)
+            buf, tree = _stream(path, reader, topics, total, opts, progress)
     except IngestError:
         raise
     except _ERRORS as exc:
         raise _corrupt(path, exc) from None
-    if opts.frame is not None:
-        tree.mark_single_sample_edges_static()
-        t_ns, poses, rows, fixes = tree.resolve(*opts.frame)
-        selector = f"{opts.frame[0]}->{opts.frame[1]}"
-    else:
-        t_ns, poses, rows = buf.arrays()
-        fixes, selector = [], topics[0]
-    return [
-        RawTrack(
-            source=path,
-            fmt="mcap-json",
-            selector=selector,
-            t_ns=t_ns,
-            poses=poses,
-            rows=rows,
-            row_label="message",
-            fixes=fixes,
-            name=path.stem,
-        )
-    ]
+    if opts.frame is None:
+        return single_track(path, "mcap-json", topics[0], buf.arrays(), "message", name=path.stem)
+    tree.mark_single_sample_edges_static()
+    t_ns, poses, rows, fixes = tree.resolve(*opts.frame)
+    selector = f"{opts.frame[0]}->{opts.frame[1]}"
+    return single_track(
+        path, "mcap-json", selector, (t_ns, poses, rows), "message", name=path.stem, fixes=fixes
+    )
 
 
 def inspect_mcap_json(path: Path) -> SourceSummary:
@@ -244,15 +257,7 @@ def inspect_mcap_json(path: Path) -> SourceSummary:
             if tf_topics:
                 for n, (sch, _ch, message) in enumerate(reader.iter_messages(topics=tf_topics)):
                     msg = json.loads(message.data)
-                    for tf in _transforms(msg, sch.name if sch else ""):
-                        tree.add(
-                            str(tf.get("parent_frame_id", "")),
-                            str(tf.get("child_frame_id", "")),
-                            message.log_time,
-                            _xyz(tf.get("translation", {})) + _quat(tf.get("rotation", {})),
-                            static=False,
-                            row=n,
-                        )
+                    _add_transforms(tree, msg, sch.name if sch else "", message.log_time, n, use_log=True)
     except IngestError:
         raise
     except (*_ERRORS, json.JSONDecodeError) as exc:
