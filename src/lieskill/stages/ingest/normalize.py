@@ -33,8 +33,9 @@ import torch
 from numpy.typing import NDArray
 
 from lieskill.errors import DataError, IngestError
-from lieskill.lie.quaternion import quat_slerp
+from lieskill.lie.quaternion import quat_continuous, quat_slerp
 from lieskill.schemas.ingest import IngestOptions
+from lieskill.stages.ingest.reading import Samples
 from lieskill.stages.ingest.track import RawTrack
 
 __all__ = [
@@ -120,29 +121,18 @@ def _order(
     return np.arange(t.size), 0
 
 
-def clean_track(track: RawTrack, opts: IngestOptions) -> CleanTrack:
-    """Apply steps 1–5 of the module docstring to a raw track.
-
-    Args:
-        track: Samples as read.
-        opts: Ingest options (tolerances, window, gap handling).
-
-    Returns:
-        The cleaned track with its pieces.
-
-    Raises:
-        IngestError: The track has no samples.
-        DataError: NaN values, a non-unit quaternion, time going back, a gap with
-            ``on_gap="fail"`` or fewer than two samples; the message names the row.
-    """
-    fixes = list(track.fixes)
-    t, poses, rows = track.t_ns, track.poses, track.rows
-    if t.size == 0:
-        raise IngestError(f"{track.where}: no samples; check the topic, frame or columns")
-    finite = np.isfinite(poses).all(axis=1)
+def _check_finite(track: RawTrack) -> None:
+    finite = np.isfinite(track.poses).all(axis=1)
     if not finite.all():
         i = int(np.argmin(finite))
-        raise DataError(f"{_row(track, rows, i)}: pose has NaN or infinite values; fix or drop that sample")
+        raise DataError(
+            f"{_row(track, track.rows, i)}: pose has NaN or infinite values; fix or drop that sample"
+        )
+
+
+def _time_ordered(track: RawTrack, samples: Samples, opts: IngestOptions, fixes: list[str]) -> Samples:
+    """Step 2: the samples sorted by time, exact duplicate stamps dropped (fixes noted)."""
+    t, poses, rows = samples
     order, n_sorted = _order(track, t, rows, opts)
     if n_sorted:
         t, poses, rows = t[order], poses[order], rows[order]
@@ -152,16 +142,39 @@ def clean_track(track: RawTrack, opts: IngestOptions) -> CleanTrack:
         keep = ~dup
         t, poses, rows = t[keep], poses[keep], rows[keep]
         fixes.append(f"dropped {int(dup.sum())} duplicate stamps")
-    if opts.time_window is not None:
-        a, b = opts.time_window
-        rel = (t - t[0]) / 1e9
-        keep = (rel >= a) & (rel <= b)
-        if not keep.any():
-            raise DataError(
-                f"{track.where}: no samples inside --time-window {a} {b} (the track spans {rel[-1]:.3f} s)"
-            )
-        fixes.append(f"kept time window [{a:g}, {b:g}] s ({int((~keep).sum())} samples cut)")
-        t, poses, rows = t[keep], poses[keep], rows[keep]
+    return t, poses, rows
+
+
+def _windowed(track: RawTrack, samples: Samples, opts: IngestOptions, fixes: list[str]) -> Samples:
+    """Step 3: the samples inside ``opts.time_window`` (all of them without one)."""
+    if opts.time_window is None:
+        return samples
+    t, poses, rows = samples
+    a, b = opts.time_window
+    rel = (t - t[0]) / 1e9
+    keep = (rel >= a) & (rel <= b)
+    if not keep.any():
+        raise DataError(
+            f"{track.where}: no samples inside --time-window {a} {b} (the track spans {rel[-1]:.3f} s)"
+        )
+    fixes.append(f"kept time window [{a:g}, {b:g}] s ({int((~keep).sum())} samples cut)")
+    return t[keep], poses[keep], rows[keep]
+
+
+def _continuous(q: NDArray[np.float64]) -> tuple[NDArray[np.float64], int]:
+    """``q`` made hemisphere-continuous (:func:`~lieskill.lie.quat_continuous`), and how many flipped."""
+    out = quat_continuous(torch.from_numpy(q)).numpy()
+    return out, int((out != q).any(axis=1).sum())
+
+
+def _unit_quaternions(
+    track: RawTrack,
+    poses: NDArray[np.float64],
+    rows: NDArray[np.int64],
+    opts: IngestOptions,
+    fixes: list[str],
+) -> NDArray[np.float64]:
+    """Step 4: a copy of ``poses`` with unit, hemisphere-continuous quaternions."""
     poses = poses.copy()
     norms = np.linalg.norm(poses[:, 3:], axis=1)
     off = np.abs(norms - 1.0)
@@ -177,12 +190,16 @@ def clean_track(track: RawTrack, opts: IngestOptions) -> CleanTrack:
     poses[:, 3:] /= norms[:, None]
     if n_renorm:
         fixes.append(f"renormalised {n_renorm} quaternions")
-    flips = np.concatenate([[False], (poses[1:, 3:] * poses[:-1, 3:]).sum(1) < 0])
-    if flips.any():
-        sign = np.where(np.cumsum(flips) % 2 == 1, -1.0, 1.0)
-        n_flipped = int((sign < 0).sum())
-        poses[:, 3:] *= sign[:, None]
+    poses[:, 3:], n_flipped = _continuous(poses[:, 3:])
+    if n_flipped:
         fixes.append(f"flipped {n_flipped} quaternion signs for hemisphere continuity")
+    return poses
+
+
+def _pieces(
+    track: RawTrack, t: NDArray[np.int64], rows: NDArray[np.int64], opts: IngestOptions, fixes: list[str]
+) -> tuple[float, list[tuple[int, int]]]:
+    """Step 5: the median rate and the ``[lo, hi)`` pieces between gaps."""
     if t.size < 2:
         raise DataError(f"{track.where}: only {t.size} sample; a demo needs many more")
     dt = np.diff(t)
@@ -190,7 +207,6 @@ def clean_track(track: RawTrack, opts: IngestOptions) -> CleanTrack:
     rate = 1e9 / median_dt
     gap = opts.gap_s if opts.gap_s is not None else max(10 * median_dt / 1e9, 0.1)
     gaps = np.flatnonzero(dt > gap * 1e9)
-    pieces: list[tuple[int, int]] = []
     if gaps.size and opts.on_gap == "fail":
         i = int(gaps[0])
         raise DataError(
@@ -198,9 +214,34 @@ def clean_track(track: RawTrack, opts: IngestOptions) -> CleanTrack:
             f"{gap:.3f} s); pass --on-gap split to split the demo there, or --gap SECONDS"
         )
     bounds = [0, *(int(g) + 1 for g in gaps), t.size]
-    pieces = [(bounds[k], bounds[k + 1]) for k in range(len(bounds) - 1)]
     if gaps.size:
         fixes.append(f"split at {gaps.size} gaps longer than {gap:.3f} s")
+    return rate, [(bounds[k], bounds[k + 1]) for k in range(len(bounds) - 1)]
+
+
+def clean_track(track: RawTrack, opts: IngestOptions) -> CleanTrack:
+    """Apply steps 1–5 of the module docstring to a raw track.
+
+    Args:
+        track: Samples as read.
+        opts: Ingest options (tolerances, window, gap handling).
+
+    Returns:
+        The cleaned track with its pieces.
+
+    Raises:
+        IngestError: The track has no samples.
+        DataError: NaN values, a non-unit quaternion, time going back, a gap with
+            ``on_gap="fail"`` or fewer than two samples; the message names the row.
+    """
+    if track.t_ns.size == 0:
+        raise IngestError(f"{track.where}: no samples; check the topic, frame or columns")
+    _check_finite(track)
+    fixes = list(track.fixes)
+    samples = _time_ordered(track, (track.t_ns, track.poses, track.rows), opts, fixes)
+    t, poses, rows = _windowed(track, samples, opts, fixes)
+    poses = _unit_quaternions(track, poses, rows, opts, fixes)
+    rate, pieces = _pieces(track, t, rows, opts, fixes)
     return CleanTrack(track, t, poses, rows, rate, pieces, fixes)
 
 
@@ -227,9 +268,7 @@ def _slerp_lerp(
         blk[exact0] = p0[exact0]
         blk[exact1] = p1[exact1]
     # slerp stays on the short arc of continuous inputs; enforce continuity anyway
-    signs = np.where((out[1:, 3:] * out[:-1, 3:]).sum(1) < 0, -1.0, 1.0)
-    if (signs < 0).any():
-        out[1:, 3:] *= np.cumprod(signs)[:, None]
+    out[:, 3:] = quat_continuous(torch.from_numpy(out[:, 3:])).numpy()
     return out
 
 
