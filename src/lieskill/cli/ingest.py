@@ -24,7 +24,7 @@ from lieskill.cli.app import app
 from lieskill.errors import ConfigError, IngestError, InputError, LieskillError
 from lieskill.schemas.config import format_validation_error
 from lieskill.schemas.ingest import SOURCE_FORMATS, IngestOptions, LeRobotMapping, TableMapping
-from lieskill.stages.ingest import IngestReport, SourceSummary, ingest_sources, inspect_source
+from lieskill.stages.ingest import IngestReport, SourceSummary, check_format, ingest_sources, inspect_source
 
 __all__ = ["app"]
 
@@ -43,12 +43,6 @@ def _positions(value: str) -> tuple[str, ...] | None:
     if value.strip().lower() in ("", "none"):
         return None
     return _split(value)
-
-
-def _check_format(value: str) -> str:
-    if value not in SOURCE_FORMATS:
-        raise ConfigError(f"--format {value!r} is not one of {', '.join(SOURCE_FORMATS)}")
-    return value
 
 
 @contextmanager
@@ -96,7 +90,7 @@ def inspect_command(
 ) -> None:
     """List what sources hold: topics, TF frames, rigid bodies, columns, features."""
     console = Console()
-    fmt = _check_format(fmt)
+    fmt = check_format(fmt)
     for src in sources:
         with _guard(str(src)):
             summary = inspect_source(src, fmt)
@@ -134,57 +128,119 @@ def _progress_callback(progress: Progress) -> Callable[[str, int, int | None], N
     return update
 
 
+# The options of ``lieskill ingest``, one type each (typer reads the Annotated metadata).
+_Out = Annotated[Path, typer.Option("--out", help="Demo store folder to write (LeRobot v3.0).")]
+_Topic = Annotated[str | None, typer.Option("--topic", help="Pose topic / channel.")]
+_Frame = Annotated[
+    tuple[str, str] | None,
+    typer.Option("--frame", metavar="PARENT CHILD", help="Pose of CHILD in PARENT through TF."),
+]
+_RigidBody = Annotated[str | None, typer.Option("--rigid-body", help="Motive rigid body.")]
+_GripperTopic = Annotated[str | None, typer.Option("--gripper-topic", help="Gripper topic.")]
+_GripperJoint = Annotated[
+    list[str] | None,
+    typer.Option("--gripper-joint", help="JointState joint of the gripper (repeatable)."),
+]
+_Fps = Annotated[int | None, typer.Option("--fps", help="Output rate (default: median rate).")]
+_LengthUnit = Annotated[str | None, typer.Option("--length-unit", help="Source unit: m or mm.")]
+_Format = Annotated[str, typer.Option("--format", help=_FORMAT_HELP)]
+_Task = Annotated[str | None, typer.Option("--task", help="Task text of the demos.")]
+_TimeSource = Annotated[str, typer.Option("--time-source", help="header or log time.")]
+_Gap = Annotated[float | None, typer.Option("--gap", help="Largest tolerated gap in seconds.")]
+_OnGap = Annotated[str, typer.Option("--on-gap", help="fail, or split demos at gaps.")]
+_TimeWindow = Annotated[
+    tuple[float, float] | None,
+    typer.Option("--time-window", metavar="START END", help="Seconds after the first sample."),
+]
+_MaxReorder = Annotated[
+    float, typer.Option("--max-reorder", help="Sort samples out of order by at most this (s).")
+]
+_MinFrames = Annotated[int, typer.Option("--min-frames", help="Shortest accepted demo (frames).")]
+_TimeColumn = Annotated[str, typer.Option("--time-column", help="Table: time column.")]
+_TimeUnit = Annotated[str, typer.Option("--time-unit", help="Table: s, ms, us or ns.")]
+_PositionColumns = Annotated[
+    str, typer.Option("--position-columns", help="Table: x,y,z, or none (orientation only).")
+]
+_QuaternionColumns = Annotated[
+    str | None, typer.Option("--quaternion-columns", help="Table: four columns (default qx,qy,qz,qw).")
+]
+_QuaternionOrder = Annotated[str, typer.Option("--quaternion-order", help="xyzw or wxyz.")]
+_EulerColumns = Annotated[str | None, typer.Option("--euler-columns", help="Table: 3 columns.")]
+_EulerConvention = Annotated[str, typer.Option("--euler-convention", help="scipy convention.")]
+_EulerUnit = Annotated[str, typer.Option("--euler-unit", help="rad or deg.")]
+_RotvecColumns = Annotated[
+    str | None, typer.Option("--rotvec-columns", help="Table: 3 rotation-vector columns (radians).")
+]
+_GripperColumns = Annotated[str | None, typer.Option("--gripper-columns", help="Table columns.")]
+_StateFeature = Annotated[str, typer.Option("--state-feature", help="LeRobot: feature holding the pose.")]
+_PoseOffset = Annotated[int, typer.Option("--pose-offset", help="LeRobot: index of x.")]
+_GripperIndices = Annotated[
+    str | None, typer.Option("--gripper-indices", help="LeRobot: comma-separated state indices.")
+]
+
+
+def _ingest_with_progress(
+    console: Console, sources: list[Path], options: IngestOptions, out: Path
+) -> IngestReport:
+    """Run the ingest stage with a transient progress bar per source."""
+    columns = (
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+    )
+    with (
+        Progress(*columns, console=console, transient=True) as progress,
+        _guard(", ".join(str(s) for s in sources)),
+    ):
+        return ingest_sources(sources, options, out, progress=_progress_callback(progress))
+
+
+def _print_report(console: Console, report: IngestReport) -> None:
+    """The demo table on stdout; warnings and the closing line on ``console`` (stderr)."""
+    Console().print(_report_table(report))
+    for warning in report.warnings:
+        console.print(Text(f"warning: {warning}", style="yellow"), soft_wrap=True)
+    console.print(
+        f"wrote {len(report.demos)} demos ({report.frames} frames) at {report.fps} fps to {report.out}",
+        markup=False,
+        highlight=False,
+        soft_wrap=True,
+    )
+
+
 @app.command("ingest")
 def ingest_command(
     sources: Annotated[list[Path], typer.Argument(help=_SOURCES_HELP)],
-    out: Annotated[Path, typer.Option("--out", help="Demo store folder to write (LeRobot v3.0).")],
-    topic: str | None = typer.Option(None, "--topic", help="Pose topic / channel."),
-    frame: tuple[str, str] | None = typer.Option(
-        None, "--frame", metavar="PARENT CHILD", help="Pose of CHILD in PARENT through TF."
-    ),
-    rigid_body: str | None = typer.Option(None, "--rigid-body", help="Motive rigid body."),
-    gripper_topic: str | None = typer.Option(None, "--gripper-topic", help="Gripper topic."),
-    gripper_joint: Annotated[
-        list[str] | None,
-        typer.Option("--gripper-joint", help="JointState joint of the gripper (repeatable)."),
-    ] = None,
-    fps: int | None = typer.Option(None, "--fps", help="Output rate (default: median rate)."),
-    length_unit: str | None = typer.Option(None, "--length-unit", help="Source unit: m or mm."),
-    fmt: str = typer.Option("auto", "--format", help=_FORMAT_HELP),
-    task: str | None = typer.Option(None, "--task", help="Task text of the demos."),
-    time_source: str = typer.Option("header", "--time-source", help="header or log time."),
-    gap: float | None = typer.Option(None, "--gap", help="Largest tolerated gap in seconds."),
-    on_gap: str = typer.Option("fail", "--on-gap", help="fail, or split demos at gaps."),
-    time_window: tuple[float, float] | None = typer.Option(
-        None, "--time-window", metavar="START END", help="Seconds after the first sample."
-    ),
-    max_reorder: float = typer.Option(
-        0.05, "--max-reorder", help="Sort samples out of order by at most this (s)."
-    ),
-    min_frames: int = typer.Option(25, "--min-frames", help="Shortest accepted demo (frames)."),
-    time_column: str = typer.Option("time", "--time-column", help="Table: time column."),
-    time_unit: str = typer.Option("s", "--time-unit", help="Table: s, ms, us or ns."),
-    position_columns: str = typer.Option(
-        "x,y,z", "--position-columns", help="Table: x,y,z, or none (orientation only)."
-    ),
-    quaternion_columns: str | None = typer.Option(
-        None, "--quaternion-columns", help="Table: four columns (default qx,qy,qz,qw)."
-    ),
-    quaternion_order: str = typer.Option("xyzw", "--quaternion-order", help="xyzw or wxyz."),
-    euler_columns: str | None = typer.Option(None, "--euler-columns", help="Table: 3 columns."),
-    euler_convention: str = typer.Option("xyz", "--euler-convention", help="scipy convention."),
-    euler_unit: str = typer.Option("rad", "--euler-unit", help="rad or deg."),
-    rotvec_columns: str | None = typer.Option(
-        None, "--rotvec-columns", help="Table: 3 rotation-vector columns (radians)."
-    ),
-    gripper_columns: str | None = typer.Option(None, "--gripper-columns", help="Table columns."),
-    state_feature: str = typer.Option(
-        "observation.state", "--state-feature", help="LeRobot: feature holding the pose."
-    ),
-    pose_offset: int = typer.Option(0, "--pose-offset", help="LeRobot: index of x."),
-    gripper_indices: str | None = typer.Option(
-        None, "--gripper-indices", help="LeRobot: comma-separated state indices."
-    ),
+    out: _Out,
+    topic: _Topic = None,
+    frame: _Frame = None,
+    rigid_body: _RigidBody = None,
+    gripper_topic: _GripperTopic = None,
+    gripper_joint: _GripperJoint = None,
+    fps: _Fps = None,
+    length_unit: _LengthUnit = None,
+    fmt: _Format = "auto",
+    task: _Task = None,
+    time_source: _TimeSource = "header",
+    gap: _Gap = None,
+    on_gap: _OnGap = "fail",
+    time_window: _TimeWindow = None,
+    max_reorder: _MaxReorder = 0.05,
+    min_frames: _MinFrames = 25,
+    time_column: _TimeColumn = "time",
+    time_unit: _TimeUnit = "s",
+    position_columns: _PositionColumns = "x,y,z",
+    quaternion_columns: _QuaternionColumns = None,
+    quaternion_order: _QuaternionOrder = "xyzw",
+    euler_columns: _EulerColumns = None,
+    euler_convention: _EulerConvention = "xyz",
+    euler_unit: _EulerUnit = "rad",
+    rotvec_columns: _RotvecColumns = None,
+    gripper_columns: _GripperColumns = None,
+    state_feature: _StateFeature = "observation.state",
+    pose_offset: _PoseOffset = 0,
+    gripper_indices: _GripperIndices = None,
 ) -> None:
     """Ingest demonstrations into a LeRobotDataset v3.0 demo store."""
     console = Console(stderr=True)
@@ -209,7 +265,7 @@ def ingest_command(
         }
         options = IngestOptions.model_validate(
             {
-                "format": _check_format(fmt),
+                "format": check_format(fmt),
                 "topic": topic,
                 "frame": frame,
                 "rigid_body": rigid_body,
@@ -228,24 +284,4 @@ def ingest_command(
                 "lerobot": LeRobotMapping.model_validate(lerobot),
             }
         )
-    columns = (
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-    )
-    with (
-        Progress(*columns, console=console, transient=True) as progress,
-        _guard(", ".join(str(s) for s in sources)),
-    ):
-        report = ingest_sources(sources, options, out, progress=_progress_callback(progress))
-    Console().print(_report_table(report))
-    for warning in report.warnings:
-        console.print(Text(f"warning: {warning}", style="yellow"), soft_wrap=True)
-    frames = sum(d.frames for d in report.demos)
-    console.print(
-        f"wrote {len(report.demos)} demos ({frames} frames) at {report.fps} fps to {report.out}",
-        markup=False,
-        highlight=False,
-        soft_wrap=True,
-    )
+    _print_report(console, _ingest_with_progress(console, sources, options, out))

@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from lieskill.datasets.demo import Demo
 from lieskill.datasets.store import write_store
-from lieskill.errors import IngestError
+from lieskill.errors import ConfigError, IngestError
 from lieskill.schemas.ingest import IngestOptions, LeRobotMapping, TableMapping
 from lieskill.stages.ingest import detect_format, inspect_source, load_demos
 
@@ -31,6 +31,13 @@ def test_foxglove_pose_in_frame(tmp_path, stamp):
         load_demos([path], IngestOptions(topic="/log"))
     rows = {r[0]: r for r in inspect_source(path).tables[0].rows}
     assert rows["/ee"][1:4] == ("foxglove.PoseInFrame", "json", "50")
+
+
+def test_inspect_refuses_an_unknown_format_name(tmp_path):
+    t, p, _ = trajectory(20)
+    path = rostopic_csv(tmp_path / "a.csv", t, p)
+    with pytest.raises(ConfigError, match=r"--format 'png' is not one of auto, rosbag"):
+        inspect_source(path, "png")
 
 
 def _bodies(n):

@@ -10,7 +10,7 @@ resamples them; :func:`ingest_sources` writes the store
 
 from __future__ import annotations
 
-from lieskill.stages.ingest.detect import detect_format
+from lieskill.stages.ingest.detect import check_format, detect_format
 from lieskill.stages.ingest.ingest import (
     DemoReport,
     IngestReport,
@@ -25,6 +25,7 @@ __all__ = [
     "IngestReport",
     "SourceSummary",
     "SummaryTable",
+    "check_format",
     "detect_format",
     "ingest_sources",
     "inspect_source",

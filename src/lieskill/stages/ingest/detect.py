@@ -4,12 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from lieskill.errors import IngestError, InputError
+from lieskill.errors import ConfigError, IngestError, InputError
+from lieskill.schemas.ingest import SOURCE_FORMATS
 from lieskill.stages.ingest.mcap_json import mcap_profile
 from lieskill.stages.ingest.motive import is_motive
 from lieskill.stages.ingest.rostopic_csv import is_rostopic_csv
 
-__all__ = ["detect_format"]
+__all__ = ["check_format", "detect_format"]
 
 _ROSBAG1_MAGIC = b"#ROSBAG V2.0\n"
 _SQLITE_MAGIC = b"SQLite format 3\x00"
@@ -30,6 +31,23 @@ def _head(path: Path, n: int) -> bytes:
 def _first_line(path: Path) -> str:
     head = _head(path, 4096)
     return head.split(b"\n", 1)[0].decode("utf-8", errors="replace").lstrip("\ufeff")
+
+
+def check_format(name: str) -> str:
+    """Check a ``--format`` value against :data:`~lieskill.schemas.ingest.SOURCE_FORMATS`.
+
+    Args:
+        name: A format name, or ``"auto"``.
+
+    Returns:
+        ``name``.
+
+    Raises:
+        ConfigError: ``name`` is not a known format.
+    """
+    if name not in SOURCE_FORMATS:
+        raise ConfigError(f"--format {name!r} is not one of {', '.join(SOURCE_FORMATS)}")
+    return name
 
 
 def detect_format(path: Path, forced: str = "auto") -> str:

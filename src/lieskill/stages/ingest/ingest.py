@@ -10,7 +10,7 @@ from lieskill.datasets.demo import Demo, DemoProvenance
 from lieskill.datasets.store import write_store
 from lieskill.errors import DataError, IngestError
 from lieskill.schemas.ingest import IngestOptions
-from lieskill.stages.ingest.detect import detect_format
+from lieskill.stages.ingest.detect import check_format, detect_format
 from lieskill.stages.ingest.hashing import sha256_of
 from lieskill.stages.ingest.lerobot_source import inspect_lerobot, read_lerobot
 from lieskill.stages.ingest.mcap_json import inspect_mcap_json, read_mcap_json
@@ -99,6 +99,11 @@ class IngestReport:
     demos: list[DemoReport] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
 
+    @property
+    def frames(self) -> int:
+        """Frames written, over all demos."""
+        return sum(d.frames for d in self.demos)
+
 
 def _check_applicable(path: Path, fmt: str, opts: IngestOptions) -> None:
     for key, formats in _APPLIES.items():
@@ -120,10 +125,11 @@ def inspect_source(path: Path, fmt: str = "auto") -> SourceSummary:
         The summary.
 
     Raises:
+        ConfigError: ``fmt`` is not a known format name.
         InputError: The source is missing, unreadable or of an unknown format.
     """
     path = Path(path)
-    found = detect_format(path, fmt)
+    found = detect_format(path, check_format(fmt))
     return _INSPECTORS[found](path)
 
 
