@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 from mcap.writer import Writer as McapWriter
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin
@@ -298,6 +299,22 @@ def rostopic_csv(path: Path, t_ns, poses, stamp: bool = True) -> Path:
         )
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def motive_bodies(n: int, names: tuple[str, str], seeds: tuple[int, int]):
+    """Frame times at 120 Hz and two rigid bodies' poses for :func:`motive_csv`."""
+    t = np.arange(n) / 120.0
+    poses = [trajectory(n, rate=120.0, seed=seed)[1] for seed in seeds]
+    return t, dict(zip(names, poses, strict=True))
+
+
+def pose_table(n: int, rate: float = 50.0, seed: int = 0):
+    """A ``time, x, y, z, qx, qy, qz, qw`` table of a trajectory, and its poses."""
+    t, p, _ = trajectory(n, rate=rate, seed=seed)
+    df = pd.DataFrame({"time": (t - t[0]) / 1e9})
+    for k, c in enumerate(("x", "y", "z", "qx", "qy", "qz", "qw")):
+        df[c] = p[:, k]
+    return df, p
 
 
 def close(a, b, atol: float = 1e-6) -> bool:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-from ingest_writers import close, foxglove_pose_mcap, motive_csv, rostopic_csv, trajectory
+from ingest_writers import close, foxglove_pose_mcap, motive_bodies, motive_csv, rostopic_csv, trajectory
 from scipy.spatial.transform import Rotation
 
 from lieskill.datasets.demo import Demo
@@ -40,15 +40,8 @@ def test_inspect_refuses_an_unknown_format_name(tmp_path):
         inspect_source(path, "png")
 
 
-def _bodies(n):
-    t = np.arange(n) / 120.0
-    _, a, _ = trajectory(n, rate=120.0, seed=2)
-    _, b, _ = trajectory(n, rate=120.0, seed=3)
-    return t, {"tool": a, "Rigid Body 2": b}
-
-
 def test_motive_rigid_body_in_millimetres_with_occlusions(tmp_path):
-    t, bodies = _bodies(80)
+    t, bodies = motive_bodies(80, ("tool", "Rigid Body 2"), (2, 3))
     occ = [10, 11, 12, 40]
     path = motive_csv(tmp_path / "take.csv", bodies, t, occluded={"tool": occ})
     assert detect_format(path) == "motive"
@@ -67,7 +60,7 @@ def test_motive_rigid_body_in_millimetres_with_occlusions(tmp_path):
 
 
 def test_motive_in_metres_and_unit_override(tmp_path):
-    t, bodies = _bodies(40)
+    t, bodies = motive_bodies(40, ("tool", "Rigid Body 2"), (2, 3))
     one = {"tool": bodies["tool"]}
     path = motive_csv(tmp_path / "m.csv", one, t, unit="Meters")
     assert close(load_demos([path], IngestOptions())[0].poses, one["tool"])
@@ -76,7 +69,7 @@ def test_motive_in_metres_and_unit_override(tmp_path):
 
 
 def test_motive_errors(tmp_path):
-    t, bodies = _bodies(40)
+    t, bodies = motive_bodies(40, ("tool", "Rigid Body 2"), (2, 3))
     path = motive_csv(tmp_path / "two.csv", bodies, t)
     with pytest.raises(
         IngestError, match=r"several rigid bodies; choose one with --rigid-body: tool, Rigid Body 2"

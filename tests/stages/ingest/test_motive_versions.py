@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from ingest_writers import close, motive_csv, trajectory
+from ingest_writers import close, motive_bodies, motive_csv
 
 from lieskill.errors import IngestError
 from lieskill.schemas.ingest import IngestOptions
@@ -17,10 +17,7 @@ from lieskill.stages.ingest import detect_format, inspect_source, load_demos
 
 
 def _bodies(n: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    t = np.arange(n) / 120.0
-    _, a, _ = trajectory(n, rate=120.0, seed=7)
-    _, b, _ = trajectory(n, rate=120.0, seed=8)
-    return t, {"wand": a, "Rigid Body 2": b}
+    return motive_bodies(n, ("wand", "Rigid Body 2"), (7, 8))
 
 
 def test_motive_1x_header_without_row_labels_is_read_by_position(tmp_path):

@@ -12,9 +12,8 @@ import json
 import math
 
 import numpy as np
-import pandas as pd
 import pytest
-from ingest_writers import close, trajectory
+from ingest_writers import close, pose_table
 from scipy.spatial.transform import Rotation, Slerp
 
 from lieskill.datasets.store import read_store
@@ -22,18 +21,10 @@ from lieskill.schemas.ingest import IngestOptions
 from lieskill.stages.ingest import ingest_sources
 
 
-def _frame(n: int, rate: float, seed: int = 0) -> tuple[pd.DataFrame, np.ndarray]:
-    t, p, _ = trajectory(n, rate=rate, seed=seed)
-    df = pd.DataFrame({"time": (t - t[0]) / 1e9})
-    for k, c in enumerate(("x", "y", "z", "qx", "qy", "qz", "qw")):
-        df[c] = p[:, k]
-    return df, p
-
-
 def test_a_non_integer_rate_is_resampled_by_time_and_said_so(tmp_path):
     rate = 1000.0 / 3.0  # 333.33 Hz
     n = 1000
-    df, p = _frame(n, rate=rate, seed=5)
+    df, p = pose_table(n, rate=rate, seed=5)
     path = tmp_path / "fast.csv"
     df.to_csv(path, index=False, float_format="%.17g")
     report = ingest_sources([path], IngestOptions(format="table"), tmp_path / "store")

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-import pandas as pd
 import pytest
-from ingest_writers import close, trajectory
+from ingest_writers import close, pose_table
 from scipy.spatial.transform import Rotation
 
 from lieskill.errors import IngestError
@@ -13,16 +12,8 @@ from lieskill.schemas.ingest import IngestOptions, TableMapping
 from lieskill.stages.ingest import load_demos
 
 
-def _frame(n: int, rate: float = 50.0, seed: int = 0) -> tuple[pd.DataFrame, np.ndarray]:
-    t, p, _ = trajectory(n, rate=rate, seed=seed)
-    df = pd.DataFrame({"time": (t - t[0]) / 1e9})
-    for k, c in enumerate(("x", "y", "z", "qx", "qy", "qz", "qw")):
-        df[c] = p[:, k]
-    return df, p
-
-
 def test_an_orientation_only_table_needs_no_position_columns(tmp_path):
-    df, p = _frame(60)
+    df, p = pose_table(60)
     path = tmp_path / "imu.csv"
     df[["time", "qx", "qy", "qz", "qw"]].to_csv(path, index=False, float_format="%.17g")
     with pytest.raises(IngestError, match=r"no column\(s\) 'x', 'y', 'z'.*position_columns: null"):
@@ -35,7 +26,7 @@ def test_an_orientation_only_table_needs_no_position_columns(tmp_path):
 
 
 def test_rotation_vector_columns_in_radians(tmp_path):
-    df, p = _frame(80, seed=3)
+    df, p = pose_table(80, seed=3)
     rv = Rotation.from_quat(p[:, 3:]).as_rotvec()
     rv[40:] *= -1.0  # the same rotation written the other way round past π is still fine
     rv[40:] = Rotation.from_rotvec(rv[40:]).inv().as_rotvec()
