@@ -141,10 +141,11 @@ def run_train(
         with Progress(*columns, transient=False) as bar:
             result = train.train_skill(data, sc.model, sc.train, target, progress=bar, resume=resume)
     else:
+        elsewhere = {} if map_candidates is None else {"map_candidates": map_candidates}
         result = train.train_skill(
-            data, sc.model, sc.train, target, progress=None, resume=resume, map_candidates=map_candidates
+            data, sc.model, sc.train, target, progress=None, resume=resume, **elsewhere
         )
-        if map_candidates is not None and sc.train.candidates:
+        if elsewhere and sc.train.candidates:
             echo(f"  train: skill {skill}: {1 + len(sc.train.candidates)} candidates as Ray tasks")
     summary: dict[str, Any] = dict(getattr(result, "summary", {}) or {})
     keys = ("epochs_run", "best_epoch", "best_val_loss", "stop_reason", "train_seconds")
