@@ -179,8 +179,9 @@ def _objectives(
     val_idx: NDArray[np.int64],
 ) -> tuple[Objective, Objective]:
     """The training and validation objectives (the validation one over all validation samples)."""
-    states = torch.as_tensor(data.states, dtype=torch.float32)
-    vels = torch.as_tensor(data.velocities, dtype=torch.float32)
+    # copies (float32): the arrays may be read-only (a Ray task's arguments are zero-copy views)
+    states = torch.tensor(data.states, dtype=torch.float32)
+    vels = torch.tensor(data.velocities, dtype=torch.float32)
     unit = 1.0 / spec.rate
     horizon = train.trajectory_horizon * (2 * math.pi * unit if spec.primitive == "limit_cycle" else unit)
 
