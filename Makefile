@@ -70,7 +70,7 @@ check: install
 # it is installed they must run: LIESKILL_REQUIRE_ROS turns their skip into a failure
 test: check sysdeps ros
 	@if [ -f $(ROS_STAMP) ]; then export LIESKILL_ROS_PYTHON="$(CURDIR)/$(ROS_VENV)/bin/python" LIESKILL_REQUIRE_ROS=1; fi; \
-	$(BIN)/python -m pytest -n 2 --dist loadgroup
+	$(BIN)/python -m pytest -n 2 --dist loadgroup --durations=30
 
 test-fast: install
 	$(BIN)/python -m pytest -n 2 --dist loadgroup -m 'not slow'

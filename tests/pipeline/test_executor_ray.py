@@ -63,6 +63,17 @@ def _processes_in(temp_dir: str) -> list[Any]:
     return found
 
 
+def _client_port() -> tuple[str, ...]:
+    """The Ray Client server's port option, only where ``ray[client]`` is installed.
+
+    ``lieskill[ray]`` does not pull it; ``ray start`` refuses the option without it and
+    otherwise starts the client server on the fixed port 10001.
+    """
+    from ray._private.utils import get_ray_client_dependency_error
+
+    return ("ray-client-server-port",) if get_ray_client_dependency_error() is None else ()
+
+
 def _start_head(temp_dir: str, log: Path) -> tuple[subprocess.Popen[bytes], str]:
     """``ray start --head`` (2 CPUs) as a user starts it: on the address Ray itself resolves for this host.
 
@@ -73,7 +84,7 @@ def _start_head(temp_dir: str, log: Path) -> tuple[subprocess.Popen[bytes], str]
     ports = {
         f"--{k}={_free_port()}"
         for k in (
-            "ray-client-server-port",
+            *_client_port(),
             "dashboard-agent-listen-port",
             "dashboard-agent-grpc-port",
             "metrics-export-port",
