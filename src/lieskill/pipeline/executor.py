@@ -38,7 +38,7 @@ from typing import Any, TypeVar
 
 from lieskill import __version__
 from lieskill.errors import ConfigError, PipelineError
-from lieskill.pipeline.remote import RemoteResult, RemoteWork, execute
+from lieskill.pipeline.remote import RemoteResult, RemoteWork, execute, threaded
 from lieskill.pipeline.runner import Stage
 from lieskill.schemas.config import RunConfig
 
@@ -410,7 +410,7 @@ class RayExecutor(Executor):
         opts: dict[str, Any] = {"num_cpus": cpus, "max_retries": self.max_retries, "retry_exceptions": False}
         if env:
             opts["runtime_env"] = {"env_vars": env}
-        remote: Any = ray.remote(_threaded).options(**opts)
+        remote: Any = ray.remote(threaded).options(**opts)
         refs = [remote.remote(fn, item, cpus) for item in items]
         try:
             for ref in refs:
@@ -436,14 +436,6 @@ class RayExecutor(Executor):
             if isinstance(job, _RayJob):
                 with contextlib.suppress(Exception):
                     ray.cancel(job.ref, force=True)
-
-
-def _threaded(fn: Callable[[_T], _R], item: _T, threads: int) -> _R:
-    """Run ``fn(item)`` on a worker with ``threads`` torch threads (the CPUs it declared)."""
-    import torch
-
-    torch.set_num_threads(threads)
-    return fn(item)
 
 
 def _first_line(exc: BaseException) -> str:

@@ -24,14 +24,18 @@ from __future__ import annotations
 
 import socket
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 from lieskill import __version__
 from lieskill.errors import PipelineError
 
-__all__ = ["RemoteResult", "RemoteWork", "check_workspace", "execute"]
+__all__ = ["RemoteResult", "RemoteWork", "check_workspace", "execute", "threaded"]
+
+_T = TypeVar("_T")
+_R = TypeVar("_R")
 
 WorkKind = Literal["train", "report"]
 
@@ -97,18 +101,21 @@ def _ray_candidates(cpus: int, max_retries: int) -> Any:
         return None
 
     def run(fn: Any, jobs: list[Any]) -> list[Any]:
-        task = ray.remote(num_cpus=cpus, max_retries=max_retries, retry_exceptions=False)(_threaded_candidate)
+        task: Any = ray.remote(num_cpus=cpus, max_retries=max_retries, retry_exceptions=False)(threaded)
         return list(ray.get([task.remote(fn, job, cpus) for job in jobs]))
 
     return run
 
 
-def _threaded_candidate(fn: Any, job: Any, cpus: int) -> Any:
-    """One candidate on a worker with ``cpus`` torch threads (train sets its own ``train.threads`` too)."""
+def threaded(fn: Callable[[_T], _R], item: _T, threads: int) -> _R:
+    """Run ``fn(item)`` on a Ray worker with ``threads`` torch threads (the CPUs its task declared).
+
+    Train sets its own ``train.threads`` as well; this covers everything before it.
+    """
     import torch
 
-    torch.set_num_threads(cpus)
-    return fn(job)
+    torch.set_num_threads(threads)
+    return fn(item)
 
 
 def check_workspace(root: Path, inputs: dict[str, str], what: str, version: str) -> None:
