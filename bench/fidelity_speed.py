@@ -3,7 +3,7 @@
 Times the demos' own spread (DTW per sample and Fréchet over every pair, batched)
 and a whole point-to-point judgement, for 6 demos of 1000 samples (30 ordered pairs,
 15 distinct ones: the DTW cost and the Fréchet distance are symmetric), and the
-single-pair :func:`lieskill.reports.metrics.dtw_distance` for comparison.
+single-pair :func:`lieskill.fidelity.metrics.dtw_distance` for comparison.
 
     python bench/fidelity_speed.py
     python bench/fidelity_speed.py --demos 10 --samples 2000
@@ -16,8 +16,8 @@ import time
 
 import numpy as np
 
-from lieskill.reports import fidelity as FI
-from lieskill.reports import metrics as M
+from lieskill.fidelity import judge as FI
+from lieskill.fidelity import metrics as M
 
 
 def _demos(n: int, samples: int, seed: int = 0) -> list[np.ndarray]:

@@ -54,11 +54,11 @@ from _common import (
     train_field,
     write_results,
 )
+from lieskill.fidelity.judge import judge_paths
+from lieskill.fidelity.metrics import dtw_distance, frechet_distance
+from lieskill.fidelity.metrics import final_pos_err as final_error
+from lieskill.fidelity.metrics import rmse_pos as rmse
 from lieskill.lie import SO3
-from lieskill.reports.fidelity import judge_paths
-from lieskill.reports.metrics import dtw_distance, frechet_distance
-from lieskill.reports.metrics import final_pos_err as final_error
-from lieskill.reports.metrics import rmse_pos as rmse
 from lieskill.schemas.skill import ModelConfig, TrainConfig
 from lieskill.stages.skilldata import SkillData
 

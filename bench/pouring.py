@@ -20,7 +20,7 @@ loss is the training demos' loss). Group Euler rollouts x ← x·exp(Δt·ξ(x))
   ``final_rot_err_rad`` (last rollout sample vs the demo's last sample);
 - ``end_pos_err_m`` / ``end_rot_err_rad``: distance to the goal after 1500 steps (median
   and max over all 163 starts); ``train_s``: training wall time;
-- DESIGN's fidelity on the held-out demos (``reports.fidelity.judge_paths``): ``spread`` (each
+- DESIGN's fidelity on the held-out demos (``fidelity.judge.judge_paths``): ``spread`` (each
   held-out demo's DTW per sample to its nearest other held-out demo, median), ``ratio`` (the
   rollouts' median DTW per sample over it) and the report's ``status``, for positions and for
   rotations (rotation vectors of the chart at the goal, rad).
@@ -55,11 +55,11 @@ from _common import (
     train_field,
     write_results,
 )
+from lieskill.fidelity.judge import judge_paths
+from lieskill.fidelity.metrics import dtw_distance, quat_angle
+from lieskill.fidelity.metrics import final_pos_err as final_error
+from lieskill.fidelity.metrics import rmse_pos as rmse
 from lieskill.lie import SE3
-from lieskill.reports.fidelity import judge_paths
-from lieskill.reports.metrics import dtw_distance, quat_angle
-from lieskill.reports.metrics import final_pos_err as final_error
-from lieskill.reports.metrics import rmse_pos as rmse
 from lieskill.schemas.skill import ModelConfig, PrimitiveConfig, TrainConfig
 from lieskill.stages.skilldata import SkillData
 

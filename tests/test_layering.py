@@ -15,6 +15,9 @@ rank    layer                                  may import (besides its own modul
         ``lieskill.atomic``, ``lieskill.digest``
 1       ``lie``                                nothing of lieskill, not even the utilities
 1       ``datasets``                           utilities
+1       ``fidelity``                           nothing of lieskill (NumPy only: the
+                                               distances the report, model selection and
+                                               the benchmarks share)
 2       ``skill``                              ``lie`` + utilities only
 3       ``runtime``                            ``skill``, ``lie`` + utilities only
 4       ``sim``, ``ros``, ``schemas``          lower ranks (sim and ros run a runtime skill;
@@ -30,7 +33,7 @@ rank    layer                                  may import (besides its own modul
 9       ``cli``                                everything
 ======  =====================================  ===========================================
 
-So ``lie ← skill ← runtime ← stages ← reports ← pipeline ← artifacts ← cli``. Today's breaches are
+So ``lie ← skill ← runtime ← stages ← reports ← pipeline ← artifacts ← cli``. Breaches, if any, are
 listed in :data:`ALLOWED`, each with its reason; a test checks that every entry is still a
 real import that still breaks a rule, so the list can only shrink. The runtime's isolation
 is also checked at run time, in ``tests/runtime/test_isolation.py``.
@@ -52,6 +55,7 @@ RANK: dict[str, int] = {
     UTILITIES: 0,
     "lie": 1,
     "datasets": 1,
+    "fidelity": 1,
     "skill": 2,
     "runtime": 3,
     "sim": 4,
@@ -66,18 +70,16 @@ RANK: dict[str, int] = {
 # layers restricted to a list of what they may import, beyond the order
 ONLY: dict[str, frozenset[str]] = {
     "lie": frozenset(),
+    "fidelity": frozenset(),
     "skill": frozenset({"lie", UTILITIES}),
     "runtime": frozenset({"skill", "lie", UTILITIES}),
 }
 STAGE_INTERNALS_DEPTH = 4  # lieskill.stages.<x>.<y>: internal to stage <x>
 
-_ISSUE_14 = "issue 14: to be removed"
-# importer module -> imported module: the breaches of today, to be removed (issue 14).
-ALLOWED: dict[tuple[str, str], str] = {
-    # stages imports reports (above it): model selection scores candidates with the report's
-    # fidelity distances (the report stage is to move into stages/ and the shared metrics below)
-    ("lieskill.stages.train.select", "lieskill.reports.fidelity"): _ISSUE_14,
-}
+# importer module -> imported module: breaches allowed for now, each with its reason. Empty:
+# the last one (model selection scoring with the report's fidelity distances) went when the
+# distances moved below the stages into lieskill.fidelity.
+ALLOWED: dict[tuple[str, str], str] = {}
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ sys.path.insert(0, str(BENCH))
 
 import lasa  # noqa: E402
 import pouring  # noqa: E402
-from lieskill.reports import metrics as _metrics  # noqa: E402
+from lieskill.fidelity import metrics as _metrics  # noqa: E402
 from lieskill.schemas.skill import FlowConfig, ModelConfig, PrimitiveConfig  # noqa: E402
 
 TINY_FLOW = FlowConfig(hidden=[16, 16], activation="relu", steps=2, kappa=0.9)

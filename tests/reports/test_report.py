@@ -126,7 +126,7 @@ def test_a_skill_trained_on_one_shape_fails_on_another(
 
     import numpy as np
 
-    from lieskill.reports.fidelity import Thresholds
+    from lieskill.fidelity.judge import Thresholds
 
     n, k = 30, len(skill_data.demo_names)
     t = np.arange(n) * skill_data.dt
@@ -228,7 +228,7 @@ def test_warnings_for_conflicts_few_demos_and_overfitting() -> None:
 def test_fidelity_decides_faithful_and_the_failure_says_what_to_try() -> None:
     import numpy as np
 
-    from lieskill.reports import fidelity as FI
+    from lieskill.fidelity import judge as FI
 
     settings = EvalSettings().__dict__
     checks = {"n_random": 10, "n_converged": 10, "lyapunov_decrease_rate": 1.0, "rollouts_finite": True}

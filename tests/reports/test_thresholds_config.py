@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 
 from lieskill.errors import ConfigError
-from lieskill.reports.fidelity import Thresholds
+from lieskill.fidelity.judge import Thresholds
 from lieskill.schemas.config import ReportThresholds, parse_config
 
 

@@ -172,8 +172,8 @@ def run_report(
     ``train_dir`` and ``out`` report another trained run into another folder (a sweep's
     trial) instead of ``skills/<skill>/`` into ``reports/<skill>/``.
     """
+    from lieskill.fidelity.judge import Thresholds
     from lieskill.pipeline.cache import content_hash
-    from lieskill.reports.fidelity import Thresholds
     from lieskill.reports.report import report_skill
     from lieskill.runtime import VelocityLimits
     from lieskill.stages.package import velocity_limits

@@ -6,7 +6,7 @@ Entry points (imported lazily, so that ``import lieskill.reports`` stays cheap):
   ``metrics.json`` and ``rollouts.rrd``, written atomically; returns the metrics.
 - :func:`report_task`: a task's index page linking its skills, with the timeline.
 
-The metric definitions are in :mod:`lieskill.reports.metrics`.
+The metric definitions are in :mod:`lieskill.fidelity.metrics`.
 """
 
 from __future__ import annotations

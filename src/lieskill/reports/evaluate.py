@@ -2,8 +2,8 @@
 
 :func:`evaluate_skill` runs everything the report shows and returns an
 :class:`Evaluation` (arrays for the figures and the rerun recording, the metrics of
-:mod:`lieskill.reports.metrics` and the fidelity figures of
-:mod:`lieskill.reports.fidelity` / :mod:`lieskill.reports.cycles`). Every rollout goes
+:mod:`lieskill.fidelity.metrics` and the fidelity figures of
+:mod:`lieskill.fidelity.judge` / :mod:`lieskill.fidelity.cycles`). Every rollout goes
 through the runtime's :class:`~lieskill.runtime.Skill` (:class:`~lieskill.reports.runner.Runner`),
 the code a packaged artifact runs.
 
@@ -42,9 +42,9 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from lieskill.reports import cycles as CY
-from lieskill.reports import fidelity as FI
-from lieskill.reports import metrics as M
+from lieskill.fidelity import cycles as CY
+from lieskill.fidelity import judge as FI
+from lieskill.fidelity import metrics as M
 from lieskill.reports.runner import Runner
 from lieskill.runtime.skill import VelocityLimits
 from lieskill.skill import StableVectorField
@@ -343,7 +343,7 @@ def _rollout_steps(run: Runner, d: _Demos, s: EvalSettings, dt: float, cycle: bo
 
 
 def _per_demo_rows(run: Runner, data: SkillData, d: _Demos, traj: F64) -> list[dict[str, Any]]:
-    """The per-demo metrics of :mod:`lieskill.reports.metrics` (index-aligned, the demo's length)."""
+    """The per-demo metrics of :mod:`lieskill.fidelity.metrics` (index-aligned, the demo's length)."""
     train_set, val_set = set(d.split[0]), set(d.split[1])
     rows: list[dict[str, Any]] = []
     for k, i in enumerate(d.ids):

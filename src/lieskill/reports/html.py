@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from lieskill.reports.metrics import PER_DEMO_METRICS
+from lieskill.fidelity.metrics import PER_DEMO_METRICS
 
 __all__ = ["FigureRef", "SkillLink", "skill_page", "task_page"]
 

@@ -26,9 +26,9 @@ import numpy as np
 from lieskill.atomic import atomic_directory, atomic_file
 from lieskill.digest import file_sha256
 from lieskill.errors import InputError
+from lieskill.fidelity.judge import Comparison, Fidelity, Status, Thresholds
 from lieskill.reports import figures as F
 from lieskill.reports.evaluate import EvalSettings, Evaluation, evaluate_skill, split_from_summary
-from lieskill.reports.fidelity import Comparison, Fidelity, Status, Thresholds
 from lieskill.reports.html import FigureRef, SkillLink, skill_page, task_page
 from lieskill.runtime.skill import VelocityLimits
 from lieskill.skill import StableVectorField

@@ -207,7 +207,7 @@ class TaskConfig(StrictModel):
 class ReportThresholds(StrictModel):
     """When a fidelity figure is good, a warning or a failure (DESIGN "Fidelity"; issue 12).
 
-    The same fields and defaults as :class:`lieskill.reports.fidelity.Thresholds`.
+    The same fields and defaults as :class:`lieskill.fidelity.judge.Thresholds`.
 
     Attributes:
         faithful: Good when the skill's figure is ≤ this × the demos' own spread.

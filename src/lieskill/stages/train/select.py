@@ -30,8 +30,8 @@ import torch
 from numpy.typing import NDArray
 
 from lieskill import atomic
+from lieskill.fidelity.judge import nearest_other, pairwise_path_distances, rollout_distances
 from lieskill.lie import group_from_spec
-from lieskill.reports.fidelity import nearest_other, pairwise_path_distances, rollout_distances
 from lieskill.skill import GroupField, StableVectorField
 from lieskill.skill.fast import CompiledField
 from lieskill.stages.skilldata import SkillData

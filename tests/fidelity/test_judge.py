@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from lieskill.reports import fidelity as FI
-from lieskill.reports import metrics as M
+from lieskill.fidelity import judge as FI
+from lieskill.fidelity import metrics as M
 
 
 def _circle(n: int = 200, z: float = 0.0, r: float = 0.2) -> np.ndarray:

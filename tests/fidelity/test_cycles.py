@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from lieskill.reports import cycles as C
+from lieskill.fidelity import cycles as C
 
 DT = 0.01
 

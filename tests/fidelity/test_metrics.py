@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lieskill.reports import metrics as M
+from lieskill.fidelity import metrics as M
 
 
 def _circle(n: int = 400) -> np.ndarray:

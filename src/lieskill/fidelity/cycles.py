@@ -2,7 +2,7 @@
 
 Plain NumPy on paths of any dimension d ≥ 2 sampled every ``dt`` seconds (positions
 of the cycle block; the chart's origin is the skill's target, the centre every
-limit-cycle skill orbits). Each figure is a :class:`~lieskill.reports.fidelity.Comparison`:
+limit-cycle skill orbits). Each figure is a :class:`~lieskill.fidelity.judge.Comparison`:
 
 - ``period``: the period of each path from its own recurrence
   (:func:`recurrence_period`: the lag at which the path's last window comes back onto
@@ -14,7 +14,7 @@ limit-cycle skill orbits). Each figure is a :class:`~lieskill.reports.fidelity.C
   ``min_{j≠i} |A_i − A_j|``.
 - ``tilt`` (d ≥ 3): the largest principal angle between one cycle's plane (least
   squares) and its demo's, against the demos' nearest other plane (at least
-  :attr:`~lieskill.reports.fidelity.Thresholds.tilt_floor_rad`).
+  :attr:`~lieskill.fidelity.judge.Thresholds.tilt_floor_rad`).
 - ``shape``: the phase-free shape distance of one cycle to its demo's
   (:func:`shape_distance`: arc-length resampled, minimised over the cyclic shift),
   against the demos' nearest other cycle.
@@ -31,7 +31,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from lieskill.reports.fidelity import (
+from lieskill.fidelity.judge import (
     Array,
     Comparison,
     Fidelity,

@@ -8,7 +8,7 @@ coordinates for Rⁿ, or any feature array), with no dependency on the report.
 Definitions (DESIGN "Fidelity"):
 
 - DTW per sample: ``DTW(a, b) / len(b)`` with a Euclidean point cost and the steps
-  (1,0), (0,1), (1,1) (:func:`lieskill.reports.metrics.dtw_distance`).
+  (1,0), (0,1), (1,1) (:func:`lieskill.fidelity.metrics.dtw_distance`).
 - A skill's distance to demo i: the DTW per sample of the rollout from demo i's first
   state, sampled at demo i's own time stamps (same count), to demo i.
 - The demos' own spread: for each demo i the DTW per sample of its nearest other demo
@@ -24,11 +24,11 @@ Definitions (DESIGN "Fidelity"):
 
 Limit cycles (period, radius/amplitude, plane, one cycle's phase-free shape, and whether
 the cycle's centre lies inside the demonstrated loop) are in
-:mod:`lieskill.reports.cycles`, which builds on the same :class:`Comparison`.
+:mod:`lieskill.fidelity.cycles`, which builds on the same :class:`Comparison`.
 
 Example::
 
-    from lieskill.reports.fidelity import Thresholds, judge_paths
+    from lieskill.fidelity.judge import Thresholds, judge_paths
     fid = judge_paths(demos, rollouts, target=np.zeros(3), dt=0.01)
     print(fid.status, [c.sentence() for c in fid.comparisons])
 """
@@ -44,7 +44,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from lieskill.reports.metrics import dtw_many, frechet_many
+from lieskill.fidelity.metrics import dtw_many, frechet_many
 
 __all__ = [
     "ARRIVAL_FRACTION",
