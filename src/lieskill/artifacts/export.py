@@ -147,24 +147,12 @@ def write_csv(
     write_text(path, "\n".join(rows) + "\n")
 
 
-def _pose_message(ts: Any, ns: int, frame_id: str, s: np.ndarray) -> Any:
-    """One ``geometry_msgs/msg/PoseStamped`` of state ``s`` (``x, y, z, qx, qy, qz, qw, …``) at ``ns``."""
-    T = ts.types
-    stamp = T["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-    header = T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
-    pose = T["geometry_msgs/msg/Pose"](
-        position=T["geometry_msgs/msg/Point"](x=float(s[0]), y=float(s[1]), z=float(s[2])),
-        orientation=T["geometry_msgs/msg/Quaternion"](
-            x=float(s[3]), y=float(s[4]), z=float(s[5]), w=float(s[6])
-        ),
-    )
-    return T["geometry_msgs/msg/PoseStamped"](header=header, pose=pose)
-
-
 def _write_bag(bag: Path, t: np.ndarray, states: np.ndarray, frame_id: str, topic: str, n_grip: int) -> None:
     """Record the poses (and gripper values) as a new rosbag2 folder ``bag`` (MCAP storage)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
+
+    from lieskill.datasets.rosmsg import pose_stamped
 
     ts = get_typestore(Stores.ROS2_HUMBLE)
     w = Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP)
@@ -176,7 +164,7 @@ def _write_bag(bag: Path, t: np.ndarray, states: np.ndarray, frame_id: str, topi
     ]
     for i in range(len(t)):
         ns = _STAMP0_NS + round(float(t[i]) * 1e9)
-        msg = _pose_message(ts, ns, frame_id, states[i])
+        msg = pose_stamped(ts, ns, frame_id, states[i][:3], states[i][3:7])
         w.write(conn, ns, ts.serialize_cdr(msg, "geometry_msgs/msg/PoseStamped"))
         for j, gc in enumerate(gconns):
             g = ts.types["std_msgs/msg/Float64"](data=float(states[i][7 + j]))

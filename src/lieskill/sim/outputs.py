@@ -118,6 +118,9 @@ def _write_mcap(run: SimRun, path: Path) -> None:
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
+    from lieskill.datasets.rosmsg import header as ros_header
+    from lieskill.datasets.rosmsg import pose_stamped
+
     ts = get_typestore(Stores.ROS2_HUMBLE)
     T = ts.types
     t0 = 1_700_000_000_000_000_000
@@ -135,17 +138,10 @@ def _write_mcap(run: SimRun, path: Path) -> None:
     )
 
     def header(ns: int, frame: str) -> Any:
-        stamp = T["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-        return T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame)
+        return ros_header(ts, ns, frame)
 
     def pose_msg(ns: int, s: Array) -> Any:
-        pose = T["geometry_msgs/msg/Pose"](
-            position=T["geometry_msgs/msg/Point"](x=float(s[0]), y=float(s[1]), z=float(s[2])),
-            orientation=T["geometry_msgs/msg/Quaternion"](
-                x=float(s[3]), y=float(s[4]), z=float(s[5]), w=float(s[6])
-            ),
-        )
-        return T["geometry_msgs/msg/PoseStamped"](header=header(ns, "world"), pose=pose)
+        return pose_stamped(ts, ns, "world", s[:3], s[3:7])
 
     names = list(run.joint_names)
     for k in range(len(run.t)):

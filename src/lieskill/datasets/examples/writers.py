@@ -22,11 +22,13 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
+from lieskill.datasets.rosmsg import POSE_STAMPED, pose_stamped, split_ns
+
 from ._motion import FloatArray, IntArray
 
 __all__ = ["JointStates", "StaticTransform", "TfTrack", "write_pose_bag_ros2", "write_tf_bag_ros1"]
 
-_POSE = "geometry_msgs/msg/PoseStamped"
+_POSE = POSE_STAMPED
 _TF = "tf2_msgs/msg/TFMessage"
 _JOINTS = "sensor_msgs/msg/JointState"
 # ROS1 Noetic's typestore in rosbags has no tf2_msgs; this is the upstream definition
@@ -65,10 +67,6 @@ class JointStates:
     frame_id: str = field(default="")
 
 
-def _split(ns: int) -> tuple[int, int]:
-    return ns // 1_000_000_000, ns % 1_000_000_000
-
-
 def write_pose_bag_ros2(
     path: Path,
     stamps_ns: IntArray,
@@ -91,22 +89,10 @@ def write_pose_bag_ros2(
         frame_id: ``header.frame_id``.
     """
     ts = get_typestore(Stores.ROS2_HUMBLE)
-    T = ts.types
-    Time, Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
-    Point, Quat = T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"]
-    Pose, PoseStamped = T["geometry_msgs/msg/Pose"], T[_POSE]
     with Writer2(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         conn = writer.add_connection(topic, _POSE, typestore=ts)
         for k in range(position.shape[0]):
-            sec, nsec = _split(int(stamps_ns[k]))
-            p, q = position[k], quat[k]
-            msg = PoseStamped(
-                header=Header(stamp=Time(sec=sec, nanosec=nsec), frame_id=frame_id),
-                pose=Pose(
-                    position=Point(x=float(p[0]), y=float(p[1]), z=float(p[2])),
-                    orientation=Quat(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])),
-                ),
-            )
+            msg = pose_stamped(ts, int(stamps_ns[k]), frame_id, position[k], quat[k])
             writer.write(conn, int(log_ns[k]), ts.serialize_cdr(msg, _POSE))
 
 
@@ -168,7 +154,7 @@ _Record = tuple[int, int, int, bytes]
 def _transform(ts: Any, ns: int, parent: str, child: str, t: Any, q: Any) -> Any:
     """A ``geometry_msgs/TransformStamped`` (header seq 0) of ``child`` in ``parent`` at ``ns``."""
     T = ts.types
-    sec, nsec = _split(ns)
+    sec, nsec = split_ns(ns)
     return T["geometry_msgs/msg/TransformStamped"](
         header=T["std_msgs/msg/Header"](
             seq=0, stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=parent
@@ -207,7 +193,7 @@ def _joint_records(ts: Any, joints: JointStates, latency: int) -> list[_Record]:
     T = ts.types
     records: list[_Record] = []
     for k in range(joints.stamps_ns.shape[0]):
-        sec, nsec = _split(int(joints.stamps_ns[k]))
+        sec, nsec = split_ns(int(joints.stamps_ns[k]))
         msg = T[_JOINTS](
             header=T["std_msgs/msg/Header"](
                 seq=k, stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=joints.frame_id
