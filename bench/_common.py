@@ -93,6 +93,9 @@ def rollout_chart(
 ) -> NDArray[np.float64]:
     """Chart-space Euler rollouts ŷ ← ŷ + Δt·svf(ŷ) of all starts at once (exact on Rⁿ).
 
+    With the field's start ramp, as the runtime executes it: step t integrates
+    ``[tΔt, (t+1)Δt]`` with the warped step (:meth:`~lieskill.skill.ramp.StartRamp.step_dt`).
+
     Args:
         fast: the compiled field.
         y0: (N, m) chart starts.
@@ -103,12 +106,14 @@ def rollout_chart(
         (steps + 1, N, m) chart states, starts first.
     """
     y = torch.as_tensor(np.asarray(y0), dtype=torch.float64)
-    h = torch.as_tensor(np.broadcast_to(np.asarray(dt, np.float64), (y.shape[0],)).copy())[:, None]
+    h = np.broadcast_to(np.asarray(dt, np.float64), (y.shape[0],)).copy()
+    ramp = fast.model.ramp
     out = np.empty((steps + 1, *y.shape))
     out[0] = y.numpy()
     with torch.no_grad(), one_thread():
         for t in range(steps):
-            y = y + h * fast(y).to(torch.float64)
+            ht = ramp.warped_array(h * (t + 1)) - ramp.warped_array(h * t) if ramp.active else h
+            y = y + torch.from_numpy(ht)[:, None] * fast(y).to(torch.float64)
             out[t + 1] = y.numpy()
     return out
 
@@ -124,6 +129,9 @@ def rollout_group(
     tol: float | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]:
     """Group Euler rollouts x ← x·exp(Δt·ξ(x)) of all starts at once (thesis eq. 3.20).
+
+    With the field's start ramp, as the runtime executes it (the warped step of
+    :meth:`~lieskill.skill.ramp.StartRamp.step_dt`).
 
     Args:
         fast: the compiled field (chart velocities at chart points Log_{x_H}(x)).
@@ -155,7 +163,8 @@ def rollout_group(
         for t in range(steps):
             y = group.log_at(x, tgt)
             yd = fast(y).to(torch.float64)
-            x = group.normalize(group.compose(x, group.exp(dt * group.chart_to_body(y, yd))))
+            h = fast.model.ramp.step_dt(t * dt, dt)
+            x = group.normalize(group.compose(x, group.exp(h * group.chart_to_body(y, yd))))
             if t < keep:
                 rec[t + 1] = x.numpy()
             if tol is not None:

@@ -33,15 +33,18 @@ def test_a_skill_summary_lists_the_manifest_in_order(artifact: Path) -> None:
     labels = [label for label, _ in s.rows]
     head = ["artifact", "integrity", "signature", "group / chart", "primitive", "constraint", "network"]
     assert labels[:7] == head
-    assert labels[7:13] == [
-        "target x_H", "target gripper", "normalisation", "velocity limits", "evaluator here", "training",
+    assert labels[7:14] == [
+        "start ramp", "target x_H", "target gripper", "normalisation", "velocity limits", "evaluator here",
+        "training",
     ]  # fmt: skip
-    assert labels[13] == "dataset" and labels[-1] == "files"
-    assert labels[14:-1] and all(k.startswith("metric ") for k in labels[14:-1])
+    assert labels[14] == "dataset" and labels[-1] == "files"
+    assert labels[15:-1] and all(k.startswith("metric ") for k in labels[15:-1])
     rows = dict(s.rows)
     assert rows["artifact"].startswith(f"{artifact}  (schema v1, lieskill ")
     assert rows["signature"].startswith("unsigned") and rows["group / chart"] == "se3xr1 / decoupled"
     assert rows["evaluator here"] == evaluator()
+    tau = read_artifact(artifact).manifest["network"]["field_spec"]["start_ramp"]
+    assert rows["start ramp"].startswith(f"τ = {tau:.3g} s" if tau > 0 else "none")
     assert rows["files"].endswith(" bytes") and "model.safetensors" in rows["files"]
 
 

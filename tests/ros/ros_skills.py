@@ -56,7 +56,10 @@ def cycle_skill(tmp: Path, epochs: int = 3) -> Path:
         flow=FlowConfig(hidden=[16, 16], steps=2),
         primitive=PrimitiveConfig(kind="limit_cycle", hidden=[8], omega_hidden=[8]),
     )
-    train = TrainConfig(epochs=epochs, batch_size=64, lr=1e-2, patience=50, checkpoint_every=5, threads=1)
+    train = TrainConfig(
+        epochs=epochs, batch_size=64, lr=1e-2, patience=50, checkpoint_every=5, threads=1,
+        epoch_samples=None, candidates=[],  # one tiny model: the tests are about the node, not fidelity
+    )
     out = tmp / "skills" / data.name
     train_skill(data, model, train, out)
     return package_skill(out, data, tmp / "artifacts", **FRAMES)  # type: ignore[arg-type]

@@ -102,6 +102,7 @@ def _skill_rows(m: dict[str, Any]) -> list[Row]:
         ("primitive", str(m.get("primitive"))),
         ("constraint", f"{c.get('kind')} (δ {c.get('delta')}, box {c.get('box')})"),
         ("network", _network(m["network"])),
+        ("start ramp", _ramp(m["network"]["field_spec"].get("start_ramp", 0.0))),
         *_target_rows(m),
         _limits_row(m.get("limits")),
         ("evaluator here", evaluator()),
@@ -120,6 +121,12 @@ def _network(net: dict[str, Any]) -> str:
         f"κ {fs.get('kappa')}; primitive net {fs.get('prim_hidden')}; "
         f"{net.get('param_count')} parameters"
     )
+
+
+def _ramp(tau: object) -> str:
+    if not isinstance(tau, (int, float)) or not tau > 0:
+        return "none (full speed from the start)"
+    return f"τ = {tau:.3g} s: velocity × (1 − exp(−(t/τ)²)) of the time since the skill started"
 
 
 def _target_rows(m: dict[str, Any]) -> list[Row]:

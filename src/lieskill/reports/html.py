@@ -137,6 +137,7 @@ _HEADLINE = [
     ("val_loss", "validation loss (best epoch)"),
     ("epochs", "epochs run"),
     ("train_seconds", "training time (s)"),
+    ("start_ramp_s", "start ramp τ (s): velocity × (1 − exp(−(t/τ)²)) after the start; 0: none"),
 ]
 
 

@@ -460,6 +460,7 @@ def _headline(
     metrics["val_loss"] = summary.get("best_val_loss")
     metrics["train_seconds"] = summary.get("train_seconds")
     metrics["epochs"] = summary.get("epochs_run")
+    metrics["start_ramp_s"] = float((summary.get("start_ramp") or {}).get("tau_s", 0.0))
     metrics["stable"] = stable
     metrics["faithful"] = fid.status != "fail"
     for c in fid.comparisons:

@@ -121,8 +121,8 @@ class Runner:
         return self._chunked(lambda c: self.cf.latent_and_jacobian(c * (1.0 / self.scale))[0].clone(), y)
 
     # -------------------------------------------------------------- rollouts
-    def step(self, x: F64, dt: float) -> F64:
-        """One control step of ``Skill.step`` for a batch (B, rep).
+    def step(self, x: F64, dt: float, t: float | None = None) -> F64:
+        """One control step of ``Skill.step`` for a batch (B, rep), at ``t`` s since the start (ramp).
 
         Non-finite states stay non-finite; a state where the runtime refuses to command
         (``ModelError``: the field is not finite there) becomes NaN and is counted in
@@ -134,24 +134,27 @@ class Runner:
             return out
         n = 1 if self.max_step is None else max(1, math.ceil(dt / self.max_step - 1e-9))
         try:
-            out[ok] = self._steps(x[ok], dt, n)
+            out[ok] = self._steps(x[ok], dt, n, t)
         except ModelError:
             for i in ok:
                 try:
-                    out[i] = self._steps(x[i : i + 1], dt, n)[0]
+                    out[i] = self._steps(x[i : i + 1], dt, n, t)[0]
                 except ModelError:
                     self.refused += 1
         return out
 
-    def _steps(self, x: F64, dt: float, n: int) -> F64:
-        for _ in range(n):
-            x = self.skill.step(x, dt / n)
+    def _steps(self, x: F64, dt: float, n: int, t: float | None) -> F64:
+        for j in range(n):
+            x = self.skill.step(x, dt / n, t=None if t is None else t + j * dt / n)
         return x
 
     def rollout(
         self, x0: F64, dt: float, steps: int, disturbance: Callable[[int, F64], F64] | None = None
     ) -> F64:
         """(steps+1, B, rep) states from x0 (B, rep), stepped by :meth:`step` (``Skill.step``).
+
+        The skill starts at x0: step t runs at ``t·dt`` seconds, with the start ramp, as
+        ``Skill.rollout`` does.
 
         Without a disturbance the open-loop law (eq. 3.20, what ``Skill.rollout`` runs);
         with one the reactive law (eq. 3.21): the measured states
@@ -160,12 +163,12 @@ class Runner:
         x = np.asarray(x0, dtype=np.float64)
         out = [x if disturbance is None else np.asarray(disturbance(0, x), dtype=np.float64)]
         for t in range(steps):
-            nxt = self.step(out[-1], dt)
+            nxt = self.step(out[-1], dt, t * dt)
             out.append(nxt if disturbance is None else np.asarray(disturbance(t + 1, nxt), dtype=np.float64))
         return np.stack(out)
 
     def converge(self, x0: F64, dt: float, steps: int, done: Done | None = None, every: int = 25) -> F64:
-        """The states after ``steps`` steps of ``Skill.step`` (no history kept).
+        """The states after ``steps`` steps of ``Skill.step`` from x0 (no history kept; with the start ramp).
 
         Every ``every`` steps the states ``done`` reports converged are frozen ("converged
         within the horizon"), and so are states that became non-finite (they keep their
@@ -175,7 +178,7 @@ class Runner:
         active = np.arange(len(out))
         cur = out.copy()
         for k in range(steps):
-            cur = self.step(cur, dt)
+            cur = self.step(cur, dt, k * dt)
             bad = ~np.isfinite(cur).all(axis=1)
             check = done is not None and (k + 1) % every == 0 and k + 1 < steps
             fin = (done(cur) if check and done is not None else np.zeros(len(cur), bool)) | bad

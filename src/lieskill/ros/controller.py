@@ -217,6 +217,7 @@ class Controller:
         self.step = 0
         self.active = 0
         self.switches = 0
+        self._skill_t0 = 0.0
         self.changed = True
         self.distance: float | None = None
         self._zero = np.zeros(6 + self.gripper_dims)
@@ -317,6 +318,7 @@ class Controller:
         self.step = 0
         self.active = 0
         self.switches = 0
+        self._skill_t0 = now  # when the active skill started (its start ramp)
         self._prev = self._zero.copy()
         self._prev_t = None
         self._last = None
@@ -370,7 +372,7 @@ class Controller:
         pose, g = checked
         x = np.concatenate([pose, g])
         try:
-            active, vel, dist = self._query(x)
+            active, vel, dist = self._query(x, now)
         except ModelError as exc:
             return self._stop("error", f"the skill refused the pose: {exc}", now)
         # Skill.converged's rule (‖Log‖ ≤ tolerance, never for a limit cycle) on the distance at hand
@@ -380,6 +382,7 @@ class Controller:
             return self._stop("error", "the distance to the target is not finite", now)
         if active != self.active:
             self.active = active
+            self._skill_t0 = now
             self.switches += 1
             self.changed = True
         xi = self._limit_acceleration(np.concatenate([vel.twist, vel.gripper]), now)
@@ -409,8 +412,11 @@ class Controller:
             return f"gripper values {np.asarray(g).tolist()} are not {self.gripper_dims} finite numbers"
         return pose, g
 
-    def _query(self, x: Array) -> tuple[int, Velocity, float]:
+    def _query(self, x: Array, now: float) -> tuple[int, Velocity, float]:
         """The skill to run at state ``x`` (the runtime's switching rule), its velocity and distance.
+
+        The velocity carries the skill's start ramp: ``now`` minus when it became active
+        (0 for a skill that becomes active now).
 
         Raises:
             ModelError: the runtime refuses the state.
@@ -420,7 +426,8 @@ class Controller:
         # asked when the active skill may have arrived (it switches on nothing else)
         if active < n - 1 and self.skill_distance(active, x) <= 1.001 * self._tolerances[active] + 1e-9:
             active = int(self._task.advance(x, active))
-        vel = self._task.skills[active].velocity(x)
+        t = now - self._skill_t0 if active == self.active else 0.0
+        vel = self._task.skills[active].velocity(x, t=t)
         return active, vel, self.skill_distance(active, x)
 
     def _transition(self, conv: bool, dist: float, now: float) -> Decision | None:

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from lieskill.errors import ArtifactError
+from lieskill.skill.ramp import MAX_START_RAMP_S
 
 __all__ = [
     "LIMITS",
@@ -188,6 +189,10 @@ def check_field_spec(spec: Any, where: Path | str) -> None:
     for key in ("rate", "speed_bound"):
         if key in spec and not (_number(spec[key]) and spec[key] > 0):
             raise _refuse(where, f"network.field_spec.{key}", spec[key], "is not a positive finite number")
+    ramp = spec.get("start_ramp", 0.0)
+    if not (_number(ramp) and 0.0 <= ramp <= MAX_START_RAMP_S):
+        why = f"is not a start ramp time in 0–{MAX_START_RAMP_S:g} s"
+        raise _refuse(where, "network.field_spec.start_ramp", ramp, why)
     for key in ("activation", "primitive", "prim_activation"):
         if key in spec and not isinstance(spec[key], str):
             raise _refuse(where, f"network.field_spec.{key}", spec[key], "is not a name")

@@ -24,6 +24,7 @@ from lieskill.lie import LieGroup, group_from_spec, matrix_to_quat
 from lieskill.runtime.fastchart import DecoupledChart
 from lieskill.skill import FieldSpec, StableVectorField
 from lieskill.skill.fast import CompiledField
+from lieskill.skill.ramp import StartRamp
 from lieskill.skill.rollout import closed_loop
 
 __all__ = [
@@ -99,6 +100,17 @@ def check_dt(dt: object) -> float:
         raise ModelError(f"dt must be a number of seconds, got {dt!r}") from None
     if not (math.isfinite(v) and v > 0):
         raise ModelError(f"dt must be a finite positive number of seconds, got {dt!r}")
+    return v
+
+
+def _time(t: object) -> float:
+    """A time since the skill started (s), refused unless finite (negative counts as the start)."""
+    try:
+        v = float(t)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ModelError(f"t (seconds since the skill started) must be a number, got {t!r}") from None
+    if not math.isfinite(v):
+        raise ModelError(f"t (seconds since the skill started) must be finite, got {t!r}")
     return v
 
 
@@ -213,6 +225,11 @@ class Skill:
     def spec(self) -> FieldSpec:
         """The network's field spec."""
         return self.model.spec
+
+    @property
+    def ramp(self) -> StartRamp:
+        """The start ramp every execution applies (``field_spec.start_ramp``; τ = 0: none)."""
+        return self.model.ramp
 
     def __repr__(self) -> str:
         return f"Skill({self.name!r}, group={self.group.name!r}, target={np.round(self.target, 4).tolist()})"
@@ -373,24 +390,31 @@ class Skill:
             return self.group.compose(x, self.group.exp(dt * self._twist(x)))
 
     # ------------------------------------------------------------------ API
-    def velocity(self, pose: ArrayLike, gripper: ArrayLike | None = None) -> Velocity:
+    def velocity(
+        self, pose: ArrayLike, gripper: ArrayLike | None = None, t: float | None = None
+    ) -> Velocity:
         """The commanded body twist and gripper rate at one pose or a batch (thesis eq. 3.9).
 
         The field's twist, scaled down where it exceeds :attr:`velocity_limits`
-        (direction kept, see :meth:`_saturate`).
+        (direction kept, see :meth:`_saturate`), times the start ramp s(t) at ``t``
+        seconds since the skill started (:attr:`ramp`; ``None``: the field itself).
 
         Args:
             pose: ``(..., 7)`` poses (or full states ``(..., state_dim)``).
             gripper: ``(..., k)`` gripper values (default: the target's).
+            t: time since the skill started (s), for the start ramp; ``None``: no ramp.
 
         Returns:
             :class:`Velocity` ``(twist (..., 6), gripper (..., k))``.
         """
         xs = self.state(pose, gripper)
+        gain = 1.0 if t is None else self.ramp.gain(_time(t))
         if self._fast is not None and xs.ndim == 1:
             y1, rot = self._fast.chart1(xs.tolist())
             yd1 = self.compiled.velocity1(y1).tolist()
             xi1 = np.array(self._saturate1(self._fast.to_body1(y1, yd1, rot)))
+            if gain != 1.0:
+                xi1 = xi1 * gain
             n = xi1.shape[0] - self.gripper_dims
             return Velocity(xi1[:n], xi1[n:])
         if self._fast is not None:
@@ -399,6 +423,8 @@ class Skill:
         else:
             x, batch = self._tensor(xs)
             xi = self._twist(x).to(torch.float64).numpy().reshape(*batch, -1)
+        if gain != 1.0:
+            xi = xi * gain
         n = xi.shape[-1] - self.gripper_dims
         return Velocity(xi[..., :n], xi[..., n:])
 
@@ -425,16 +451,25 @@ class Skill:
         out: NDArray[np.bool_] = d <= tolerance
         return out
 
-    def step(self, pose: ArrayLike, dt: float, gripper: ArrayLike | None = None) -> Array:
+    def step(
+        self, pose: ArrayLike, dt: float, gripper: ArrayLike | None = None, t: float | None = None
+    ) -> Array:
         """One control step ``x·exp(Δt·ξ(x))`` (thesis eq. 3.20/3.21 on the group).
+
+        With ``t`` (seconds since the skill started) the step integrates ``[t, t + Δt]``
+        of the ramped motion: Δt becomes the start ramp's warped step
+        (:meth:`~lieskill.skill.ramp.StartRamp.step_dt`); ``None``: the field itself.
 
         Returns:
             The next state(s) ``(..., state_dim)``.
 
         Raises:
-            ModelError: ``dt`` is not a finite positive number, or a bad state.
+            ModelError: ``dt`` is not a finite positive number, ``t`` not a finite time, or
+                a bad state.
         """
         h = check_dt(dt)
+        if t is not None:
+            h = self.ramp.step_dt(_time(t), h)
         x, batch = self._tensor(self.state(pose, gripper))
         out: Array = self._step(x, h).to(torch.float64).numpy().reshape(*batch, -1)
         return out
@@ -449,6 +484,11 @@ class Skill:
         gripper: ArrayLike | None = None,
     ) -> Rollout:
         """Execute the skill for ``steps`` steps of ``dt`` from one start or a batch.
+
+        The rollout starts the skill at its first step: step t integrates
+        ``[t·Δt, (t+1)·Δt]`` with the start ramp (:attr:`ramp`, the warped step of
+        :meth:`~lieskill.skill.ramp.StartRamp.step_dt`), so it leaves the start at rest
+        and follows the same path as the field's own flow.
 
         ``open_loop`` (eq. 3.20): ``x_des(t+1) = x_des(t)·exp(Δt·ξ(x_des(t)))``; a
         disturbance moves the measured state, not the plan. ``reactive`` (eq. 3.21):
@@ -478,9 +518,9 @@ class Skill:
             m = np.asarray(disturbance(t, x.reshape(*batch, -1)), dtype=np.float64)
             return self.state(m).reshape(-1, self.state_dim)
 
-        def step(src: Array) -> Array:
+        def step(src: Array, t: int) -> Array:
             xt, _ = self._tensor(src)
-            out: Array = self._step(xt, h).to(torch.float64).numpy()
+            out: Array = self._step(xt, self.ramp.step_dt(t * h, h)).to(torch.float64).numpy()
             return out
 
         des, meas = closed_loop(x0.reshape(-1, self.state_dim), steps, mode, step, measure, np.stack)

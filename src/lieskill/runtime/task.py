@@ -75,16 +75,33 @@ class Task:
                 act.reshape(-1)[idx] = i + 1
         return act
 
-    def step(self, x: ArrayLike, dt: float, active: ArrayLike) -> Array:
-        """One step of each state ``(..., state_dim)`` under its active skill index."""
+    def step(
+        self, x: ArrayLike, dt: float, active: ArrayLike, since: ArrayLike | None = None
+    ) -> Array:
+        """One step of each state ``(..., state_dim)`` under its active skill index.
+
+        Args:
+            x: the states.
+            dt: the step (s).
+            active: each state's active skill index.
+            since: seconds since each state's active skill started, for its start ramp
+                (:meth:`Skill.step`'s ``t``); ``None``: the fields themselves.
+        """
         dt = check_dt(dt)
         xs = self.skills[0].state(x)
         act = np.broadcast_to(np.asarray(active, dtype=np.int64), xs.shape[:-1])
+        ts = None if since is None else np.broadcast_to(np.asarray(since, dtype=np.float64), act.shape)
         out = np.empty_like(xs)
         for i, sk in enumerate(self.skills):
             sel = act == i
-            if sel.any():
+            if not sel.any():
+                continue
+            if ts is None:
                 out[sel] = sk.step(xs[sel], dt)
+                continue
+            for t in np.unique(ts[sel]):  # states that started this skill together step together
+                same = sel & (ts == t)
+                out[same] = sk.step(xs[same], dt, t=float(t))
         return out
 
     def rollout(
@@ -97,6 +114,9 @@ class Task:
         gripper: ArrayLike | None = None,
     ) -> TaskRollout:
         """Run the task from one start or a batch (see :meth:`Skill.rollout` for the modes).
+
+        Each skill starts with its start ramp when it becomes active (at the first step for
+        the first skill, at the switch for the next ones).
 
         Returns:
             :class:`TaskRollout` with the states and the active skill per step.
@@ -113,11 +133,17 @@ class Task:
             return self.skills[0].state(np.asarray(disturbance(t, x), dtype=np.float64)).reshape(x.shape)
 
         acts = [np.zeros(batch, dtype=np.int64)]
+        since = np.zeros(batch)  # time since each state's active skill started (its start ramp)
 
-        def step(src: Array) -> Array:
-            acts[-1] = self.advance(src, acts[-1])  # the skill active at this step
+        def step(src: Array, _t: int) -> Array:
+            nonlocal since
+            before = acts[-1]
+            acts[-1] = self.advance(src, before)  # the skill active at this step
+            since = np.where(acts[-1] != before, 0.0, since)
             acts.append(acts[-1].copy())
-            return self.step(src, dt, acts[-2])
+            out = self.step(src, dt, acts[-2], since)
+            since = since + dt
+            return out
 
         des, meas = closed_loop(x0, steps, mode, step, measure, np.stack)
         acts[-1] = self.advance(des[-1] if mode == "open_loop" else meas[-1], acts[-1])

@@ -17,6 +17,7 @@ from lieskill.schemas.base import StrictModel
 __all__ = [
     "MAX_DEPTH",
     "MAX_SEED",
+    "MAX_START_RAMP_S",
     "MAX_THREADS",
     "MAX_WIDTH",
     "BoxConfig",
@@ -42,6 +43,9 @@ MAX_SEED = 2**32 - 1
 
 Width = Annotated[int, Field(ge=1, le=MAX_WIDTH)]
 Positive = Annotated[float, Field(gt=0.0)]
+#: Longest start ramp τ (s); the same bound as ``lieskill.skill.ramp.MAX_START_RAMP_S`` (a test checks).
+MAX_START_RAMP_S = 3600.0
+RampTime = Annotated[float, Field(ge=0.0, le=MAX_START_RAMP_S, allow_inf_nan=False)]
 
 
 def _widths(default: list[int], description: str) -> Any:
@@ -130,6 +134,14 @@ class ModelConfig(StrictModel):
         description=(
             "time unit of the primitive's speeds (s), > 0; auto: from the demos (their median duration "
             "for point attractors, period / 2π for limit cycles); ε is in units of 1/time_scale"
+        ),
+    )
+    start_ramp: Literal["auto"] | RampTime = Field(
+        "auto",
+        description=(
+            "τ (s) of the start ramp s(t) = 1 − exp(−(t/τ)²) that scales the commanded velocity by the "
+            "time since the skill started (the same path, started from rest as the demos are); auto: "
+            "fitted after training to the training demos' timing; 0: none"
         ),
     )
     constraint: ConstraintConfig = ConstraintConfig()

@@ -234,7 +234,8 @@ def _commanded(task: Task, x0: Array, options: SimOptions, dt: float) -> tuple[A
         more = n_steps - (len(commanded) - 1)
         if more > 0:
             tail, tail_act = commanded_motion(
-                task, commanded[-1], dt, more, active0=int(commanded_active[-1])
+                task, commanded[-1], dt, more, active0=int(commanded_active[-1]),
+                since0=since_switch(commanded_active, dt),
             )
             commanded = np.concatenate([commanded, tail[1:]])
             commanded_active = np.concatenate([commanded_active[:-1], tail_act])
@@ -261,7 +262,10 @@ def _after_push(plan: RunPlan, loop: ControlLoop) -> list[Array]:
         k_next = round(loop.pushes[i + 1].start_s / dt) if i + 1 < len(loop.pushes) else last_k
         steps = max(0, k_next - k_end)
         try:
-            ref, _ = commanded_motion(plan.task, rec.state[k_end], dt, steps, active0=int(rec.active[k_end]))
+            since = since_switch(rec.active[: k_end + 1], dt)
+            ref, _ = commanded_motion(
+                plan.task, rec.state[k_end], dt, steps, active0=int(rec.active[k_end]), since0=since
+            )
         except ModelError:
             ref = rec.state[k_end : k_end + 1]
         out.append(ref)
@@ -313,16 +317,33 @@ def _sim_run(plan: RunPlan, world: World, loop: ControlLoop, q0: Array, after_pu
     )
 
 
+def since_switch(active: NDArray[np.int64], dt: float) -> float:
+    """Seconds the last entry's skill has been active in a per-step record ``active`` of step ``dt``."""
+    a = np.asarray(active).reshape(-1)
+    if not len(a):
+        return 0.0
+    changed = np.flatnonzero(a != a[-1])
+    first = int(changed[-1]) + 1 if len(changed) else 0
+    return (len(a) - 1 - first) * dt
+
+
 def commanded_motion(
-    task: Task, x0: Array, dt: float, steps: int, after_arrival: int | None = None, active0: int = 0
+    task: Task,
+    x0: Array,
+    dt: float,
+    steps: int,
+    after_arrival: int | None = None,
+    active0: int = 0,
+    since0: float = 0.0,
 ) -> tuple[Array, NDArray[np.int64]]:
     """The runtime's reactive rollout from ``x0`` (what :meth:`Task.rollout` computes, step for step).
 
     The loop is :meth:`Task.rollout`'s without a disturbance — ``advance`` then ``step``
-    on the previous state — so that it can stop ``after_arrival`` steps after the last
-    skill arrived within 1 cm of its target (``None``: run all ``steps``), or continue
-    a motion from its skill ``active0``; ``tests/sim/test_run.py`` checks it equals
-    ``Task.rollout``.
+    on the previous state, each skill with its start ramp from when it became active —
+    so that it can stop ``after_arrival`` steps after the last skill arrived within 1 cm
+    of its target (``None``: run all ``steps``), or continue a motion from its skill
+    ``active0``, started ``since0`` seconds before; ``tests/sim/test_run.py`` checks it
+    equals ``Task.rollout``.
 
     Returns:
         ``(states (n + 1, state_dim), active skill per state (n + 1,))``.
@@ -331,11 +352,14 @@ def commanded_motion(
     x = task.skills[0].state(x0)
     act = np.asarray(active0, dtype=np.int64)
     xs, acts = [x], []
-    stop = steps
+    stop, since = steps, float(since0)
     for k in range(steps):
+        before = int(act)
         act = task.advance(x, act)
+        since = 0.0 if int(act) != before else since
         acts.append(int(act))
-        x = task.step(x, dt, act)
+        x = task.step(x, dt, act, since)
+        since += dt
         xs.append(x)
         if (
             after_arrival is not None

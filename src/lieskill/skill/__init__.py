@@ -14,6 +14,7 @@ from lieskill.skill.primitives import (
     TanhPrimitive,
     fit_cycle_plane,
 )
+from lieskill.skill.ramp import StartRamp
 from lieskill.skill.rollout import GroupField, RolloutResult
 
 __all__ = [
@@ -28,6 +29,7 @@ __all__ = [
     "LinearPrimitive",
     "RolloutResult",
     "StableVectorField",
+    "StartRamp",
     "TanhPrimitive",
     "WorkspaceBox",
     "fit_cycle_plane",

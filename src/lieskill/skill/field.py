@@ -29,6 +29,7 @@ from lieskill.skill.primitives import (
     Primitive,
     TanhPrimitive,
 )
+from lieskill.skill.ramp import StartRamp
 
 __all__ = ["FieldSpec", "StableVectorField"]
 
@@ -52,6 +53,8 @@ class FieldSpec:
         plane: the cycle plane (limit cycles only), :meth:`CyclePlane.to_dict` form.
         rate: the primitive's time unit (1/s), see :class:`~lieskill.skill.primitives.Primitive`.
         speed_bound: the primitive's speed networks' output bound (speeds within rate·e^{±bound}).
+        start_ramp: τ (s) of the start ramp every execution applies (0: none), see
+            :class:`~lieskill.skill.ramp.StartRamp`; fitted by training, not part of the field.
     """
 
     layout: list[list[Any]]
@@ -70,6 +73,7 @@ class FieldSpec:
     plane: dict[str, Any] | None = None
     rate: float = 1.0
     speed_bound: float = 3.0
+    start_ramp: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form (for manifests and config files)."""
@@ -108,6 +112,7 @@ class StableVectorField(nn.Module):
             lipschitz_share=spec.lipschitz_share,
         )
         self.primitive = self._make_primitive(spec)
+        self.ramp = StartRamp(float(spec.start_ramp))  # how executions start; not part of forward
 
     def _make_primitive(self, spec: FieldSpec) -> Primitive:
         m = self.layout.dim

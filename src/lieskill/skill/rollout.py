@@ -17,6 +17,7 @@ from torch import Tensor
 
 from lieskill.errors import ModelError
 from lieskill.skill.field import StableVectorField
+from lieskill.skill.ramp import StartRamp
 
 __all__ = ["Disturbance", "GroupField", "Integrator", "RolloutResult", "closed_loop"]
 
@@ -45,7 +46,7 @@ def closed_loop(
     x0: _S,
     steps: int,
     mode: Literal["open_loop", "reactive"],
-    step: Callable[[_S], _S],
+    step: Callable[[_S, int], _S],
     measure: Callable[[int, _S], _S],
     stack: Callable[[list[_S]], _S],
 ) -> tuple[_S, _S]:
@@ -60,7 +61,7 @@ def closed_loop(
         x0: the start state(s).
         steps: number of steps.
         mode: ``open_loop`` or ``reactive``.
-        step: one step of the policy from a state.
+        step: ``step(x, t)``: step t of the policy (from time ``t·Δt`` since the start) from state x.
         measure: the measured state at step t of a desired one (a push, or the identity).
         stack: stacks the list of states along a new first axis (``torch.stack``, ``np.stack``).
 
@@ -69,7 +70,7 @@ def closed_loop(
     """
     des, meas = [x0], [measure(0, x0)]
     for t in range(steps):
-        nxt = step(des[-1] if mode == "open_loop" else meas[-1])
+        nxt = step(des[-1] if mode == "open_loop" else meas[-1], t)
         des.append(nxt)
         meas.append(measure(t + 1, nxt))
     return stack(des), stack(meas)
@@ -147,8 +148,13 @@ class GroupField:
         mode: Literal["open_loop", "reactive"] = "open_loop",
         disturbance: Disturbance | None = None,
         integrator: Integrator = "euler",
+        ramp: StartRamp | None = None,
     ) -> RolloutResult:
         """Roll the policy out for ``steps`` steps of ``dt``.
+
+        Step t integrates ``[t·Δt, (t+1)·Δt]`` of the ramped motion ``ẋ = s(t)·ξ(x)``
+        (``ramp``, default the field's :attr:`~lieskill.skill.field.StableVectorField.ramp`):
+        the autonomous step of :meth:`~lieskill.skill.ramp.StartRamp.step_dt`.
 
         ``open_loop`` (eq. 3.20): the desired state is integrated from itself,
         ``x_des(t+1) = x_des(t)·exp(Δt·svf(x_des(t)))``; a disturbance moves the
@@ -163,8 +169,10 @@ class GroupField:
         def measure(t: int, x: Tensor) -> Tensor:
             return x if disturbance is None else disturbance(t, x)
 
-        def step(x: Tensor) -> Tensor:
-            return self.step(x, dt, integrator)
+        r = self.field.ramp if ramp is None else ramp
+
+        def step(x: Tensor, t: int) -> Tensor:
+            return self.step(x, r.step_dt(t * dt, dt), integrator)
 
         with torch.no_grad():
             des, meas = closed_loop(start, steps, mode, step, measure, torch.stack)

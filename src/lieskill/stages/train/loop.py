@@ -29,7 +29,7 @@ import math
 import shutil
 import time
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +48,7 @@ from lieskill.skill.threads import torch_threads
 from lieskill.stages.skilldata import SkillData
 from lieskill.stages.train.checkpoint import TrainState, load_checkpoint, save_checkpoint
 from lieskill.stages.train.objective import Objective
+from lieskill.stages.train.ramp import fit_start_ramp
 from lieskill.stages.train.select import CandidateScore, fidelity_score, replace_dir, write_selection
 from lieskill.stages.train.spec import build_field_spec_with_warnings
 from lieskill.stages.trained import TrainedSkillDir
@@ -431,8 +432,17 @@ def _train_one(
             if callback is not None:
                 callback(m)
 
+    ramp: dict[str, Any] = {"tau_s": spec.start_ramp, "fitted": False}
+    if model.start_ramp == "auto":
+        with _torch_settings(train.threads):
+            net.load_state_dict(state.best_weights)
+            net.eval()
+            fit = fit_start_ramp(net, data, tr_demos)
+        spec = replace(spec, start_ramp=fit.tau)
+        ramp = {**fit.to_dict(), "fitted": True}
     summary = {
         "skill": data.name,
+        "start_ramp": ramp,
         **_state_summary(state, stop, resumed_from),
         **_split_summary(train, tr_demos, val_demos, len(tr_idx), len(val_idx)),
         "samples_per_epoch": int(run.per_epoch),

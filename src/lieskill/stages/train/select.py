@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from lieskill import atomic
 from lieskill.fidelity.judge import nearest_other, pairwise_path_distances, rollout_distances
 from lieskill.lie import group_from_spec
-from lieskill.skill import GroupField, StableVectorField
+from lieskill.skill import GroupField, StableVectorField, StartRamp
 from lieskill.skill.fast import CompiledField
 from lieskill.stages.skilldata import SkillData
 from lieskill.stages.trained import TrainedSkillDir
@@ -70,12 +70,20 @@ def _group(data: SkillData) -> Any:
     return group_from_spec(data.group)
 
 
-def rollouts_from_starts(net: StableVectorField, data: SkillData, demos: list[int]) -> list[F64]:
+def rollouts_from_starts(
+    net: StableVectorField,
+    data: SkillData,
+    demos: list[int],
+    substeps: int = 1,
+    ramp: StartRamp | None = None,
+) -> list[F64]:
     """Chart-coordinate rollouts from the first state of each demo, for its own length (float64).
 
     The skill's own rollout (:meth:`~lieskill.skill.GroupField.rollout`, Euler on the
-    group, eq. 3.20) with the compiled field; a candidate whose field is not finite
-    somewhere stands still there instead of spreading NaN into its score.
+    group, eq. 3.20, with the field's start ramp unless ``ramp`` is given) with the
+    compiled field; a candidate whose field is not finite somewhere stands still there
+    instead of spreading NaN into its score. ``substeps`` > 1 steps at ``dt / substeps``
+    and returns every sub-step (``substeps·(n − 1) + 1`` states for a demo of n samples).
     """
     G = _group(data)
     target = torch.as_tensor(np.asarray(data.target), dtype=torch.float64)
@@ -87,11 +95,12 @@ def rollouts_from_starts(net: StableVectorField, data: SkillData, demos: list[in
         return torch.nan_to_num(cf(y).to(torch.float64), nan=0.0, posinf=0.0, neginf=0.0)
 
     gf = GroupField(G, target, net, evaluate=finite_velocity)
-    res = gf.rollout(G.exp_at(y0, target), float(data.dt), max(len(sl) for sl in slices) - 1)
+    n = substeps * (max(len(sl) for sl in slices) - 1)
+    res = gf.rollout(G.exp_at(y0, target), float(data.dt) / substeps, n, ramp=ramp)
     with torch.no_grad():
         traj = gf.chart(res.desired).numpy()  # (steps + 1, B, m)
     traj[0] = y0.numpy()
-    return [traj[: len(sl), k] for k, sl in enumerate(slices)]
+    return [traj[: substeps * (len(sl) - 1) + 1, k] for k, sl in enumerate(slices)]
 
 
 def fidelity_score(

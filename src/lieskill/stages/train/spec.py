@@ -317,6 +317,7 @@ def build_field_spec_with_warnings(
         plane=plane,
         rate=1.0 / tscale,
         speed_bound=prim.speed_bound,
+        start_ramp=0.0 if model.start_ramp == "auto" else float(model.start_ramp),  # auto: after training
     )
     return spec, warnings
 
