@@ -43,7 +43,7 @@ def test_a_skill_summary_lists_the_manifest_in_order(artifact: Path) -> None:
     assert rows["artifact"].startswith(f"{artifact}  (schema v1, lieskill ")
     assert rows["signature"].startswith("unsigned") and rows["group / chart"] == "se3xr1 / decoupled"
     assert rows["evaluator here"] == evaluator()
-    tau = read_artifact(artifact).manifest["network"]["field_spec"]["start_ramp"]
+    tau = read_artifact(artifact).manifest["network"]["field_spec"].get("start_ramp", 0.0)
     assert rows["start ramp"].startswith(f"τ = {tau:.3g} s" if tau > 0 else "none")
     assert rows["files"].endswith(" bytes") and "model.safetensors" in rows["files"]
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +15,8 @@ from lieskill.lie import group_from_spec
 from lieskill.ros import geometry as G
 from lieskill.ros.controller import Controller, ControlSettings, Measurement
 from lieskill.ros.fake_arm import FakeArm
-from lieskill.runtime import VelocityLimits, load, load_skill, operator_frame
+from lieskill.runtime import Skill, VelocityLimits, load, load_skill, operator_frame
+from lieskill.skill import StartRamp
 
 DT = 0.01
 START = np.array([0.7, 0.0, 0.45, 0.0, 0.0, 0.0, 1.0])
@@ -280,3 +283,54 @@ def test_the_fast_distance_is_the_runtimes(task_artifact: Path, point_artifact: 
                 x = np.concatenate([sk.target[:3] + rng.normal(scale=0.2, size=3), q / np.linalg.norm(q)])
                 x = sk.state(x, None if not sk.gripper_dims else [rng.uniform(0, 0.1)])
                 assert ctl.skill_distance(i, x) == pytest.approx(float(sk.distance(x)), rel=1e-5, abs=1e-6)
+
+
+# ---------------------------------------------------------------------- the start ramp
+def _with_ramp(point_artifact: Path, tau: float) -> Skill:
+    base = load_skill(point_artifact)
+    model = copy.deepcopy(base.model)
+    model.ramp = StartRamp(tau)
+    return Skill(base.name, base.manifest, model, base.target, base.dtype)
+
+
+def _ramp_commands_match(ctl: Controller, sent: list, t_first: float) -> None:
+    """The first commands are the runtime's velocity with the ramp's mean over each period."""
+    skill = ctl.skill  # the skill as the node runs it (retargeted, when it was)
+    for k, c in enumerate(sent[:5]):
+        want = skill.velocity(c.pose, t=t_first + k * DT, period=DT).twist
+        np.testing.assert_allclose(c.twist, want, rtol=1e-5, atol=1e-9)
+    free = np.linalg.norm(skill.velocity(sent[0].pose).twist)
+    assert np.linalg.norm(sent[0].twist) < 1e-2 * free  # from rest, not a velocity step
+
+
+def test_every_start_and_a_new_target_when_held_begin_with_the_skills_ramp(point_artifact: Path) -> None:
+    skill = _with_ramp(point_artifact, 0.4)
+    ctl = Controller(skill, ControlSettings(rate=1 / DT))
+    arm = FakeArm(START)
+    assert ctl.start(0.0)[0]
+    now, sent = run(ctl, arm, 0.1)
+    _ramp_commands_match(ctl, sent, DT)  # the first update comes one period after ~start
+    assert ctl.abort(now)
+    assert ctl.start(now)[0]  # a new start: the ramp again
+    now, sent = run(ctl, arm, 0.1, now)
+    _ramp_commands_match(ctl, sent, DT)
+    now, _ = run(ctl, arm, 30.0, now, until="converged")
+    assert ctl.state == "converged"
+    assert ctl.set_target(np.array([0.45, 0.25, 0.35, *_quat_z(0.5)]))  # held at rest: a new motion
+    now, sent = run(ctl, arm, 0.1, now)
+    _ramp_commands_match(ctl, sent, 0.0)
+    # a push while running does not restart it: the commands stay continuous through it
+    arm.push([0.0, -0.05, 0.0], start=now, duration=0.1)
+    now, sent = run(ctl, arm, 0.3, now)
+    steps = [np.linalg.norm(b.twist - a.twist) for a, b in itertools.pairwise(sent)]
+    assert max(steps) < 0.5 * max(np.linalg.norm(c.twist) for c in sent)
+
+
+def test_a_clock_that_goes_back_restarts_the_ramp_instead_of_freezing(point_artifact: Path) -> None:
+    skill = _with_ramp(point_artifact, 0.4)
+    ctl = Controller(skill, ControlSettings(rate=1 / DT))
+    arm = FakeArm(START)
+    ctl.start(100.0)
+    run(ctl, arm, 0.5, 100.0)
+    _, sent = run(ctl, arm, 0.1, 0.0)  # sim time reset
+    assert ctl.state == "running" and np.linalg.norm(sent[-1].twist) > 0

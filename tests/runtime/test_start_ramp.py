@@ -42,12 +42,21 @@ def test_velocity_at_t_is_the_field_times_the_ramp(skill_artifact: Path) -> None
         sk.velocity(x, t=math.nan)
 
 
-def test_a_step_at_t_is_the_warped_step(skill_artifact: Path) -> None:
+def test_a_held_command_is_the_ramps_mean_over_its_period(skill_artifact: Path) -> None:
+    """velocity(t, period) · period = what rollout's step moves: a controller holding commands tracks it."""
     sk = _ramped(load_skill(skill_artifact, dtype=torch.float64))
     x, dt = _start(), 0.02
+    free = sk.velocity(x).twist
     for t in (0.0, 0.3, 5.0):
-        np.testing.assert_allclose(sk.step(x, dt, t=t), sk.step(x, sk.ramp.step_dt(t, dt)), atol=1e-12)
-    np.testing.assert_array_equal(sk.step(x, dt), sk.step(x, dt, t=None))
+        mean = (sk.ramp.warped(t + dt) - sk.ramp.warped(t)) / dt
+        np.testing.assert_allclose(sk.velocity(x, t=t, period=dt).twist, mean * free, rtol=1e-12)
+    assert 0 < sk.velocity(x, t=0.0, period=dt).twist[0] / free[0] < sk.velocity(x, t=dt).twist[0] / free[0]
+    with pytest.raises(ModelError, match="dt"):
+        sk.velocity(x, t=0.0, period=0.0)
+    # a rollout continued from t0 does not restart the ramp: it equals the tail of the whole rollout
+    whole = sk.rollout(x, dt, 60).desired
+    tail = sk.rollout(whole[20], dt, 40, t0=20 * dt).desired
+    np.testing.assert_allclose(tail, whole[20:], atol=1e-12)
 
 
 def test_a_rollout_starts_at_rest_follows_the_fields_path_and_converges(skill_artifact: Path) -> None:
@@ -78,10 +87,13 @@ def test_each_skill_of_a_task_starts_with_its_ramp(task_artifact: Path) -> None:
     free = np.linalg.norm(b.step(r.desired[switch], dt) - r.desired[switch])
     assert moved < 1e-2 * free  # the second skill starts from rest at the switch
     assert b.distance(r.desired[-1]) < 1e-2
-    # Task.step's `since` is each state's time in its active skill
-    x = r.desired[switch]
-    np.testing.assert_allclose(task.step(x, dt, 1, since=0.0), b.step(x, dt, t=0.0), atol=1e-12)
-    np.testing.assert_allclose(task.step(x, dt, 1), b.step(x, dt), atol=1e-12)
+    # a batch whose states switch at different steps: each restarts its own ramp
+    starts = np.stack([start, r.desired[switch // 2], r.desired[switch]])
+    rb = task.rollout(starts, dt, 300)
+    for k in range(3):
+        one = task.rollout(starts[k], dt, 300)
+        np.testing.assert_allclose(rb.desired[:, k], one.desired, atol=1e-9)
+        np.testing.assert_array_equal(rb.active[:, k], one.active)
 
 
 @pytest.mark.parametrize("bad", [-1.0, "soon", float("inf"), 1e9])

@@ -13,7 +13,7 @@ import pytest
 from lieskill.runtime import Skill, Task, load
 from lieskill.sim import PushSpec, SimOptions, simulate
 from lieskill.sim.metrics import LIMIT_REACHED, summarize
-from lieskill.sim.run import SimRun, as_task, commanded_motion
+from lieskill.sim.run import SimRun, as_task, commanded_motion, since_switch
 
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("sim")]
 
@@ -104,3 +104,10 @@ def test_a_skill_becomes_a_one_skill_task(swipe_artifact: Path) -> None:
     assert isinstance(sk, Skill)
     t = as_task(sk)
     assert t.skills == [sk] and math.isclose(t.tolerances[0], 1e-9)
+
+
+def test_since_switch_is_the_time_the_last_skill_has_run() -> None:
+    assert since_switch(np.array([0, 0, 0], dtype=np.int64), 0.1) == pytest.approx(0.2)
+    assert since_switch(np.array([0, 0, 1, 1, 1], dtype=np.int64), 0.1) == pytest.approx(0.2)
+    assert since_switch(np.array([0, 1], dtype=np.int64), 0.1) == 0.0
+    assert since_switch(np.array([], dtype=np.int64), 0.1) == 0.0

@@ -8,7 +8,7 @@ import torch
 from lieskill.skill.rollout import closed_loop
 
 
-def _halve(x: np.ndarray) -> np.ndarray:
+def _halve(x: np.ndarray, _t: int) -> np.ndarray:
     return 0.5 * x
 
 
@@ -28,7 +28,18 @@ def test_open_loop_ignores_the_push_and_reactive_corrects_from_it() -> None:
 
 def test_zero_steps_and_torch_states() -> None:
     x0 = torch.ones(3, 2)
-    des, meas = closed_loop(x0, 0, "reactive", lambda x: 2 * x, lambda _t, x: x, torch.stack)
+    des, meas = closed_loop(x0, 0, "reactive", lambda x, _t: 2 * x, lambda _t, x: x, torch.stack)
     assert des.shape == meas.shape == (1, 3, 2) and torch.equal(des[0], x0)
-    des, _ = closed_loop(x0, 3, "open_loop", lambda x: 2 * x, lambda _t, x: x, torch.stack)
+    des, _ = closed_loop(x0, 3, "open_loop", lambda x, _t: 2 * x, lambda _t, x: x, torch.stack)
     assert des.shape == (4, 3, 2) and torch.equal(des[-1], 8 * x0)
+
+
+def test_each_step_is_told_its_index_from_the_start() -> None:
+    seen: list[int] = []
+
+    def step(x: np.ndarray, t: int) -> np.ndarray:
+        seen.append(t)
+        return x + 1.0
+
+    des, _ = closed_loop(np.zeros(1), 5, "reactive", step, lambda _t, x: x, np.stack)
+    assert seen == [0, 1, 2, 3, 4] and des[-1, 0] == 5.0

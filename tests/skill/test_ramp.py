@@ -73,11 +73,13 @@ def test_the_config_bound_is_the_ramp_bound() -> None:
     assert schema.MAX_START_RAMP_S == MAX_START_RAMP_S
 
 
-def test_a_field_spec_without_a_ramp_has_none() -> None:
+def test_a_field_spec_without_a_ramp_has_none_and_writes_none() -> None:
     d = make_spec("r2", "lieflows", "tanh").to_dict()
-    d.pop("start_ramp")  # a field_spec.json written before the ramp existed
+    assert "start_ramp" not in d  # none: left out, as a field_spec.json from before the ramp
     assert FieldSpec.from_dict(d).start_ramp == 0.0
     assert not StableVectorField(FieldSpec.from_dict(d)).ramp.active
+    ramped = make_spec("r2", "lieflows", "tanh", start_ramp=0.3).to_dict()
+    assert ramped["start_ramp"] == 0.3 and FieldSpec.from_dict(ramped).start_ramp == 0.3
 
 
 def _polyline_distance(points: np.ndarray, line: np.ndarray) -> np.ndarray:

@@ -217,7 +217,7 @@ class Controller:
         self.step = 0
         self.active = 0
         self.switches = 0
-        self._skill_t0 = 0.0
+        self._skill_t0, self._restart = 0.0, False
         self.changed = True
         self.distance: float | None = None
         self._zero = np.zeros(6 + self.gripper_dims)
@@ -294,6 +294,7 @@ class Controller:
         self._set_skills(skills)
         self._target_key = p
         self.changed = True
+        self._restart = self._restart or self.state == "converged"  # held at rest: start it again
         return True
 
     def warm_up(self) -> None:
@@ -318,7 +319,7 @@ class Controller:
         self.step = 0
         self.active = 0
         self.switches = 0
-        self._skill_t0 = now  # when the active skill started (its start ramp)
+        self._skill_t0, self._restart = now, False  # when the active skill started (its start ramp)
         self._prev = self._zero.copy()
         self._prev_t = None
         self._last = None
@@ -382,7 +383,6 @@ class Controller:
             return self._stop("error", "the distance to the target is not finite", now)
         if active != self.active:
             self.active = active
-            self._skill_t0 = now
             self.switches += 1
             self.changed = True
         xi = self._limit_acceleration(np.concatenate([vel.twist, vel.gripper]), now)
@@ -415,8 +415,10 @@ class Controller:
     def _query(self, x: Array, now: float) -> tuple[int, Velocity, float]:
         """The skill to run at state ``x`` (the runtime's switching rule), its velocity and distance.
 
-        The velocity carries the skill's start ramp: ``now`` minus when it became active
-        (0 for a skill that becomes active now).
+        The velocity carries the skill's start ramp, averaged over the control period: the
+        time since it became active (0 for a skill that becomes active now, for a held skill
+        given a new target, and when the clock went back). A push does not restart it: the
+        commands are continuous through it.
 
         Raises:
             ModelError: the runtime refuses the state.
@@ -426,8 +428,9 @@ class Controller:
         # asked when the active skill may have arrived (it switches on nothing else)
         if active < n - 1 and self.skill_distance(active, x) <= 1.001 * self._tolerances[active] + 1e-9:
             active = int(self._task.advance(x, active))
-        t = now - self._skill_t0 if active == self.active else 0.0
-        vel = self._task.skills[active].velocity(x, t=t)
+        if active != self.active or self._restart or now < self._skill_t0:
+            self._skill_t0, self._restart = now, False  # a new skill, a new target, the clock went back
+        vel = self._task.skills[active].velocity(x, t=now - self._skill_t0, period=self.period)
         return active, vel, self.skill_distance(active, x)
 
     def _transition(self, conv: bool, dist: float, now: float) -> Decision | None:

@@ -391,24 +391,32 @@ class Skill:
 
     # ------------------------------------------------------------------ API
     def velocity(
-        self, pose: ArrayLike, gripper: ArrayLike | None = None, t: float | None = None
+        self,
+        pose: ArrayLike,
+        gripper: ArrayLike | None = None,
+        t: float | None = None,
+        period: float | None = None,
     ) -> Velocity:
         """The commanded body twist and gripper rate at one pose or a batch (thesis eq. 3.9).
 
         The field's twist, scaled down where it exceeds :attr:`velocity_limits`
         (direction kept, see :meth:`_saturate`), times the start ramp s(t) at ``t``
-        seconds since the skill started (:attr:`ramp`; ``None``: the field itself).
+        seconds since the skill started (:attr:`ramp`; ``None``: the field itself). A
+        controller that holds each command for a ``period`` passes it: the gain is then
+        the ramp's mean over ``[t, t + period]``, ``(w(t + period) − w(t)) / period``, so
+        the commands integrate to what :meth:`rollout` computes at that step.
 
         Args:
             pose: ``(..., 7)`` poses (or full states ``(..., state_dim)``).
             gripper: ``(..., k)`` gripper values (default: the target's).
             t: time since the skill started (s), for the start ramp; ``None``: no ramp.
+            period: how long the command is held (s), > 0; ``None``: the gain at ``t``.
 
         Returns:
             :class:`Velocity` ``(twist (..., 6), gripper (..., k))``.
         """
         xs = self.state(pose, gripper)
-        gain = 1.0 if t is None else self.ramp.gain(_time(t))
+        gain = 1.0 if t is None else self._gain(_time(t), period)
         if self._fast is not None and xs.ndim == 1:
             y1, rot = self._fast.chart1(xs.tolist())
             yd1 = self.compiled.velocity1(y1).tolist()
@@ -427,6 +435,12 @@ class Skill:
             xi = xi * gain
         n = xi.shape[-1] - self.gripper_dims
         return Velocity(xi[..., :n], xi[..., n:])
+
+    def _gain(self, t: float, period: float | None) -> float:
+        if period is None:
+            return self.ramp.gain(t)
+        h = check_dt(period)
+        return self.ramp.step_dt(t, h) / h
 
     def chart(self, pose: ArrayLike, gripper: ArrayLike | None = None) -> Array:
         """Chart coordinates ŷ = Log_{x_H}(x) (DESIGN "The method" 1)."""
@@ -482,17 +496,19 @@ class Skill:
         mode: Literal["open_loop", "reactive"] = "open_loop",
         disturbance: Disturbance | None = None,
         gripper: ArrayLike | None = None,
+        t0: float = 0.0,
     ) -> Rollout:
         """Execute the skill for ``steps`` steps of ``dt`` from one start or a batch.
 
-        The rollout starts the skill at its first step: step t integrates
-        ``[t·Δt, (t+1)·Δt]`` with the start ramp (:attr:`ramp`, the warped step of
-        :meth:`~lieskill.skill.ramp.StartRamp.step_dt`), so it leaves the start at rest
-        and follows the same path as the field's own flow.
+        The skill started ``t0`` seconds before the first step (0: it starts now, at rest);
+        step t integrates ``[t0 + tΔt, t0 + (t+1)Δt]`` of the ramped motion, the warped
+        step ``h_t = w(t0 + (t+1)Δt) − w(t0 + tΔt)`` of the start ramp (:attr:`ramp`,
+        :meth:`~lieskill.skill.ramp.StartRamp.step_dt`; ``h_t = Δt`` without one), so a
+        rollout leaves its start at rest along the field's own path (to O(Δt)).
 
-        ``open_loop`` (eq. 3.20): ``x_des(t+1) = x_des(t)·exp(Δt·ξ(x_des(t)))``; a
+        ``open_loop`` (eq. 3.20): ``x_des(t+1) = x_des(t)·exp(h_t·ξ(x_des(t)))``; a
         disturbance moves the measured state, not the plan. ``reactive`` (eq. 3.21):
-        ``x_des(t+1) = x(t)·exp(Δt·ξ(x(t)))`` with ``x(t) = disturbance(t, x_des(t))``,
+        ``x_des(t+1) = x(t)·exp(h_t·ξ(x(t)))`` with ``x(t) = disturbance(t, x_des(t))``,
         so a push is corrected.
 
         Args:
@@ -502,13 +518,15 @@ class Skill:
             mode: ``open_loop`` or ``reactive``.
             disturbance: ``fn(t, x) -> x'`` on NumPy states (``None``: x' = x).
             gripper: start gripper values (default: the target's).
+            t0: seconds the skill has been running at the first step (re-planning a motion
+                under way passes its elapsed time; the ramp is not restarted then).
 
         Returns:
             :class:`Rollout` with ``(steps + 1, ..., state_dim)`` arrays.
         """
         if mode not in ("open_loop", "reactive"):
             raise ModelError(f"rollout mode must be 'open_loop' or 'reactive', got {mode!r}")
-        h, steps = check_dt(dt), _check_steps(steps)
+        h, steps, start_t = check_dt(dt), _check_steps(steps), _time(t0)
         x0 = self.state(start, gripper)
         batch = x0.shape[:-1]
 
@@ -520,7 +538,7 @@ class Skill:
 
         def step(src: Array, t: int) -> Array:
             xt, _ = self._tensor(src)
-            out: Array = self._step(xt, self.ramp.step_dt(t * h, h)).to(torch.float64).numpy()
+            out: Array = self._step(xt, self.ramp.step_dt(start_t + t * h, h)).to(torch.float64).numpy()
             return out
 
         des, meas = closed_loop(x0.reshape(-1, self.state_dim), steps, mode, step, measure, np.stack)

@@ -96,7 +96,7 @@ class Task:
             sel = act == i
             if not sel.any():
                 continue
-            if ts is None:
+            if ts is None or not sk.ramp.active:
                 out[sel] = sk.step(xs[sel], dt)
                 continue
             for t in np.unique(ts[sel]):  # states that started this skill together step together
@@ -112,11 +112,13 @@ class Task:
         mode: Literal["open_loop", "reactive"] = "open_loop",
         disturbance: Disturbance | None = None,
         gripper: ArrayLike | None = None,
+        t0: float = 0.0,
     ) -> TaskRollout:
         """Run the task from one start or a batch (see :meth:`Skill.rollout` for the modes).
 
-        Each skill starts with its start ramp when it becomes active (at the first step for
-        the first skill, at the switch for the next ones).
+        Each skill starts with its start ramp when it becomes active: at the first step for
+        the first skill (which has been running ``t0`` seconds then, 0: it starts now), at
+        the switch for the next ones.
 
         Returns:
             :class:`TaskRollout` with the states and the active skill per step.
@@ -133,7 +135,7 @@ class Task:
             return self.skills[0].state(np.asarray(disturbance(t, x), dtype=np.float64)).reshape(x.shape)
 
         acts = [np.zeros(batch, dtype=np.int64)]
-        since = np.zeros(batch)  # time since each state's active skill started (its start ramp)
+        since = np.full(batch, float(t0))  # time since each state's active skill started (its ramp)
 
         def step(src: Array, _t: int) -> Array:
             nonlocal since

@@ -270,7 +270,8 @@ class ControlLoop:
             if new != int(self._act):
                 self.switches.append((skills[new].name, t))
             self._act = np.asarray(new, dtype=np.int64)
-            vel = skills[int(self._act)].velocity(x, t=t - self.switches[-1][1])  # its start ramp
+            since = t - self.switches[-1][1]  # its start ramp, averaged over the control period
+            vel = skills[int(self._act)].velocity(x, t=since, period=self.plan.dt)
         except ModelError as exc:
             self.refused = f"at t = {t:.2f} s the runtime refused to command: {exc}"
             self.last_k = k

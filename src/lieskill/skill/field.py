@@ -76,8 +76,15 @@ class FieldSpec:
     start_ramp: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-data form (for manifests and config files)."""
-        return asdict(self)
+        """Plain-data form (for manifests and config files).
+
+        ``start_ramp`` is left out when it is 0 (no ramp), so that an artifact without one
+        loads in a runtime that predates the ramp.
+        """
+        d = asdict(self)
+        if not d["start_ramp"]:
+            del d["start_ramp"]
+        return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> FieldSpec:

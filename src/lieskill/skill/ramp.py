@@ -17,8 +17,9 @@ start, the limit cycle's orbit, det J (the flow is not touched). A push after th
 the autonomous field (s = 1). τ = 0 is no ramp (s ≡ 1).
 
 Discrete control steps integrate ``[t, t + Δt]`` with the warped step ``w(t + Δt) − w(t)``
-(:meth:`StartRamp.step_dt`), so Euler rollouts visit the same states as the autonomous
-ones at a variable step. τ is fitted per skill from its training demos
+(:meth:`StartRamp.step_dt`): Euler steps of variable size along the same integral curves, so
+a ramped rollout follows the field's own rollout to O(Δt). τ is fitted per point-attractor
+skill from its training demos
 (:func:`lieskill.stages.train.ramp.fit_start_ramp`) and recorded in the field spec
 (``start_ramp``).
 """

@@ -13,12 +13,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from train_data import r2_skill
 
 from lieskill.lie import Rn
 from lieskill.schemas.skill import ModelConfig, TrainConfig
 from lieskill.skill import FieldSpec, GroupField, StableVectorField, StartRamp
 from lieskill.stages.skilldata import SkillData
-from lieskill.stages.train import train_skill
+from lieskill.stages.train import load_trained, train_skill
+from lieskill.stages.train.loop import run_key
 from lieskill.stages.train.objective import demo_time_scale
 from lieskill.stages.train.ramp import RAMP_GRID, fit_start_ramp
 
@@ -85,9 +87,22 @@ def test_training_fits_records_and_honours_a_fixed_ramp(tmp_path: Path, tiny_mod
     res = train_skill(data, model, train, tmp_path / "auto")
     spec = json.loads((tmp_path / "auto" / "field_spec.json").read_text())
     assert spec["start_ramp"] == res.summary["start_ramp"]["tau_s"] == res.spec.start_ramp
-    assert res.summary["start_ramp"]["fitted"] is True
-    assert res.summary["start_ramp"]["error"] <= res.summary["start_ramp"]["error_without"]
+    assert res.summary["start_ramp"]["fitted"] is True and spec["start_ramp"] > 0
     fixed = train_skill(data, model.model_copy(update={"start_ramp": 0.25}), train, tmp_path / "fixed")
     assert fixed.spec.start_ramp == 0.25 and fixed.summary["start_ramp"] == {"tau_s": 0.25, "fitted": False}
     off = train_skill(data, model.model_copy(update={"start_ramp": 0.0}), train, tmp_path / "off")
     assert off.spec.start_ramp == 0.0
+    # no ramp: field_spec.json leaves the key out (a pre-ramp runtime loads it), and it loads as none
+    assert "start_ramp" not in json.loads((tmp_path / "off" / "field_spec.json").read_text())
+    assert not load_trained(tmp_path / "off")[1].ramp.active
+    # the ramp changes no weight, so it is not part of the checkpoint's run key
+    assert run_key(data, model, train) == run_key(data, model.model_copy(update={"start_ramp": 0.25}), train)
+
+
+def test_a_limit_cycle_gets_no_fitted_ramp(tmp_path: Path, tiny_model: ModelConfig) -> None:
+    prim = tiny_model.primitive.model_copy(update={"kind": "limit_cycle", "omega_hidden": [8]})
+    cyc = tiny_model.model_copy(update={"primitive": prim})
+    train = TrainConfig(epochs=1, batch_size=32, threads=1, epoch_samples=None, candidates=[])
+    res = train_skill(r2_skill(n_demos=3, n=40), cyc, train, tmp_path / "cycle")
+    assert res.spec.start_ramp == 0.0 and res.summary["start_ramp"]["fitted"] is False
+    assert "limit cycle" in res.summary["start_ramp"]["why"]

@@ -110,14 +110,15 @@ def run_key(data: SkillData, model: ModelConfig, train: TrainConfig) -> str:
     the run it was written by (lowering ``epochs`` after a longer run starts a
     new run instead of returning the longer run's weights); ``checkpoint_every``
     is not (it decides when to save, not what is trained), nor, with a constant
-    learning rate, the schedule keys.
+    learning rate, the schedule keys, nor ``model.start_ramp`` (fitted or set after
+    training, it changes no weight).
     """
     skip = _CONSTANT_LR_SKIP if train.lr_schedule == "constant" else _SCHEDULE_SKIP
     tcfg = {k: v for k, v in train.model_dump(mode="json").items() if k not in skip}
     payload = json.dumps(
         {
             "version": __version__,
-            "model": model.model_dump(mode="json"),
+            "model": model.model_dump(mode="json", exclude={"start_ramp"}),
             "train": tcfg,
             "data": data.fingerprint(),
         },
@@ -433,7 +434,9 @@ def _train_one(
                 callback(m)
 
     ramp: dict[str, Any] = {"tau_s": spec.start_ramp, "fitted": False}
-    if model.start_ramp == "auto":
+    if model.start_ramp == "auto" and spec.primitive == "limit_cycle":
+        ramp["why"] = "not fitted for a limit cycle (its index-aligned error is mostly phase)"
+    elif model.start_ramp == "auto":
         with _torch_settings(train.threads):
             net.load_state_dict(state.best_weights)
             net.eval()

@@ -13,6 +13,8 @@ coordinates (ŷ / scale: positions, rotations and gripper on one footing):
 over τ = c · T, T the demos' median duration and c in :data:`RAMP_GRID` (0 included, so a
 skill whose demos do not start from rest gets no ramp; ties keep the shorter ramp). The
 validation demos are not used: the report and model selection judge the result on them.
+Training fits it for point attractors only: a limit cycle's index-aligned error over its
+cycles is mostly phase, which a start ramp would absorb as a lag.
 """
 
 from __future__ import annotations

@@ -89,7 +89,7 @@ def rollouts_from_starts(
     target = torch.as_tensor(np.asarray(data.target), dtype=torch.float64)
     slices = [data.demo_slices()[i] for i in demos]
     y0 = torch.as_tensor(np.stack([data.states[sl[0]] for sl in slices]), dtype=torch.float64)
-    cf = CompiledField(net, torch.float64)
+    cf = CompiledField(net, torch.float64, backend="torch")  # the same figures wherever training ran
 
     def finite_velocity(y: torch.Tensor) -> torch.Tensor:
         return torch.nan_to_num(cf(y).to(torch.float64), nan=0.0, posinf=0.0, neginf=0.0)
