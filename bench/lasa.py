@@ -255,6 +255,7 @@ def evaluate_shape(name: str, shape: Shape, group: str, train: TrainConfig) -> d
     row["epochs"] = summary["epochs_run"]
     row["best_loss"] = summary["best_val_loss"]
     row["stop"] = summary["stop_reason"]
+    row["ramp_s"] = float((summary.get("start_ramp") or {}).get("tau_s", 0.0))  # the fitted start ramp τ
     row["per_demo"] = per_demo
     row["fidelity"] = fid.to_dict()
     return row
@@ -273,6 +274,7 @@ COLS = (
     "train_s",
     "epochs",
     "stop",
+    "ramp_s",
 )
 MEAN_KEYS = ("rmse", "dtwd", "frechet", "final", "spread", "ratio", "stable", "train_s")
 
@@ -383,7 +385,8 @@ def markdown(payload: dict[str, Any]) -> str:
             "other demo (median); `ratio`: the rollouts' median DTW per sample over the spread "
             "(≤ 1: as close to the demos as they are to each other); `status`: the report's fidelity "
             "verdict; `stable`: share of the 10×10 grid within the tolerance after 2000 steps; "
-            "`train_s`: training wall time (s).",
+            "`train_s`: training wall time (s); `ramp_s`: the start ramp τ fitted after training "
+            "(s, 0: none).",
             markdown_table(rows, COLS),
         ]
     )

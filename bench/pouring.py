@@ -19,7 +19,7 @@ loss is the training demos' loss). Group Euler rollouts x ← x·exp(Δt·ξ(x))
   (DTW of the position paths / demo length), ``rmse_pos_m``, ``final_pos_err_m`` and
   ``final_rot_err_rad`` (last rollout sample vs the demo's last sample);
 - ``end_pos_err_m`` / ``end_rot_err_rad``: distance to the goal after 1500 steps (median
-  and max over all 163 starts); ``train_s``: training wall time;
+  and max over all 163 starts); ``train_s``: training wall time; ``ramp_s``: the fitted start ramp τ (s);
 - DESIGN's fidelity on the held-out demos (``fidelity.judge.judge_paths``): ``spread`` (each
   held-out demo's DTW per sample to its nearest other held-out demo, median), ``ratio`` (the
   rollouts' median DTW per sample over it) and the report's ``status``, for positions and for
@@ -211,6 +211,7 @@ def evaluate(
     row["epochs"] = summary["epochs_run"]
     row["best_loss"] = summary["best_val_loss"]
     row["stop"] = summary["stop_reason"]
+    row["ramp_s"] = float((summary.get("start_ramp") or {}).get("tau_s", 0.0))  # the fitted start ramp τ
     return {
         "summary": row,
         "fidelity": {k: v.to_dict() for k, v in fid.items()},
@@ -250,6 +251,7 @@ COLS = (
     "end_log_err_median",
     "train_s",
     "epochs",
+    "ramp_s",
 )
 
 

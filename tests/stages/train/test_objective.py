@@ -3,8 +3,9 @@ import math
 import numpy as np
 import pytest
 import torch
+from train_data import r2_field
 
-from lieskill.skill import FieldSpec, StableVectorField
+from lieskill.skill import StableVectorField
 from lieskill.stages.train.objective import Objective, build_windows, latent_flow, window_losses
 
 
@@ -16,26 +17,6 @@ def _float64():
     yield
     torch.set_default_dtype(prev)
     torch.set_num_threads(threads)
-
-
-def _field(primitive: str = "tanh", rate: float = 1.0, seed: int = 0) -> StableVectorField:
-    torch.manual_seed(seed)
-    spec = FieldSpec(
-        layout=[["pos", 2]],
-        scale=[0.5, 0.5],
-        constraint={"kind": "lieflows", "delta": 5, "box": None},
-        hidden=[16, 16],
-        activation="tanh",
-        steps=3,
-        primitive=primitive,
-        prim_hidden=[8],
-        rate=rate,
-    )
-    net = StableVectorField(spec)
-    with torch.no_grad():  # a non-trivial flow and speed field
-        for p in net.parameters():
-            p.add_(0.3 * torch.randn_like(p))
-    return net.eval()
 
 
 def _own_demos(net: StableVectorField, starts: np.ndarray, dt: float, n: int) -> tuple[np.ndarray, ...]:
@@ -88,7 +69,7 @@ def test_windows_to_the_end_reach_the_demos_last_sample():
 
 
 def test_latent_flow_of_the_linear_primitive_is_exponential_decay():
-    net = _field("linear", rate=0.7)
+    net = r2_field("linear", rate=0.7)
     z0 = torch.randn(5, 2)
     z = latent_flow(net.primitive, z0, torch.tensor([[0.25, 0.5, 0.75, 1.0]]).expand(5, 4), substeps=2)
     for k in range(4):
@@ -98,7 +79,7 @@ def test_latent_flow_of_the_linear_primitive_is_exponential_decay():
 
 @pytest.mark.parametrize("primitive", ["linear", "tanh"])
 def test_trajectory_term_vanishes_on_the_fields_own_trajectories(primitive):
-    net = _field(primitive, rate=0.8)
+    net = r2_field(primitive, rate=0.8)
     dt, n = 0.05, 40
     starts = np.array([[0.6, -0.4], [-0.5, 0.7], [0.9, 0.9]])
     Y, V = _own_demos(net, starts, dt, n)
@@ -122,7 +103,7 @@ def test_trajectory_term_vanishes_on_the_fields_own_trajectories(primitive):
 
 
 def test_objective_without_the_trajectory_term_is_the_velocity_regression():
-    net = _field("tanh")
+    net = r2_field("tanh")
     rng = np.random.default_rng(0)
     Y = torch.as_tensor(rng.normal(size=(50, 2)))
     V = torch.as_tensor(rng.normal(size=(50, 2)))
@@ -139,7 +120,7 @@ def test_objective_without_the_trajectory_term_is_the_velocity_regression():
 
 
 def test_objective_with_the_trajectory_term_batches_windows_at_the_velocity_terms_cost():
-    net = _field("tanh")
+    net = r2_field("tanh")
     rng = np.random.default_rng(1)
     Y = torch.as_tensor(rng.normal(size=(60, 2)))
     V = torch.as_tensor(rng.normal(size=(60, 2)))

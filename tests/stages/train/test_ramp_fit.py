@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from train_data import r2_skill
+from train_data import r2_field, r2_skill
 
 from lieskill.lie import Rn
 from lieskill.schemas.skill import ModelConfig, TrainConfig
-from lieskill.skill import FieldSpec, GroupField, StableVectorField, StartRamp
+from lieskill.skill import GroupField, StableVectorField, StartRamp
 from lieskill.stages.skilldata import SkillData
 from lieskill.stages.train import load_trained, train_skill
 from lieskill.stages.train.loop import run_key
@@ -28,23 +28,7 @@ DT, N = 0.02, 120
 
 
 def _field(seed: int = 0) -> StableVectorField:
-    torch.manual_seed(seed)
-    spec = FieldSpec(
-        layout=[["pos", 2]],
-        scale=[0.5, 0.5],
-        constraint={"kind": "lieflows", "delta": 5, "box": None},
-        hidden=[16, 16],
-        activation="tanh",
-        steps=3,
-        primitive="tanh",
-        prim_hidden=[8],
-        rate=1.5,
-    )
-    net = StableVectorField(spec).double()
-    with torch.no_grad():
-        for p in net.parameters():
-            p.add_(0.3 * torch.randn_like(p))
-    return net.eval()
+    return r2_field(rate=1.5, seed=seed).double()
 
 
 def _own_demos(net: StableVectorField, tau: float, n_demos: int = 5) -> SkillData:

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+import torch
 
+from lieskill.skill import FieldSpec, StableVectorField
 from lieskill.stages.skilldata import SkillData
 
 
@@ -26,3 +28,24 @@ def _expm(M: np.ndarray) -> np.ndarray:
     from scipy.linalg import expm
 
     return np.asarray(expm(M))
+
+
+def r2_field(primitive: str = "tanh", rate: float = 1.0, seed: int = 0) -> StableVectorField:
+    """A small R² field with non-trivial weights (init plus noise), in eval mode."""
+    torch.manual_seed(seed)
+    spec = FieldSpec(
+        layout=[["pos", 2]],
+        scale=[0.5, 0.5],
+        constraint={"kind": "lieflows", "delta": 5, "box": None},
+        hidden=[16, 16],
+        activation="tanh",
+        steps=3,
+        primitive=primitive,
+        prim_hidden=[8],
+        rate=rate,
+    )
+    net = StableVectorField(spec)
+    with torch.no_grad():  # a non-trivial flow and speed field
+        for p in net.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+    return net.eval()
