@@ -433,16 +433,7 @@ def _train_one(
             if callback is not None:
                 callback(m)
 
-    ramp: dict[str, Any] = {"tau_s": spec.start_ramp, "fitted": False}
-    if model.start_ramp == "auto" and spec.primitive == "limit_cycle":
-        ramp["why"] = "not fitted for a limit cycle (its index-aligned error is mostly phase)"
-    elif model.start_ramp == "auto":
-        with _torch_settings(train.threads):
-            net.load_state_dict(state.best_weights)
-            net.eval()
-            fit = fit_start_ramp(net, data, tr_demos)
-        spec = replace(spec, start_ramp=fit.tau)
-        ramp = {**fit.to_dict(), "fitted": True}
+    spec, ramp = _with_ramp(spec, model, train, net, state, data, tr_demos)
     summary = {
         "skill": data.name,
         "start_ramp": ramp,
@@ -450,14 +441,39 @@ def _train_one(
         **_split_summary(train, tr_demos, val_demos, len(tr_idx), len(val_idx)),
         "samples_per_epoch": int(run.per_epoch),
         "param_count": int(sum(p.numel() for p in net.parameters())),
-        "seed": train.seed,
-        "run_key": key,
-        "data_sha256": data.fingerprint(),
-        "lieskill_version": __version__,
+        **_provenance(data, train, key),
         "warnings": warnings,
     }
     _write_outputs(out_dir, spec, state.best_weights, state, summary)
     return TrainResult(out_dir=out_dir, spec=spec, summary=summary, warnings=warnings)
+
+
+def _provenance(data: SkillData, train: TrainConfig, key: str) -> dict[str, Any]:
+    """What reproduces the run: its seed, checkpoint run key, data fingerprint and lieskill version."""
+    fingerprint = data.fingerprint()
+    return {"seed": train.seed, "run_key": key, "data_sha256": fingerprint, "lieskill_version": __version__}
+
+
+def _with_ramp(
+    spec: FieldSpec,
+    model: ModelConfig,
+    train: TrainConfig,
+    net: StableVectorField,
+    state: TrainState,
+    data: SkillData,
+    tr_demos: list[int],
+) -> tuple[FieldSpec, dict[str, Any]]:
+    """The spec with its start ramp (``model.start_ramp: auto``: fitted to the best weights), its record."""
+    ramp: dict[str, Any] = {"tau_s": spec.start_ramp, "fitted": False}
+    if model.start_ramp != "auto":
+        return spec, ramp
+    if spec.primitive == "limit_cycle":
+        return spec, {**ramp, "why": "not fitted for a limit cycle (its index-aligned error is mostly phase)"}
+    with _torch_settings(train.threads):
+        net.load_state_dict(state.best_weights)
+        net.eval()
+        fit = fit_start_ramp(net, data, tr_demos)
+    return replace(spec, start_ramp=fit.tau), {**fit.to_dict(), "fitted": True}
 
 
 def _start(
