@@ -44,8 +44,19 @@ def make(layout: list[list[object]], constraint: str) -> StableVectorField:
         scale=[0.1] * m,
         constraint={"kind": constraint, "delta": 5, "box": None},
         hidden=[512, 512],
+        activation="relu",
         steps=5,
+        kappa=0.95,
+        lipschitz_share=0.8,
         primitive="tanh",
+        prim_hidden=[100, 100],
+        prim_activation="relu",
+        omega_hidden=[200, 200],
+        eps=0.05,
+        plane=None,
+        rate=1.0,
+        speed_bound=3.0,
+        start_ramp=0.0,
     )
     torch.manual_seed(0)
     model = StableVectorField(spec).eval()

@@ -32,6 +32,20 @@ def circle_plane(group_name: str) -> dict[str, object]:
     return fit_cycle_plane(pts, vel).to_dict()
 
 
+# the rest of a test spec (the thesis' values; a FieldSpec has no defaults of its own)
+SPEC_REST: dict[str, object] = {
+    "activation": "relu",
+    "steps": 5,
+    "kappa": 0.95,
+    "lipschitz_share": 0.8,
+    "prim_activation": "relu",
+    "eps": 0.05,
+    "rate": 1.0,
+    "speed_bound": 3.0,
+    "start_ramp": 0.0,
+}
+
+
 def make_spec(
     group_name: str, constraint: str, primitive: str, hidden: tuple[int, ...] = (32, 32), **kw: object
 ) -> FieldSpec:
@@ -41,17 +55,19 @@ def make_spec(
     for b in layout.blocks:
         scale += [{"pos": 0.3, "rot": 1.0, "lin": 0.05}[b.kind]] * b.size
     plane = circle_plane(group_name) if primitive == "limit_cycle" else None
-    return FieldSpec(
-        layout=layout.to_list(),
-        scale=scale,
-        constraint={"kind": constraint, "delta": 3, "box": None},
-        hidden=list(hidden),
-        primitive=primitive,
-        prim_hidden=[16, 16],
-        omega_hidden=[16],
-        plane=plane,
-        **kw,  # type: ignore[arg-type]
-    )
+    d: dict[str, object] = {
+        **SPEC_REST,
+        "layout": layout.to_list(),
+        "scale": scale,
+        "constraint": {"kind": constraint, "delta": 3, "box": None},
+        "hidden": list(hidden),
+        "primitive": primitive,
+        "prim_hidden": [16, 16],
+        "omega_hidden": [16],
+        "plane": plane,
+        **kw,
+    }
+    return FieldSpec(**d)  # type: ignore[arg-type]
 
 
 def variants() -> list[tuple[str, str, str]]:

@@ -198,7 +198,19 @@ def test_refused_cache_still_gives_the_same_field(cache: Path, monkeypatch: pyte
         scale=[0.3] * 3 + [1.0] * 3,
         constraint={"kind": "lieflows", "delta": 3, "box": None},
         hidden=[16, 16],
+        activation="relu",
+        steps=5,
+        kappa=0.95,
+        lipschitz_share=0.8,
+        primitive="tanh",
         prim_hidden=[8],
+        prim_activation="relu",
+        omega_hidden=[8],
+        eps=0.05,
+        plane=None,
+        rate=1.0,
+        speed_bound=3.0,
+        start_ramp=0.0,
     )
     model = StableVectorField(spec).double().eval()
     with pytest.warns(NativeKernelWarning):

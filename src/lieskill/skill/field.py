@@ -12,7 +12,7 @@ be saved without pickle.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import torch
@@ -31,14 +31,30 @@ from lieskill.skill.primitives import (
 )
 from lieskill.skill.ramp import StartRamp
 
-__all__ = ["FieldSpec", "StableVectorField"]
+__all__ = ["LEGACY_KEYS", "FieldSpec", "StableVectorField"]
 
 PRIMITIVES = ("linear", "tanh", "limit_cycle")
+
+
+LEGACY_KEYS: dict[str, Any] = {"rate": 1.0, "speed_bound": 3.0, "start_ramp": 0.0}
+"""Keys that field specs written by earlier versions lack, with the value those versions used.
+
+``rate`` (the primitive's time unit) and ``speed_bound`` came with the data-derived time
+scale, ``start_ramp`` with the start ramp; ``start_ramp`` is also left out of new files
+when it is 0 (:meth:`FieldSpec.to_dict`). These are a file-format map, not model defaults:
+the one set of defaults is the configuration's (:class:`~lieskill.schemas.skill.ModelConfig`,
+turned into a spec by :func:`lieskill.stages.train.spec.field_spec`)."""
 
 
 @dataclass
 class FieldSpec:
     """Everything needed to rebuild a :class:`StableVectorField` (JSON-serialisable).
+
+    A spec has no defaults of its own: every model choice comes from the one model
+    description, the configuration's ``model`` section, through
+    :func:`lieskill.stages.train.spec.field_spec`; it is saved and loaded by
+    :meth:`to_dict` / :meth:`from_dict` (``field_spec.json``, the artifact manifest's
+    ``network.field_spec``).
 
     Attributes:
         layout: chart blocks as ``[[kind, size], ...]``.
@@ -59,21 +75,21 @@ class FieldSpec:
 
     layout: list[list[Any]]
     scale: list[float]
-    constraint: dict[str, Any] = field(default_factory=lambda: {"kind": "poly", "delta": 5, "box": None})
-    hidden: list[int] = field(default_factory=lambda: [512, 512])
-    activation: str = "relu"
-    steps: int = 5
-    kappa: float = 0.95
-    lipschitz_share: float = 0.8
-    primitive: str = "tanh"
-    prim_hidden: list[int] = field(default_factory=lambda: [100, 100])
-    prim_activation: str = "relu"
-    omega_hidden: list[int] = field(default_factory=lambda: [200, 200])
-    eps: float = 0.05
-    plane: dict[str, Any] | None = None
-    rate: float = 1.0
-    speed_bound: float = 3.0
-    start_ramp: float = 0.0
+    constraint: dict[str, Any]
+    hidden: list[int]
+    activation: str
+    steps: int
+    kappa: float
+    lipschitz_share: float
+    primitive: str
+    prim_hidden: list[int]
+    prim_activation: str
+    omega_hidden: list[int]
+    eps: float
+    plane: dict[str, Any] | None
+    rate: float
+    speed_bound: float
+    start_ramp: float
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form (for manifests and config files).
@@ -88,12 +104,20 @@ class FieldSpec:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> FieldSpec:
-        """Inverse of :meth:`to_dict`; unknown keys are an error."""
+        """Inverse of :meth:`to_dict`; keys of :data:`LEGACY_KEYS` a file lacks take their old value.
+
+        Raises:
+            ModelError: on an unknown key, or a missing one that every version wrote.
+        """
         known = set(cls.__dataclass_fields__)
         extra = set(d) - known
         if extra:
             raise ModelError(f"unknown field spec keys {sorted(extra)}; known: {sorted(known)}")
-        return cls(**d)
+        full = {**LEGACY_KEYS, **d}
+        missing = known - set(full)
+        if missing:
+            raise ModelError(f"field spec is missing keys {sorted(missing)}; re-train or re-package")
+        return cls(**full)
 
 
 class StableVectorField(nn.Module):

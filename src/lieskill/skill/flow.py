@@ -36,7 +36,10 @@ from lieskill.skill.constraints import Constraint
 from lieskill.skill.layout import ChartLayout
 from lieskill.skill.networks import LipschitzMLP
 
-__all__ = ["EulerFlow"]
+__all__ = ["LIPSCHITZ_SHARE", "EulerFlow"]
+
+LIPSCHITZ_SHARE = 0.8
+"""Share of the step budget κ/h given to Lip(ψ) when some block's outputs are bounded."""
 
 
 class EulerFlow(nn.Module):
@@ -61,7 +64,7 @@ class EulerFlow(nn.Module):
         activation: str = "relu",
         steps: int = 5,
         kappa: float = 0.95,
-        lipschitz_share: float = 0.8,
+        lipschitz_share: float = LIPSCHITZ_SHARE,
     ) -> None:
         super().__init__()
         if steps < 1:

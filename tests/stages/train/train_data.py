@@ -40,9 +40,17 @@ def r2_field(primitive: str = "tanh", rate: float = 1.0, seed: int = 0) -> Stabl
         hidden=[16, 16],
         activation="tanh",
         steps=3,
+        kappa=0.95,
+        lipschitz_share=0.8,
         primitive=primitive,
         prim_hidden=[8],
+        prim_activation="relu",
+        omega_hidden=[8],
+        eps=0.05,
+        plane=None,
         rate=rate,
+        speed_bound=3.0,
+        start_ramp=0.0,
     )
     net = StableVectorField(spec)
     with torch.no_grad():  # a non-trivial flow and speed field

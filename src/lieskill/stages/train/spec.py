@@ -28,6 +28,7 @@ overrides the fit (its radii in metres, centred at the target).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import torch
@@ -38,9 +39,10 @@ from lieskill.lie import LieGroup, group_from_spec
 from lieskill.schemas.skill import ModelConfig, PlaneConfig
 from lieskill.skill import ChartLayout, CyclePlane, FieldSpec, fit_cycle_plane, layout_for_group
 from lieskill.skill.cycles import loop_period
+from lieskill.skill.flow import LIPSCHITZ_SHARE
 from lieskill.stages.skilldata import SkillData
 
-__all__ = ["build_field_spec", "check_data", "resolve_group"]
+__all__ = ["build_field_spec", "check_data", "field_spec", "resolve_group"]
 
 AUTO_POSITION_PERCENTILE = 90.0
 AUTO_POSITION_FRACTION = 0.25
@@ -261,6 +263,46 @@ def time_scale(
     return period / (2 * math.pi)
 
 
+def field_spec(
+    model: ModelConfig,
+    layout: ChartLayout,
+    scale: list[float],
+    *,
+    rate: float = 1.0,
+    plane: dict[str, Any] | None = None,
+    box: dict[str, Any] | None = None,
+) -> FieldSpec:
+    """The one translation of the model configuration into a :class:`~lieskill.skill.FieldSpec`.
+
+    Every model choice (constraint, ψ, the primitive's networks, ε, the speed bound, a
+    fixed start ramp) is read from ``model``, so the configuration's defaults are the
+    only ones; what comes from the data is passed in: the chart ``layout``, the
+    normalisation ``scale``, the primitive ``rate`` (1/time scale), the cycle ``plane``
+    and the constraint's ``box`` in normalised units. ``start_ramp: auto`` gives 0 here:
+    training fits it afterwards (:func:`~lieskill.stages.train.ramp.fit_start_ramp`).
+    """
+    prim = model.primitive
+    return FieldSpec(
+        layout=layout.to_list(),
+        scale=list(scale),
+        constraint={"kind": model.constraint.kind, "delta": model.constraint.delta, "box": box},
+        hidden=list(model.flow.hidden),
+        activation=model.flow.activation,
+        steps=model.flow.steps,
+        kappa=model.flow.kappa,
+        lipschitz_share=LIPSCHITZ_SHARE,
+        primitive=prim.kind,
+        prim_hidden=list(prim.hidden),
+        prim_activation=prim.activation,
+        omega_hidden=list(prim.omega_hidden),
+        eps=prim.eps,
+        plane=plane,
+        rate=rate,
+        speed_bound=prim.speed_bound,
+        start_ramp=0.0 if model.start_ramp == "auto" else float(model.start_ramp),
+    )
+
+
 def build_field_spec_with_warnings(
     data: SkillData, model: ModelConfig
 ) -> tuple[FieldSpec, list[str]]:
@@ -301,24 +343,7 @@ def build_field_spec_with_warnings(
         tscale = time_scale(data, model, scale, _plane_coords(data, layout, scale, cp, prim.plane_fit_tail))
     else:
         tscale = time_scale(data, model, scale, None)
-    spec = FieldSpec(
-        layout=layout.to_list(),
-        scale=scale,
-        constraint={"kind": model.constraint.kind, "delta": model.constraint.delta, "box": box},
-        hidden=list(model.flow.hidden),
-        activation=model.flow.activation,
-        steps=model.flow.steps,
-        kappa=model.flow.kappa,
-        primitive=prim.kind,
-        prim_hidden=list(prim.hidden),
-        prim_activation=prim.activation,
-        omega_hidden=list(prim.omega_hidden),
-        eps=prim.eps,
-        plane=plane,
-        rate=1.0 / tscale,
-        speed_bound=prim.speed_bound,
-        start_ramp=0.0 if model.start_ramp == "auto" else float(model.start_ramp),  # auto: after training
-    )
+    spec = field_spec(model, layout, scale, rate=1.0 / tscale, plane=plane, box=box)
     return spec, warnings
 
 
