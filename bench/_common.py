@@ -21,6 +21,7 @@ from lieskill.schemas.skill import ModelConfig, TrainConfig
 from lieskill.skill.fast import CompiledField
 from lieskill.stages.skilldata import SkillData
 from lieskill.stages.train import load_trained, train_skill
+from lieskill.stages.trained import TrainSummary
 
 __all__ = [
     "machine_info",
@@ -71,7 +72,7 @@ def one_thread() -> Iterator[None]:
 
 def train_field(
     data: SkillData, model: ModelConfig, train: TrainConfig, out_dir: Path | None = None
-) -> tuple[CompiledField, dict[str, Any], float]:
+) -> tuple[CompiledField, TrainSummary, float]:
     """Train ``data`` and return (the compiled field, the training summary, wall seconds).
 
     ``out_dir`` None: a temporary folder, removed afterwards.

@@ -252,10 +252,10 @@ def evaluate_shape(name: str, shape: Shape, group: str, train: TrainConfig) -> d
     row["grid_max_err"] = float(grid_err.max())
     row["train_s"] = wall
     row["eval_s"] = time.perf_counter() - t0
-    row["epochs"] = summary["epochs_run"]
-    row["best_loss"] = summary["best_val_loss"]
-    row["stop"] = summary["stop_reason"]
-    row["ramp_s"] = float((summary.get("start_ramp") or {}).get("tau_s", 0.0))  # the fitted start ramp τ
+    row["epochs"] = summary.epochs_run
+    row["best_loss"] = summary.best_val_loss
+    row["stop"] = summary.stop_reason
+    row["ramp_s"] = summary.start_ramp.tau_s  # the fitted start ramp τ
     row["per_demo"] = per_demo
     row["fidelity"] = fid.to_dict()
     return row

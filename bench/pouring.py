@@ -208,10 +208,10 @@ def evaluate(
     row["end_log_err_max"] = float(np.max(end_err))
     row["train_s"] = wall
     row["eval_s"] = time.perf_counter() - t0
-    row["epochs"] = summary["epochs_run"]
-    row["best_loss"] = summary["best_val_loss"]
-    row["stop"] = summary["stop_reason"]
-    row["ramp_s"] = float((summary.get("start_ramp") or {}).get("tau_s", 0.0))  # the fitted start ramp τ
+    row["epochs"] = summary.epochs_run
+    row["best_loss"] = summary.best_val_loss
+    row["stop"] = summary.stop_reason
+    row["ramp_s"] = summary.start_ramp.tau_s  # the fitted start ramp τ
     return {
         "summary": row,
         "fidelity": {k: v.to_dict() for k, v in fid.items()},

@@ -159,7 +159,7 @@ def _compare(manifest: dict[str, Any], ws: Any, skill: str, tolerant: bool, res:
     )
     if not same_w and not tolerant:
         fail(f"the re-trained weights differ (sha256 {wh[:12]}… ≠ {rec_wh[:12]}…)")
-    summary = json.loads(TrainedSkillDir(ws.skill(skill)).summary.read_text())
+    summary = TrainedSkillDir(ws.skill(skill)).read_summary().to_json()
     tols: dict[str, float] = manifest.get("tolerances", {})
     for k, rec in manifest.get("metrics", {}).items():
         if not isinstance(rec, (int, float)) or k == "train_seconds":

@@ -147,15 +147,13 @@ def run_train(
         )
         if elsewhere and sc.train.candidates:
             echo(f"  train: skill {skill}: {1 + len(sc.train.candidates)} candidates as Ray tasks")
-    summary: dict[str, Any] = dict(getattr(result, "summary", {}) or {})
     keys = ("epochs_run", "best_epoch", "best_val_loss", "stop_reason", "train_seconds")
+    summary = result.summary.headline(keys)
     shown = ", ".join(
-        f"{k} {summary[k]:.4g}" if isinstance(summary[k], float) else f"{k} {summary[k]}"
-        for k in keys
-        if k in summary
+        f"{k} {summary[k]:.4g}" if isinstance(summary[k], float) else f"{k} {summary[k]}" for k in summary
     )
     echo(f"  train: skill {skill} done" + (f" ({shown})" if shown else ""))
-    for msg in getattr(result, "warnings", []) or []:
+    for msg in result.warnings:
         echo(f"  train: warning: {msg}")
 
 

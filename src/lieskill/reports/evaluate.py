@@ -51,6 +51,7 @@ from lieskill.skill import StableVectorField
 from lieskill.skill.primitives import LimitCyclePrimitive
 from lieskill.skill.threads import torch_threads
 from lieskill.stages.skilldata import SkillData
+from lieskill.stages.trained import TrainSummary
 
 __all__ = ["EvalSettings", "Evaluation", "SliceResult", "evaluate_skill", "split_from_summary"]
 
@@ -229,24 +230,24 @@ class _DetJ:
     dets: F64
 
 
-def split_from_summary(data: SkillData, summary: dict[str, Any]) -> tuple[list[int], list[int]]:
+def split_from_summary(data: SkillData, summary: TrainSummary) -> tuple[list[int], list[int]]:
     """The train/validation demo split of a training run (``train_summary.json``).
 
-    Uses explicit ``train_demos`` / ``val_demos`` keys when present, else replays
+    Uses the recorded ``train_demos`` / ``val_demos`` when present, else replays
     :func:`lieskill.stages.train.split_demos` from the recorded seed and number of
     validation demos.
     """
-    if "train_demos" in summary and "val_demos" in summary:
-        return [int(i) for i in summary["train_demos"]], [int(i) for i in summary["val_demos"]]
+    if summary.train_demos is not None and summary.val_demos is not None:
+        return list(summary.train_demos), list(summary.val_demos)
     from lieskill.schemas.skill import TrainConfig
     from lieskill.stages.train import split_demos
 
     demos = [i for i, sl in enumerate(data.demo_slices()) if len(sl)]
     n = len(demos)
-    n_val = int(summary.get("n_val_demos", 0))
-    if summary.get("val_is_train", False) or n < 3 or n_val <= 0 or n_val >= n:
+    n_val = summary.n_val_demos
+    if summary.val_is_train or n < 3 or n_val <= 0 or n_val >= n:
         return demos, demos
-    cfg = TrainConfig(seed=int(summary.get("seed", 0)), val_fraction=n_val / n)
+    cfg = TrainConfig(seed=summary.seed or 0, val_fraction=n_val / n)
     tr, val, _ = split_demos(data, cfg)
     return tr, val
 

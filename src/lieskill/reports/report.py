@@ -33,7 +33,7 @@ from lieskill.reports.html import FigureRef, SkillLink, skill_page, task_page
 from lieskill.runtime.skill import VelocityLimits
 from lieskill.skill import StableVectorField
 from lieskill.stages.skilldata import SkillData
-from lieskill.stages.trained import TrainedSkillDir
+from lieskill.stages.trained import TrainedSkillDir, TrainSummary
 
 __all__ = ["Verdict", "assess", "report_skill", "report_task"]
 
@@ -316,7 +316,7 @@ def _loss_rows(train_dir: Path) -> list[dict[str, Any]]:
 
 
 def _figures(
-    ev: Evaluation, rows: list[dict[str, Any]], summary: dict[str, Any], tmp: Path
+    ev: Evaluation, rows: list[dict[str, Any]], summary: TrainSummary, tmp: Path
 ) -> list[FigureRef]:
     s = ev.settings
     tol = (
@@ -386,7 +386,7 @@ def _figures(
         out.insert(
             1,
             FigureRef(
-                F.fig_loss(rows, tmp / "loss.png", summary.get("best_epoch")),
+                F.fig_loss(rows, tmp / "loss.png", summary.best_epoch),
                 "Training and validation loss",
                 "Loss per epoch (normalised chart-velocity MSE, thesis eq. 3.19); the dotted line marks the "
                 "best validation epoch, whose weights were kept.",
@@ -399,7 +399,7 @@ def _report_doc(
     data: SkillData,
     ev: Evaluation,
     verdict: Verdict,
-    parts: tuple[dict[str, Any], dict[str, Any], dict[str, Any], dict[str, Any]],
+    parts: tuple[dict[str, Any], dict[str, Any], dict[str, Any], TrainSummary],
     split: tuple[list[int], list[int]],
     provenance: dict[str, Any],
 ) -> dict[str, Any]:
@@ -425,22 +425,22 @@ def _report_doc(
             "train": [data.demo_names[i] for i in split[0]],
             "val": [data.demo_names[i] for i in split[1]],
         },
-        "config": {"field_spec": spec_d, "train_summary": summary},
+        "config": {"field_spec": spec_d, "train_summary": summary.to_json()},
         "provenance": provenance,
     }
 
 
 def _provenance(
-    train_dir: Path, data: SkillData, summary: dict[str, Any], data_now: str | None, extra: dict[str, Any]
+    train_dir: Path, data: SkillData, summary: TrainSummary, data_now: str | None, extra: dict[str, Any]
 ) -> dict[str, Any]:
     return {
         "train_dir": str(train_dir.resolve()),
         "model_sha256": _sha256(TrainedSkillDir(train_dir).model),
         "field_spec_sha256": _sha256(TrainedSkillDir(train_dir).spec),
-        "data_sha256": summary.get("data_sha256"),
+        "data_sha256": summary.data_sha256,
         "data_sha256_reported": data_now,
-        "run_key": summary.get("run_key"),
-        "lieskill_version": summary.get("lieskill_version"),
+        "run_key": summary.run_key,
+        "lieskill_version": summary.lieskill_version,
         "demos": data.demo_names,
         "dt": data.dt,
         "target": np.asarray(data.target).tolist(),
@@ -451,16 +451,16 @@ def _provenance(
 
 
 def _headline(
-    ev: Evaluation, summary: dict[str, Any], verdict_parts: tuple[bool, Fidelity]
+    ev: Evaluation, summary: TrainSummary, verdict_parts: tuple[bool, Fidelity]
 ) -> dict[str, Any]:
     """The flat metrics (``metrics.json`` top level and ``metrics``; numbers go into the manifest)."""
     stable, fid = verdict_parts
     metrics = dict(ev.metrics)
-    metrics["train_loss"] = summary.get("best_train_loss")
-    metrics["val_loss"] = summary.get("best_val_loss")
-    metrics["train_seconds"] = summary.get("train_seconds")
-    metrics["epochs"] = summary.get("epochs_run")
-    metrics["start_ramp_s"] = float((summary.get("start_ramp") or {}).get("tau_s", 0.0))
+    metrics["train_loss"] = summary.best_train_loss
+    metrics["val_loss"] = summary.best_val_loss
+    metrics["train_seconds"] = summary.train_seconds
+    metrics["epochs"] = summary.epochs_run
+    metrics["start_ramp_s"] = float(summary.start_ramp.tau_s)
     metrics["stable"] = stable
     metrics["faithful"] = fid.status != "fail"
     for c in fid.comparisons:
@@ -477,7 +477,7 @@ def _write_files(
     ev: Evaluation,
     data: SkillData,
     doc: dict[str, Any],
-    figs_in: tuple[list[dict[str, Any]], dict[str, Any]],
+    figs_in: tuple[list[dict[str, Any]], TrainSummary],
     verdict: Verdict,
     tmp: Path,
     say: Callable[[str], None],
@@ -574,7 +574,7 @@ def report_skill(
     say = _progress_fn(progress, data.name)
     train_dir, out_dir = Path(train_dir), Path(out_dir)
     spec_d = _read_json(TrainedSkillDir(train_dir).spec)
-    summary: dict[str, Any] = _read_json(TrainedSkillDir(train_dir).summary)
+    summary = TrainedSkillDir(train_dir).read_summary()
     if model is None:
         _, model = load_trained(train_dir)
     model.eval()
@@ -594,7 +594,7 @@ def report_skill(
 
 
 def _judge(
-    ev: Evaluation, data: SkillData, summary: dict[str, Any]
+    ev: Evaluation, data: SkillData, summary: TrainSummary
 ) -> tuple[dict[str, Any], dict[str, Any], Verdict, str | None]:
     """The headline metrics, the checks, the verdict and the data's hash now.
 
@@ -608,14 +608,14 @@ def _judge(
         "n_demos": len(ev.demo_chart),
         "conflicts": data.extra.get("conflicts", 0),
         "is_cycle": ev.is_cycle,
-        "train_warnings": summary.get("warnings", []),
+        "train_warnings": summary.warnings,
     }
     verdict = assess(metrics, checks, ev.settings, context, ev.fidelity)
     data_now = data.fingerprint()
-    if summary.get("data_sha256") and data_now and data_now != summary["data_sha256"]:
+    if summary.data_sha256 and data_now and data_now != summary.data_sha256:
         verdict.warnings.append(
             "Provenance: the skill data differs from the data the model was trained on "
-            f"(sha256 {data_now[:12]}… now, {str(summary['data_sha256'])[:12]}… at training); "
+            f"(sha256 {data_now[:12]}… now, {summary.data_sha256[:12]}… at training); "
             "re-run `lieskill train`."
         )
     return metrics, checks, verdict, data_now

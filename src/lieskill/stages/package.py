@@ -49,7 +49,7 @@ from lieskill.schemas.manifest import (
 from lieskill.skill import FieldSpec, StableVectorField
 from lieskill.stages.skilldata import SkillData
 from lieskill.stages.train import load_trained
-from lieskill.stages.trained import TrainedSkillDir
+from lieskill.stages.trained import TrainedSkillDir, TrainSummary
 
 __all__ = [
     "ARTIFACT_SUFFIX",
@@ -298,7 +298,7 @@ def package_skill(
         "lieskill_version": __version__,
     }
     files: dict[str, bytes] = {MODEL_FILE: weights, CONFIG_FILE: _json_bytes(cfg_doc)}
-    headline: dict[str, float | int | str | None] = {k: summary[k] for k in _METRIC_KEYS if k in summary}
+    headline = summary.headline(_METRIC_KEYS)
     if report_dir is not None:
         rd = Path(report_dir)
         if not rd.is_dir():
@@ -329,7 +329,7 @@ def package_skill(
 
 def _read_train_outputs(
     train_dir: Path, data: SkillData
-) -> tuple[FieldSpec, StableVectorField, bytes, dict[str, Any], str]:
+) -> tuple[FieldSpec, StableVectorField, bytes, TrainSummary, str]:
     """The trained field, its weight bytes, its summary and the fingerprint of ``data``.
 
     Raises:
@@ -338,16 +338,16 @@ def _read_train_outputs(
     spec, net = load_trained(train_dir)
     try:
         weights = TrainedSkillDir(train_dir).model.read_bytes()
-        summary: dict[str, Any] = json.loads(TrainedSkillDir(train_dir).summary.read_text())
-    except (OSError, ValueError) as exc:
+    except OSError as exc:
         raise ArtifactError(
             f"{train_dir}: cannot read the train outputs ({exc}); re-run `lieskill train`"
         ) from None
+    summary = TrainedSkillDir(train_dir).read_summary()
     fingerprint = data.fingerprint()
-    recorded = summary.get("data_sha256")
+    recorded = summary.data_sha256
     if recorded is not None and recorded != fingerprint:
         raise ArtifactError(
-            f"{train_dir}: was trained on other data (sha256 {str(recorded)[:12]}…) than the given "
+            f"{train_dir}: was trained on other data (sha256 {recorded[:12]}…) than the given "
             f"skill data ({fingerprint[:12]}…); re-run `lieskill train` or pass the matching --data"
         )
     return spec, net, weights, summary, fingerprint
@@ -371,13 +371,13 @@ def _network_info(field_spec: dict[str, Any], net: StableVectorField) -> Network
     )
 
 
-def _training_info(summary: dict[str, Any], skill_cfg: dict[str, Any] | None) -> TrainingInfo:
+def _training_info(summary: TrainSummary, skill_cfg: dict[str, Any] | None) -> TrainingInfo:
     """The seed, the skill's model and train configuration and the train summary."""
     return TrainingInfo(
-        seed=summary.get("seed"),
+        seed=summary.seed,
         model=skill_cfg.get("model") if skill_cfg else None,
         train=skill_cfg.get("train") if skill_cfg else None,
-        summary=summary,
+        summary=summary.to_json(),
     )
 
 

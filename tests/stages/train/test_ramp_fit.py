@@ -70,10 +70,11 @@ def test_training_fits_records_and_honours_a_fixed_ramp(tmp_path: Path, tiny_mod
     model = tiny_model.model_copy(update={"group": "r2"})
     res = train_skill(data, model, train, tmp_path / "auto")
     spec = json.loads((tmp_path / "auto" / "field_spec.json").read_text())
-    assert spec["start_ramp"] == res.summary["start_ramp"]["tau_s"] == res.spec.start_ramp
-    assert res.summary["start_ramp"]["fitted"] is True and spec["start_ramp"] > 0
+    assert spec["start_ramp"] == res.summary.start_ramp.tau_s == res.spec.start_ramp
+    assert res.summary.start_ramp.fitted is True and spec["start_ramp"] > 0
     fixed = train_skill(data, model.model_copy(update={"start_ramp": 0.25}), train, tmp_path / "fixed")
-    assert fixed.spec.start_ramp == 0.25 and fixed.summary["start_ramp"] == {"tau_s": 0.25, "fitted": False}
+    given = fixed.summary.start_ramp
+    assert fixed.spec.start_ramp == 0.25 and (given.tau_s, given.fitted) == (0.25, False)
     off = train_skill(data, model.model_copy(update={"start_ramp": 0.0}), train, tmp_path / "off")
     assert off.spec.start_ramp == 0.0
     # no ramp: field_spec.json leaves the key out (a pre-ramp runtime loads it), and it loads as none
@@ -88,5 +89,5 @@ def test_a_limit_cycle_gets_no_fitted_ramp(tmp_path: Path, tiny_model: ModelConf
     cyc = tiny_model.model_copy(update={"primitive": prim})
     train = TrainConfig(epochs=1, batch_size=32, threads=1, epoch_samples=None, candidates=[])
     res = train_skill(r2_skill(n_demos=3, n=40), cyc, train, tmp_path / "cycle")
-    assert res.spec.start_ramp == 0.0 and res.summary["start_ramp"]["fitted"] is False
-    assert "limit cycle" in res.summary["start_ramp"]["why"]
+    assert res.spec.start_ramp == 0.0 and res.summary.start_ramp.fitted is False
+    assert "limit cycle" in (res.summary.start_ramp.why or "")

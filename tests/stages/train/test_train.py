@@ -46,9 +46,9 @@ def test_training_reduces_validation_loss_and_writes_outputs(
     m = _metrics(out)
     assert [r["epoch"] for r in m] == list(range(1, 7))
     assert set(m[0]) == {"epoch", "train_loss", "val_loss", "lr", "seconds"}
-    assert min(r["val_loss"] for r in m) < 0.85 * res.summary["initial_val_loss"]
+    assert min(r["val_loss"] for r in m) < 0.85 * res.summary.initial_val_loss
     summary = json.loads((out / "train_summary.json").read_text())
-    assert summary == res.summary
+    assert summary == res.summary.to_json()
     assert summary["stop_reason"] == "epochs" and summary["epochs_run"] == 6
     assert summary["n_train_demos"] == 4 and summary["n_val_demos"] == 2
     assert summary["param_count"] > 0 and summary["seed"] == 0
@@ -122,27 +122,27 @@ def test_resume_after_interruption_gives_identical_weights(
         train_skill(r2_data, tiny_model, tiny_train, out, callback=kill_after_3)
     assert (out / "checkpoint" / "state.json").exists() and not (out / MODEL_FILE).exists()
     res = train_skill(r2_data, tiny_model, tiny_train, out)
-    assert res.summary["resumed_from_epoch"] == 2
+    assert res.summary.resumed_from_epoch == 2
     assert _sha(out) == _sha(tmp_path / "full")
     full, resumed = _metrics(tmp_path / "full"), _metrics(out)
     assert [r["val_loss"] for r in full] == [r["val_loss"] for r in resumed]
     # a checkpoint of another configuration is not resumed
     res2 = train_skill(r2_data, tiny_model, tiny_train.model_copy(update={"lr": 1e-3}), out)
-    assert res2.summary["resumed_from_epoch"] is None
+    assert res2.summary.resumed_from_epoch is None
 
 
 def test_few_demos_validate_on_train_with_warning(tmp_path: Path, tiny_model: ModelConfig) -> None:
     data = r2_skill(n_demos=2)
     cfg = _cfg(epochs=1, batch_size=64, threads=1)
     res = train_skill(data, tiny_model, cfg, tmp_path / "s")
-    assert res.summary["val_is_train"] and any("2 demonstration" in w for w in res.warnings)
+    assert res.summary.val_is_train and any("2 demonstration" in w for w in res.warnings)
 
 
 def test_plateau_stops(tmp_path: Path, r2_data: SkillData, tiny_model: ModelConfig) -> None:
     cfg = _cfg(epochs=50, batch_size=64, lr=1e-9, patience=2, min_delta=0.5, threads=1)
     res = train_skill(r2_data, tiny_model, cfg, tmp_path / "s")
     assert (
-        res.summary["stop_reason"] == "plateau" and res.summary["epochs_run"] == 3
+        res.summary.stop_reason == "plateau" and res.summary.epochs_run == 3
     )  # 1 improvement + 2 flat
 
 
@@ -224,7 +224,7 @@ def test_resume_after_sigkill(
     assert proc.returncode == -9, proc.stderr.decode()[-2000:]
     assert (out / "checkpoint" / "state.json").exists() and not (out / MODEL_FILE).exists()
     res = train_skill(r2_data, tiny_model, tiny_train, out)
-    assert res.summary["resumed_from_epoch"] == 2
+    assert res.summary.resumed_from_epoch == 2
     train_skill(r2_data, tiny_model, tiny_train, tmp_path / "full")
     assert _sha(out) == _sha(tmp_path / "full")
 
@@ -260,11 +260,11 @@ def test_cosine_schedule_trains_deterministically_and_resumes(
     with pytest.raises(_KillError):
         train_skill(r2_data, tiny_model, cfg, out, callback=kill_after_3)
     res = train_skill(r2_data, tiny_model, cfg, out)
-    assert res.summary["resumed_from_epoch"] == 2
+    assert res.summary.resumed_from_epoch == 2
     assert _sha(out) == _sha(tmp_path / "full")
     # the schedule's horizon shapes the weights: another epoch count does not resume
     res2 = train_skill(r2_data, tiny_model, cfg.model_copy(update={"epochs": 12}), out)
-    assert res2.summary["resumed_from_epoch"] is None
+    assert res2.summary.resumed_from_epoch is None
 
 
 
@@ -278,8 +278,8 @@ def test_trajectory_objective_saves_its_best_validation_epoch(
     res = train_skill(r2_data, tiny_model, tiny_train, out)
     m = _metrics(out)
     best = min(m, key=lambda r: r["val_loss"])
-    assert res.summary["best_epoch"] == best["epoch"]
-    assert min(r["val_loss"] for r in m) < res.summary["initial_val_loss"]
+    assert res.summary.best_epoch == best["epoch"]
+    assert min(r["val_loss"] for r in m) < res.summary.initial_val_loss
     spec, net = load_trained(out)
     tr, val, _ = split_demos(r2_data, tiny_train)
     tr_idx = np.flatnonzero(np.isin(r2_data.demo_index, tr))
@@ -304,7 +304,7 @@ def test_model_selection_keeps_the_most_faithful_candidate(
     scores = [c["score"] for c in sel["candidates"]]
     assert len(scores) == 3 and sel["selected"] == int(np.argmin(scores))
     assert sel["candidates"][1]["overrides"] == {"trajectory_weight": 0.0}
-    assert res.summary["selected_candidate"] == sel["selected"]
+    assert res.summary.selected_candidate == sel["selected"]
     # a learning rate of 1e-6 barely moves the weights: it is never the most faithful
     assert sel["selected"] != 2
     summary = json.loads((out / "train_summary.json").read_text())
@@ -314,3 +314,21 @@ def test_model_selection_keeps_the_most_faithful_candidate(
     _, val, _ = split_demos(r2_data, cfg)
     assert fidelity_score(net, r2_data, val)[0] == pytest.approx(scores[sel["selected"]], rel=1e-5)
     assert not list(tmp_path.glob(".sel.candidate-*"))  # candidates' folders removed
+
+
+def test_train_summary_reads_an_old_file_and_refuses_a_broken_one(tmp_path: Path) -> None:
+    """The summary is typed: keys of an earlier version default, a broken file names itself."""
+    from lieskill.errors import InputError
+    from lieskill.stages.trained import TrainedSkillDir
+
+    folder = TrainedSkillDir(tmp_path)
+    folder.summary.write_text(json.dumps({"best_epoch": 3, "epochs_run": 5, "seed": 1, "later_key": 1}))
+    old = folder.read_summary()
+    assert (old.best_epoch, old.epochs_run, old.seed) == (3, 5, 1)
+    assert old.start_ramp.tau_s == 0.0 and old.candidates is None and old.warnings == []
+    folder.summary.write_text(json.dumps({"best_epoch": "three"}))
+    with pytest.raises(InputError, match=r"train_summary\.json: cannot read the train summary"):
+        folder.read_summary()
+    folder.summary.unlink()
+    with pytest.raises(InputError, match="re-run `lieskill train`"):
+        folder.read_summary()

@@ -54,14 +54,14 @@ def test_fewer_epochs_after_a_longer_run_train_that_run_not_the_longer_one(
     out = tmp_path / "skill"
     train_skill(r2_data, tiny_model, ten, out)
     res = train_skill(r2_data, tiny_model, six, out)
-    assert res.summary["resumed_from_epoch"] is None
-    assert res.summary["epochs_run"] == 6 and _summary(out)["epochs_run"] == 6
+    assert res.summary.resumed_from_epoch is None
+    assert res.summary.epochs_run == 6 and _summary(out)["epochs_run"] == 6
     assert _sha(out) == _sha(tmp_path / "fresh6")
     # an interrupted 10-epoch run is not continued as a 6-epoch one either
     with pytest.raises(_KillError):
         train_skill(r2_data, tiny_model, ten, tmp_path / "k", callback=_kill_at(5))
     res = train_skill(r2_data, tiny_model, six, tmp_path / "k")
-    assert res.summary["resumed_from_epoch"] is None and _sha(tmp_path / "k") == _sha(tmp_path / "fresh6")
+    assert res.summary.resumed_from_epoch is None and _sha(tmp_path / "k") == _sha(tmp_path / "fresh6")
     assert run_key(r2_data, tiny_model, ten) != run_key(r2_data, tiny_model, six)
     every = tiny_train.model_copy(update={"checkpoint_every": 3})
     assert run_key(r2_data, tiny_model, every) == run_key(r2_data, tiny_model, tiny_train)
@@ -75,8 +75,8 @@ def test_a_time_budget_run_is_never_extended(
     out = tmp_path / "skill"
     for _ in range(3):
         res = train_skill(r2_data, tiny_model, budget, out)
-        assert res.summary["epochs_run"] == 1 and res.summary["stop_reason"] == "max_seconds"
-        assert res.summary["resumed_from_epoch"] is None
+        assert res.summary.epochs_run == 1 and res.summary.stop_reason == "max_seconds"
+        assert res.summary.resumed_from_epoch is None
     assert not (out / "checkpoint").exists()  # a finished run keeps no checkpoint
 
 
@@ -90,7 +90,7 @@ def test_resume_false_starts_fresh_from_an_interrupted_run(
         with pytest.raises(_KillError):
             train_skill(r2_data, tiny_model, tiny_train, out, callback=_kill_at(3))
         res = train_skill(r2_data, tiny_model, tiny_train, out, resume=resume)
-        assert res.summary["resumed_from_epoch"] == resumed_from
+        assert res.summary.resumed_from_epoch == resumed_from
         assert _sha(out) == _sha(tmp_path / "full")
 
 
@@ -213,4 +213,4 @@ def test_full_disk_while_checkpointing_keeps_the_previous_checkpoint(
     assert {p.name: p.read_bytes() for p in ck.iterdir()} == before
     assert sorted(p.name for p in out.iterdir()) == ["checkpoint"]  # no .checkpoint.tmp-* left
     res = train_skill(r2_data, tiny_model, tiny_train, out)
-    assert res.summary["resumed_from_epoch"] == 2
+    assert res.summary.resumed_from_epoch == 2

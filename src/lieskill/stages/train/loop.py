@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 from rich.progress import Progress, TaskID
 from safetensors.torch import load_file, save
 
-from lieskill import __version__, atomic
+from lieskill import __version__
 from lieskill.atomic import atomic_directory
 from lieskill.errors import ArtifactError, TrainingError
 from lieskill.schemas.skill import ModelConfig, TrainConfig
@@ -51,7 +51,13 @@ from lieskill.stages.train.objective import Objective
 from lieskill.stages.train.ramp import fit_start_ramp
 from lieskill.stages.train.select import CandidateScore, fidelity_score, replace_dir, write_selection
 from lieskill.stages.train.spec import build_field_spec_with_warnings
-from lieskill.stages.trained import TrainedSkillDir
+from lieskill.stages.trained import (
+    CandidateRecord,
+    RampRecord,
+    TrainedSkillDir,
+    TrainSummary,
+    summary_text,
+)
 
 __all__ = [
     "CandidateJob",
@@ -92,13 +98,13 @@ class TrainResult:
     Attributes:
         out_dir: the output folder (model, spec, metrics, summary, checkpoint).
         spec: the field spec.
-        summary: the content of ``train_summary.json``.
+        summary: the run's ``train_summary.json``.
         warnings: things the user should know (few demos, target off the cycle centre).
     """
 
     out_dir: Path
     spec: FieldSpec
-    summary: dict[str, Any]
+    summary: TrainSummary
     warnings: list[str] = field(default_factory=list)
 
 
@@ -243,7 +249,7 @@ def _write_outputs(
     spec: FieldSpec,
     best: dict[str, torch.Tensor],
     state: TrainState,
-    summary: dict[str, Any],
+    summary: TrainSummary,
 ) -> None:
     """Write the finished run's outputs and swap them into place in one atomic step.
 
@@ -260,7 +266,7 @@ def _write_outputs(
         (tmp / METRICS_FILE).write_text(
             "".join(json.dumps(m, sort_keys=True) + "\n" for m in state.metrics)
         )
-        (tmp / SUMMARY_FILE).write_text(json.dumps(summary, indent=2, sort_keys=True))
+        (tmp / SUMMARY_FILE).write_text(summary_text(summary))
 
 
 @dataclass(frozen=True)
@@ -350,16 +356,16 @@ def train_skill(
         with _torch_settings(cfg.threads):  # the same threads wherever it runs (bit-equal scores)
             score, ratios = fidelity_score(net, data, val)
         over = {} if k == 0 else train.candidates[k - 1].model_dump(exclude_none=True)
-        scores.append(
-            CandidateScore(k, over, score, ratios, res.summary["train_seconds"], res.summary["best_val_loss"])
-        )
+        loss = _loss(res.summary.best_val_loss)
+        scores.append(CandidateScore(k, over, score, ratios, res.summary.train_seconds, loss))
         results.append(res)
         log.info("skill %r candidate %d %s: score %.4g %s", data.name, k, over, score, ratios)
     best = min(range(len(scores)), key=lambda i: (scores[i].score, i))
     chosen = results[best]
-    summary = {**chosen.summary, "selected_candidate": best, "candidates": [vars(c) for c in scores]}
+    records = [CandidateRecord.model_validate(vars(c)) for c in scores]
+    summary = chosen.summary.model_copy(update={"selected_candidate": best, "candidates": records})
     work = works[best]
-    atomic.write_text(work / SUMMARY_FILE, json.dumps(summary, indent=2, sort_keys=True, default=str))
+    TrainedSkillDir(work).write_summary(summary)
     write_selection(work, scores, best)
     replace_dir(work, out_dir)
     for w in works:
@@ -434,18 +440,22 @@ def _train_one(
                 callback(m)
 
     spec, ramp = _with_ramp(spec, model, train, net, state, data, tr_demos)
-    summary = {
-        "skill": data.name,
-        "start_ramp": ramp,
+    summary = TrainSummary(
+        skill=data.name,
+        start_ramp=ramp,
         **_state_summary(state, stop, resumed_from),
         **_split_summary(train, tr_demos, val_demos, len(tr_idx), len(val_idx)),
-        "samples_per_epoch": int(run.per_epoch),
-        "param_count": int(sum(p.numel() for p in net.parameters())),
+        samples_per_epoch=int(run.per_epoch),
+        param_count=int(sum(p.numel() for p in net.parameters())),
         **_provenance(data, train, key),
-        "warnings": warnings,
-    }
+        warnings=warnings,
+    )
     _write_outputs(out_dir, spec, state.best_weights, state, summary)
     return TrainResult(out_dir=out_dir, spec=spec, summary=summary, warnings=warnings)
+
+
+def _loss(v: float | None) -> float:
+    return math.nan if v is None else float(v)
 
 
 def _provenance(data: SkillData, train: TrainConfig, key: str) -> dict[str, Any]:
@@ -462,18 +472,19 @@ def _with_ramp(
     state: TrainState,
     data: SkillData,
     tr_demos: list[int],
-) -> tuple[FieldSpec, dict[str, Any]]:
+) -> tuple[FieldSpec, RampRecord]:
     """The spec with its start ramp (``model.start_ramp: auto``: fitted to the best weights), its record."""
-    ramp: dict[str, Any] = {"tau_s": spec.start_ramp, "fitted": False}
+    ramp = RampRecord(tau_s=spec.start_ramp, fitted=False)
     if model.start_ramp != "auto":
         return spec, ramp
     if spec.primitive == "limit_cycle":
-        return spec, {**ramp, "why": "not fitted for a limit cycle (its index-aligned error is mostly phase)"}
+        why = "not fitted for a limit cycle (its index-aligned error is mostly phase)"
+        return spec, ramp.model_copy(update={"why": why})
     with _torch_settings(train.threads):
         net.load_state_dict(state.best_weights)
         net.eval()
         fit = fit_start_ramp(net, data, tr_demos)
-    return replace(spec, start_ramp=fit.tau), {**fit.to_dict(), "fitted": True}
+    return replace(spec, start_ramp=fit.tau), RampRecord.model_validate({**fit.to_dict(), "fitted": True})
 
 
 def _start(
