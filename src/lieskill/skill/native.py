@@ -53,6 +53,7 @@ from lieskill.digest import file_sha256, sha256_hex
 
 if TYPE_CHECKING:
     from lieskill.skill.fast import CompiledField
+    from lieskill.skill.primitives import KernelForm
 
 __all__ = ["ABI", "NativeField", "NativeKernel", "NativeKernelWarning", "kernel"]
 
@@ -370,16 +371,29 @@ def kernel(dtype: torch.dtype = torch.float32) -> NativeKernel | None:
     return _load(dtype, os.environ.get("LIESKILL_NATIVE_BLAS", "1") != "0")
 
 
-def _mlp_parts(net: torch.nn.Module) -> tuple[list[int], list[NDArray[np.float64]]]:
-    """Config ints and parameter arrays (bound, then W and b per layer) of a primitive MLP."""
-    linears = list(net.linears)  # type: ignore[arg-type]
-    dims = [int(linears[0].in_features), *[int(lin.out_features) for lin in linears]]
-    cfg = [len(linears), *dims, _ACT[str(net.activation)]]
-    arrays: list[NDArray[np.float64]] = [np.array([float(net.bound)])]  # type: ignore[arg-type]
-    for lin in linears:
-        arrays.append(lin.weight.detach().double().numpy().ravel())
-        arrays.append(lin.bias.detach().double().numpy().ravel())
-    return cfg, arrays
+def _primitive_parts(
+    form: KernelForm,
+) -> tuple[list[int], list[NDArray[np.float64]], list[NDArray[np.float64]]]:
+    """The primitive's part of the flat arrays, from its kernel form.
+
+    Returns:
+        The config ints ``[primitive, n_nets, (layers, dims…, act)…]``, the networks' reals
+        ``(bound, (W, b)…)…`` and the trailing reals (the limit cycle's ``A``, ``A⁻¹``).
+
+    Raises:
+        ValueError: the kernel has no formula of that name.
+    """
+    code = _PRIM.get(form.kind)
+    if code is None:
+        raise ValueError(f"no native kernel for primitive {form.kind!r}")
+    cfg = [code, len(form.nets)]
+    nets: list[NDArray[np.float64]] = []
+    for net in form.nets:
+        c, arrs = net.packed(_ACT)
+        cfg += c
+        nets += arrs
+    extras = [t.detach().double().numpy().ravel() for t in form.extras]
+    return cfg, nets, extras
 
 
 def pack(cf: CompiledField) -> tuple[NDArray[np.int32], NDArray[np.float64]]:
@@ -389,6 +403,11 @@ def pack(cf: CompiledField) -> tuple[NDArray[np.int32], NDArray[np.float64]]:
     has_origin, n_blocks, (start, size, kind, pinned, identity)…, δ, has_box,
     primitive, n_nets, (layers, dims…, act)…, −ABI]`` and reals ``[h, (Wᵀ_l, b_l)…,
     B…, ψ(0)?, box (c, w)?, scale, 1/scale, ε, s, (bound, (W, b)…)…, A?, A⁻¹?]``.
+    The primitive supplies its part through :meth:`~lieskill.skill.primitives.Primitive.kernel_form`,
+    each speed network through :meth:`~lieskill.skill.networks.MLP.packed`.
+
+    Raises:
+        ValueError: the kernel has no form for the primitive, or a parameter is not finite.
     """
     wt = [w.double().numpy() for w in cf.wt]
     dims = [wt[0].shape[0], *[w.shape[1] for w in wt]]
@@ -399,33 +418,15 @@ def pack(cf: CompiledField) -> tuple[NDArray[np.int32], NDArray[np.float64]]:
         idx, B = cf.bound
         bound_idx = list(range(m))[idx] if isinstance(idx, slice) else [int(i) for i in idx]
         bound_b = [float(v) for v in B.flatten()]
-    box = cf.constraint.box
+    constraint = cf.constraint
+    box = constraint.box
     cfg: list[int] = [ABI, m, len(wt), *dims, _ACT[cf.act], cf.steps, len(bound_idx), *bound_idx]
     cfg += [int(cf.origin is not None), len(cf.blocks)]
     for b in cf.blocks:
-        cfg += [
-            b.start,
-            b.size,
-            _BLOCK[b.kind],
-            int(cf.constraint.pinned(b)),
-            int(cf.constraint.is_identity(b)),
-        ]
-    prim = cf.primitive
-    kind = str(prim.kind)
-    nets: list[torch.nn.Module] = []
-    if kind == "tanh":
-        nets = [prim.beta_net]  # type: ignore[list-item]
-    elif kind == "limit_cycle":
-        nets = [prim.beta_net, prim.omega_net]  # type: ignore[list-item]
-    elif kind != "linear":
-        raise ValueError(f"no native kernel for primitive {kind!r}")
-    cfg += [int(cf.constraint.delta), int(box is not None), _PRIM[kind], len(nets)]
-    net_arrays: list[NDArray[np.float64]] = []
-    for net in nets:
-        c, arrs = _mlp_parts(net)
-        cfg += c
-        net_arrays += arrs
-    cfg.append(-ABI)
+        cfg += [b.start, b.size, _BLOCK[b.kind], int(constraint.pinned(b)), int(constraint.is_identity(b))]
+    form = cf.primitive.kernel_form()
+    prim_cfg, net_arrays, extras = _primitive_parts(form)
+    cfg += [int(constraint.delta), int(box is not None), *prim_cfg, -ABI]
     reals: list[NDArray[np.float64]] = [np.array([float(cf.h)])]
     for w, bias in zip(wt, cf.b, strict=True):
         reals += [w.ravel(), bias.double().numpy().ravel()]
@@ -435,17 +436,9 @@ def pack(cf: CompiledField) -> tuple[NDArray[np.int32], NDArray[np.float64]]:
     if box is not None:
         reals.append(np.array([*box.center, *box.half_width], dtype=np.float64))
     # the primitive's constant rate commutes with J⁻¹: it is folded into the output scale
-    rate = float(getattr(prim, "rate", 1.0))
-    reals += [(cf.scale.double() * rate).numpy().ravel(), cf.inv_scale.double().numpy().ravel()]
-    eps = float(getattr(prim, "eps", 0.0))
-    direction = float(getattr(prim, "direction", 1))
-    reals.append(np.array([eps, direction]))
-    reals += net_arrays
-    if kind == "limit_cycle":
-        for name in ("A", "A_inv"):
-            mat = getattr(prim, name)
-            assert isinstance(mat, torch.Tensor)
-            reals.append(mat.detach().double().numpy().ravel())
+    reals += [(cf.scale.double() * form.rate).numpy().ravel(), cf.inv_scale.double().numpy().ravel()]
+    reals.append(np.array([form.eps, form.direction]))
+    reals += net_arrays + extras
     par = np.concatenate(reals)
     if not np.all(np.isfinite(par)):
         raise ValueError("non-finite model parameters")

@@ -17,9 +17,11 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
+import numpy as np
 import torch
+from numpy.typing import NDArray
 from torch import Tensor, nn
 
 from lieskill.errors import ModelError
@@ -237,6 +239,38 @@ class MLP(nn.Module):
             last.bias.zero_()
         self.activation = activation
         self.bound = float(bound)
+
+    def layers(self) -> list[nn.Linear]:
+        """The affine layers, input first."""
+        out = []
+        for lin in self.linears:
+            assert isinstance(lin, nn.Linear)
+            out.append(lin)
+        return out
+
+    def packed(self, activation_codes: Mapping[str, int]) -> tuple[list[int], list[NDArray[np.float64]]]:
+        """The network in the flat form the native kernel reads (:func:`lieskill.skill.native.pack`).
+
+        Args:
+            activation_codes: the kernel's code of each activation name.
+
+        Returns:
+            The configuration ints ``[layers L, dims (L+1)…, activation code]`` and the
+            float64 arrays ``[bound], W₁, b₁, …, W_L, b_L`` (each ``W`` row-major, out × in).
+
+        Raises:
+            ValueError: the kernel has no code for this network's activation.
+        """
+        if self.activation not in activation_codes:
+            raise ValueError(f"the native kernel has no activation {self.activation!r}")
+        layers = self.layers()
+        dims = [int(layers[0].in_features), *[int(lin.out_features) for lin in layers]]
+        cfg = [len(layers), *dims, activation_codes[self.activation]]
+        arrays: list[NDArray[np.float64]] = [np.array([self.bound])]
+        for lin in layers:
+            arrays.append(lin.weight.detach().double().numpy().ravel())
+            arrays.append(lin.bias.detach().double().numpy().ravel())
+        return cfg, arrays
 
     def forward(self, x: Tensor) -> Tensor:
         """Bounded outputs (N, dim_out) for inputs (N, dim_in)."""

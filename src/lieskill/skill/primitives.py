@@ -30,6 +30,7 @@ from lieskill.skill.networks import MLP
 
 __all__ = [
     "CyclePlane",
+    "KernelForm",
     "LimitCyclePrimitive",
     "LinearPrimitive",
     "Primitive",
@@ -42,6 +43,28 @@ def _bound(b: float) -> float:
     if not 0 < b <= 10:
         raise ModelError(f"primitive speed_bound must be in (0, 10] (speeds within e^±bound), got {b}")
     return float(b)
+
+
+@dataclass(frozen=True)
+class KernelForm:
+    """A primitive's part of the native kernel's flat parameters (:func:`lieskill.skill.native.pack`).
+
+    Attributes:
+        kind: the kernel's name of the primitive's formula (``linear``, ``tanh`` or ``limit_cycle``).
+        rate: the constant speed factor (1/s), folded into the kernel's output scale
+            (it commutes with J⁻¹).
+        eps: β's floor ε (0 for formulas without one).
+        direction: the direction of travel s = ±1 (1 for formulas without one).
+        nets: the speed networks, in the kernel's reading order.
+        extras: the tensors the kernel reads after the networks, in order.
+    """
+
+    kind: str
+    rate: float
+    eps: float = 0.0
+    direction: float = 1.0
+    nets: tuple[MLP, ...] = ()
+    extras: tuple[Tensor, ...] = ()
 
 
 class Primitive(nn.Module):
@@ -67,6 +90,14 @@ class Primitive(nn.Module):
         """The latent velocity ż = g(z)."""
         raise NotImplementedError
 
+    def kernel_form(self) -> KernelForm:
+        """What the native kernel needs of this primitive (its formula, constants and networks).
+
+        Raises:
+            ValueError: the kernel has no formula for this primitive (callers then use torch).
+        """
+        raise ValueError(f"no native kernel for primitive {self.kind!r}")
+
 
 class LinearPrimitive(Primitive):
     """g(z) = −z: the exponentially stable linear attractor at the origin."""
@@ -80,6 +111,10 @@ class LinearPrimitive(Primitive):
     def forward(self, z: Tensor) -> Tensor:
         """g(z) = −rate·z."""
         return -self.rate * z
+
+    def kernel_form(self) -> KernelForm:
+        """The kernel's ``linear`` formula: no networks, only the rate."""
+        return KernelForm("linear", self.rate)
 
 
 class TanhPrimitive(Primitive):
@@ -118,6 +153,10 @@ class TanhPrimitive(Primitive):
         if self.rate != 1.0:
             beta = beta * self.rate
         return -beta * torch.tanh(z)
+
+    def kernel_form(self) -> KernelForm:
+        """The kernel's ``tanh`` formula (eq. 4.6–4.7): ε and the β-net."""
+        return KernelForm("tanh", self.rate, eps=self.eps, nets=(self.beta_net,))
 
 
 @dataclass(frozen=True)
@@ -259,6 +298,16 @@ class LimitCyclePrimitive(Primitive):
         if self.rate != 1.0:
             gw = gw * self.rate
         return gw @ self.A_inv.t()
+
+    def kernel_form(self) -> KernelForm:
+        """The kernel's ``limit_cycle`` formula: s, the β/γ- and ω-nets, then A and A⁻¹."""
+        return KernelForm(
+            "limit_cycle",
+            self.rate,
+            direction=float(self.direction),
+            nets=(self.beta_net, self.omega_net),
+            extras=(self.A, self.A_inv),
+        )
 
     def orbital_distance(self, z: Tensor) -> Tensor:
         """Distance in plane coordinates from the limit set {d = 1, w_rest = 0} (N,)."""
