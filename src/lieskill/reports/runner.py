@@ -23,6 +23,7 @@ from torch import Tensor
 from lieskill.errors import ModelError
 from lieskill.runtime.skill import Skill, VelocityLimits
 from lieskill.skill import StableVectorField
+from lieskill.skill.rollout import closed_loop
 
 __all__ = ["Runner"]
 
@@ -153,6 +154,8 @@ class Runner:
     ) -> F64:
         """(steps+1, B, rep) states from x0 (B, rep), stepped by :meth:`step` (``Skill.step``).
 
+        The loop is the runtime's own (:func:`~lieskill.skill.rollout.closed_loop`).
+
         The skill starts at x0: step t runs at ``t·dt`` seconds, with the start ramp, as
         ``Skill.rollout`` does.
 
@@ -161,11 +164,18 @@ class Runner:
         ``disturbance(t, x_des(t))`` are stepped from and returned.
         """
         x = np.asarray(x0, dtype=np.float64)
-        out = [x if disturbance is None else np.asarray(disturbance(0, x), dtype=np.float64)]
-        for t in range(steps):
-            nxt = self.step(out[-1], dt, t * dt)
-            out.append(nxt if disturbance is None else np.asarray(disturbance(t + 1, nxt), dtype=np.float64))
-        return np.stack(out)
+
+        def step(y: F64, t: int) -> F64:
+            return self.step(y, dt, t * dt)
+
+        if disturbance is None:
+            return closed_loop(x, steps, "open_loop", step, lambda t, y: y, np.stack)[0]
+        push = disturbance
+
+        def measure(t: int, y: F64) -> F64:
+            return np.asarray(push(t, y), dtype=np.float64)
+
+        return closed_loop(x, steps, "reactive", step, measure, np.stack)[1]
 
     def converge(self, x0: F64, dt: float, steps: int, done: Done | None = None, every: int = 25) -> F64:
         """The states after ``steps`` steps of ``Skill.step`` from x0 (no history kept; with the start ramp).
