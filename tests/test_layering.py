@@ -18,7 +18,8 @@ rank    layer                                  may import (besides its own modul
 1       ``fidelity``                           nothing of lieskill (NumPy only: the
                                                distances the report, model selection and
                                                the benchmarks share)
-2       ``skill``                              ``lie`` + utilities only
+2       ``skill``                              ``lie``, ``fidelity`` (its NumPy geometry of
+                                               loops) + utilities only
 3       ``runtime``                            ``skill``, ``lie`` + utilities only
 4       ``sim``, ``ros``, ``schemas``          lower ranks (sim and ros run a runtime skill;
                                                the artifact manifest schema takes the
@@ -71,7 +72,7 @@ RANK: dict[str, int] = {
 ONLY: dict[str, frozenset[str]] = {
     "lie": frozenset(),
     "fidelity": frozenset(),
-    "skill": frozenset({"lie", UTILITIES}),
+    "skill": frozenset({"lie", "fidelity", UTILITIES}),
     "runtime": frozenset({"skill", "lie", UTILITIES}),
 }
 STAGE_INTERNALS_DEPTH = 4  # lieskill.stages.<x>.<y>: internal to stage <x>

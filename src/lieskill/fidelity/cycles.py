@@ -59,6 +59,7 @@ __all__ = [
     "shape_distance",
     "smooth_loop",
     "winding_number",
+    "winding_turns",
 ]
 
 F64 = NDArray[np.float64]
@@ -240,13 +241,24 @@ def shape_distance(a: Array | Loop, b: Array | Loop, refine: int = 8) -> float:
     return float(np.sqrt(np.einsum("skd,skd->sk", diff, diff)).mean(axis=1).min())
 
 
-def winding_number(loop: Array, point: Array) -> int:
-    """How many times the closed 2-D loop (N, 2) winds around ``point`` (sign: counter-clockwise +)."""
+def winding_turns(loop: Array, point: Array) -> float:
+    """Total signed turning of the 2-D path (N, 2) around ``point``, in turns (closed by its chord).
+
+    For a closed loop an integer (±1 around a point inside a simple loop, 0 outside;
+    several revolutions give their count); counter-clockwise +. Fewer than 3 points: 0.
+    """
     p = _path(loop)[:, :2] - np.asarray(point, dtype=np.float64).reshape(-1)[:2]
+    if len(p) < 3:
+        return 0.0
     ang = np.arctan2(p[:, 1], p[:, 0])
     d = np.diff(np.r_[ang, ang[:1]])
     d = (d + np.pi) % (2 * np.pi) - np.pi
-    return int(np.round(d.sum() / (2 * np.pi)))
+    return float(d.sum() / (2 * np.pi))
+
+
+def winding_number(loop: Array, point: Array) -> int:
+    """How many times the closed 2-D loop (N, 2) winds around ``point`` (sign: counter-clockwise +)."""
+    return int(np.round(winding_turns(loop, point)))
 
 
 @dataclass(frozen=True)

@@ -26,6 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from lieskill.fidelity.cycles import winding_turns
+
 __all__ = [
     "LoopCentre",
     "loop_centre",
@@ -53,14 +55,7 @@ def winding_number(path: NDArray[np.floating], point: Sequence[float] | NDArray[
     For a closed loop it is an integer (±1 around a point inside a simple loop, 0
     outside); several revolutions give their count. Signed: + counter-clockwise.
     """
-    p = _as_loop(path) - np.asarray(point, dtype=np.float64)[None, :]
-    if len(p) < 3:
-        return 0.0
-    ang = np.arctan2(p[:, 1], p[:, 0])
-    closed = np.concatenate([ang, ang[:1]])
-    d = np.diff(closed)
-    d = (d + math.pi) % (2 * math.pi) - math.pi
-    return float(d.sum() / (2 * math.pi))
+    return winding_turns(_as_loop(path), np.asarray(point, dtype=np.float64))
 
 
 def polygon_centroid(path: NDArray[np.floating]) -> F64:
