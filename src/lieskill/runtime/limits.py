@@ -177,7 +177,7 @@ def check_field_spec(spec: Any, where: Path | str) -> None:
     scale = spec.get("scale")
     if not isinstance(scale, list) or len(scale) != m or not all(_number(s) and s > 0 for s in scale):
         raise _refuse(where, "network.field_spec.scale", scale, f"is not {m} positive finite numbers")
-    steps = spec.get("steps")
+    steps: Any = spec.get("steps")
     if not _int(steps) or not 1 <= steps <= LIMITS.steps:
         raise _refuse(where, "network.field_spec.steps", steps, f"is not an integer in 1–{LIMITS.steps}")
     hidden = _widths(spec, "hidden", where, min_len=1)
