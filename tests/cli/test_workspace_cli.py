@@ -28,6 +28,7 @@ import lieskill
 from lieskill import atomic
 from lieskill.pipeline.examples import init_workspace
 from lieskill.pipeline.wslock import BUSY_FILE
+from lieskill.stages.trained import TrainSummary
 
 SRC = str(Path(lieskill.__file__).resolve().parents[1])
 
@@ -49,8 +50,10 @@ _DRIVER = textwrap.dedent(
             while not release.exists() and time.monotonic() < deadline:
                 time.sleep(0.02)
         from lieskill.atomic import atomic_directory
+        from lieskill.stages.trained import TrainSummary
         with atomic_directory(out_dir) as tmp:
             (tmp / "model.safetensors").write_bytes(data.name.encode())
+        return types.SimpleNamespace(summary=TrainSummary(skill=data.name), warnings=[])
 
     mod = types.ModuleType("lieskill.stages.train")
     mod.train_skill = train_skill
@@ -103,10 +106,11 @@ def stand_in_train(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[tuple[str, 
 
     def train_skill(
         data: Any, model: Any, train: Any, out_dir: Path, progress: Any = None, resume: bool = True
-    ) -> None:
+    ) -> types.SimpleNamespace:
         calls.append((data.name, resume))
         with atomic.atomic_directory(out_dir) as tmp:
             (tmp / "model.safetensors").write_bytes(data.name.encode() + train.model_dump_json().encode())
+        return types.SimpleNamespace(summary=TrainSummary(skill=data.name), warnings=[])  # a TrainResult's
 
     mod = types.ModuleType("lieskill.stages.train")
     mod.train_skill = train_skill  # type: ignore[attr-defined]

@@ -14,6 +14,7 @@ import yaml
 
 from lieskill.pipeline import atomic_dir
 from lieskill.pipeline.examples import init_workspace
+from lieskill.stages.trained import TrainSummary
 
 
 @pytest.fixture(scope="session")
@@ -43,12 +44,13 @@ def fake_train(monkeypatch: pytest.MonkeyPatch) -> list[str]:
 
     def train_skill(
         data: Any, model: Any, train: Any, out_dir: Path, progress: Any = None, resume: bool = True
-    ) -> None:
+    ) -> types.SimpleNamespace:
         calls.append(data.name)
         h = hashlib.sha256(data.states.tobytes() + model.model_dump_json().encode())
         h.update(train.model_dump_json().encode())
         with atomic_dir(out_dir) as tmp:
             (tmp / "model.safetensors").write_bytes(h.digest())
+        return types.SimpleNamespace(summary=TrainSummary(skill=data.name), warnings=[])  # a TrainResult's
 
     mod = types.ModuleType("lieskill.stages.train")
     mod.train_skill = train_skill  # type: ignore[attr-defined]
