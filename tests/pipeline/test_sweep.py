@@ -26,6 +26,7 @@ from lieskill.pipeline.sweep import (
 )
 from lieskill.schemas.config import parse_config
 from lieskill.schemas.sweep import SweepFile
+from lieskill.stages.reported import SkillReport
 
 
 def _sweep(**kw: object) -> SweepFile:
@@ -87,9 +88,8 @@ def test_bad_key_or_value_fails_before_anything_runs(door_ws: Path) -> None:
         plan_trials(_sweep(params={"train.lr": [0.01, 5.0]}), cfg, "approach", "sweep.yaml")
 
 
-def _report(status: str, stable: bool, end: float, dtw: float = 0.5) -> dict[str, object]:
-    return {
-        "verdict": {"status": status, "stable": stable},
+def _report(status: str, stable: bool | None, end: float, dtw: float = 0.5) -> SkillReport:
+    metrics = {
         "fidelity_dtw_ratio": dtw,
         "fidelity_frechet_ratio": 0.3,
         "fidelity_end_ratio": end,
@@ -98,12 +98,32 @@ def _report(status: str, stable: bool, end: float, dtw: float = 0.5) -> dict[str
         "val_loss": 0.1,
         "train_seconds": 2.0,
     }
+    verdict = {"ok": status != "FAIL", "status": status, "stable": stable, "text": status}
+    if stable is None:  # a report of an earlier version: no status, no stability verdict
+        verdict = {"ok": status != "FAIL", "text": status}
+    doc = {
+        "skill": "approach",
+        "group": "se3xr1",
+        "chart": "decoupled",
+        "primitive": "tanh",
+        "n_demos": 3,
+        "verdict": {**verdict, "failures": [], "warnings": []},
+        **metrics,
+        "metrics": metrics,
+        "files": {"html": "index.html", "metrics": "metrics.json", "rerun": None, "figures": []},
+    }
+    return SkillReport.from_document(doc)
 
 
 def test_trial_metrics_and_the_best_stable_trial() -> None:
     m = trial_metrics(_report("WARN", True, 2.0))
     assert m["status"] == "WARN" and m["stable"] is True and m["worst_fidelity_ratio"] == 2.0
-    assert math.isnan(m["fidelity_duration_ratio"]) and math.isnan(m["fidelity_end_rot_ratio"])
+    assert m["train_seconds"] == 2.0 and m["val_loss"] == 0.1
+    for k in ("fidelity_duration_ratio", "fidelity_end_rot_ratio"):
+        v = m[k]
+        assert isinstance(v, float) and math.isnan(v)
+    old = trial_metrics(_report("PASS", None, 0.4))  # no stability verdict: never the suggestion
+    assert old["status"] == "PASS" and old["stable"] is False
     rows = [
         TrialRow(
             Trial(0, {"train.lr": 0.1}, {}), trial_metrics(_report("FAIL", False, 0.1))

@@ -13,6 +13,7 @@ from report_data import group_skill, train_group
 
 from lieskill.reports.evaluate import EvalSettings
 from lieskill.reports.report import report_skill
+from lieskill.stages.reported import SkillReportDir
 
 CASES = [
     ("se3", "linear"),
@@ -55,7 +56,9 @@ def test_every_group_and_primitive_gets_a_whole_report(tmp_path: Path, group: st
     for name in ["index.html", "metrics.json", "rollouts.rrd", *PNGS]:
         assert (out / name).stat().st_size > 0, name
     doc = json.loads((out / "metrics.json").read_text())
-    assert doc == rep and doc["primitive"] == kind and doc["group"] == group
+    assert doc == rep.document and doc["primitive"] == kind and doc["group"] == group
+    assert (rep.primitive, rep.group, rep.skill) == (kind, group, data.name)
+    assert SkillReportDir(out).read().document == doc
     v = doc["verdict"]
     assert {"ok", "status", "stable", "faithful", "text", "failures", "warnings"} <= set(v)
     assert not any("internal error" in f for f in v["failures"])

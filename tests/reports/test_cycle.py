@@ -16,21 +16,22 @@ def test_limit_cycle_report_has_cycle_metrics(tmp_path: Path) -> None:
     data = r2_cycle_skill()
     train_dir = train_tiny_cycle(data, tmp_path / "train")
     s = EvalSettings(n_random=32, grid_points=900, slice_res=17, n_perturbed=2, n_demos_perturbed=2)
-    rep = report_skill(train_dir, data, tmp_path / "rep", settings=s)
+    report = report_skill(train_dir, data, tmp_path / "rep", settings=s)
+    rep, m = report.document, report.metrics
     for k in ("cycle_period_s", "cycle_radius_err_m", "cycle_height_dev_m", "demo_cycle_period_s"):
-        assert k in rep and k in rep["metrics"], k
-    assert rep["demo_cycle_period_s"] is not None and math.isclose(
-        rep["demo_cycle_period_s"], 2.0, rel_tol=0.02
-    )
-    assert rep["cycle_height_dev_m"] == 0.0  # planar: the rollouts lie in the plane
-    assert rep["cycle_radius_err_m"] is not None and rep["cycle_radius_err_m"] >= 0
-    assert rep["rmse_rot_rad"] is None and rep["final_rot_err_rad"] is None  # R² has no rotation
-    assert rep["rmse_pos_m"] is not None
-    assert rep["primitive"] == "limit_cycle"
+        assert k in rep and k in m, k
+    period = m["demo_cycle_period_s"]
+    assert isinstance(period, float) and math.isclose(period, 2.0, rel_tol=0.02)
+    assert m["cycle_height_dev_m"] == 0.0  # planar: the rollouts lie in the plane
+    radius = m["cycle_radius_err_m"]
+    assert isinstance(radius, float) and radius >= 0
+    assert m["rmse_rot_rad"] is None and m["final_rot_err_rad"] is None  # R² has no rotation
+    assert m["rmse_pos_m"] is not None
+    assert report.primitive == "limit_cycle"
     names = [f["name"] for f in rep["fidelity"]["figures"]]
     assert names == ["dtw", "frechet", "period", "amplitude", "shape", "centre"]  # planar: no tilt
     per = rep["fidelity"]["figures"][2]
-    assert per["reference"] == rep["demo_cycle_period_s"] and per["value"] == rep["cycle_period_s"]
+    assert per["reference"] == m["demo_cycle_period_s"] and per["value"] == m["cycle_period_s"]
     # the period comes from rollouts at least 5 demo periods past their demo
     past = float(per["note"].split("measured over ")[1].split(" demo periods")[0])
     assert past >= 5.0
@@ -50,13 +51,11 @@ def test_a_cycle_centre_outside_the_demonstrated_loop_fails_with_its_reason(tmp_
     train_dir = train_tiny_cycle(moved, tmp_path / "train")
     s = EvalSettings(n_random=16, grid_points=300, slice_res=9, n_perturbed=1, n_demos_perturbed=2)
     rep = report_skill(train_dir, moved, tmp_path / "rep", settings=s)
-    centre = next(f for f in rep["fidelity"]["figures"] if f["name"] == "centre")
+    centre = next(f for f in rep.document["fidelity"]["figures"] if f["name"] == "centre")
     assert centre["status"] == "fail" and "outside the demonstrated loop" in centre["note"]
-    v = rep["verdict"]
-    assert not v["ok"] and v["faithful"] == "fail"
-    assert any(
-        "cycle centre inside the demonstrated loop" in f and "target inside" in f for f in v["failures"]
-    )
+    v = rep.verdict
+    assert not v.ok and v.faithful == "fail" and v.status == "FAIL"
+    assert any("cycle centre inside the demonstrated loop" in f and "target inside" in f for f in v.failures)
 
 
 def test_cycle_rollouts_step_at_a_controllers_period(tmp_path: Path) -> None:

@@ -75,12 +75,13 @@ def test_a_nan_velocity_near_the_target_fails_the_report(
 
     monkeypatch.setattr(CompiledField, "__call__", nan_near_target)
     rep = report_skill(train_dir, skill_data, tmp_path / "nan", settings=small)
-    v = rep["verdict"]
-    assert not v["ok"] and not v["stable"]
-    assert any("non-finite" in f for f in v["failures"]), v["failures"]
-    assert rep["checks"]["runtime_refused"] > 0
-    assert any("the runtime refused to command" in f for f in v["failures"])
-    assert rep["convergence_rate"] < 1.0  # the old loop: 1.0 and PASS
+    v = rep.verdict
+    assert not v.ok and v.stable is False
+    assert any("non-finite" in f for f in v.failures), v.failures
+    assert rep.document["checks"]["runtime_refused"] > 0
+    assert any("the runtime refused to command" in f for f in v.failures)
+    rate = rep.metrics["convergence_rate"]
+    assert isinstance(rate, float) and rate < 1.0  # the old loop: 1.0 and PASS
 
 
 def test_the_runner_commands_within_the_artifacts_velocity_limits(

@@ -14,6 +14,7 @@ import pytest
 
 from lieskill.reports.evaluate import EvalSettings
 from lieskill.reports.report import assess, report_skill, report_task
+from lieskill.stages.reported import SkillReport, SkillReportDir
 from lieskill.stages.skilldata import SkillData
 from lieskill.stages.train import load_trained
 
@@ -41,7 +42,7 @@ def _images(html: str) -> list[str]:
 @pytest.fixture(scope="module")
 def good_report(
     tmp_path_factory: pytest.TempPathFactory, train_dir: Path, skill_data: SkillData
-) -> tuple[Path, dict[str, object]]:
+) -> tuple[Path, SkillReport]:
     out = tmp_path_factory.mktemp("rep") / "reach"
     out.mkdir()
     (out / "stale.txt").write_text("from an older report")
@@ -50,7 +51,7 @@ def good_report(
 
 
 def test_report_writes_every_file_with_the_fixed_metric_names(
-    good_report: tuple[Path, dict[str, object]],
+    good_report: tuple[Path, SkillReport],
 ) -> None:
     out, rep = good_report
     assert not (out / "stale.txt").exists()  # replaced as a whole
@@ -65,7 +66,12 @@ def test_report_writes_every_file_with_the_fixed_metric_names(
     ):
         assert (out / name).stat().st_size > 0, name
     doc = json.loads((out / "metrics.json").read_text())
-    assert doc == rep
+    assert doc == rep.document
+    assert SkillReportDir(out).read() == rep and SkillReportDir(out).read().document == doc
+    assert rep.metrics == doc["metrics"] and rep.verdict.to_json() == doc["verdict"]
+    assert rep.files.to_json() == doc["files"] and rep.files.rerun == "rollouts.rrd"
+    for name in rep.files.figures:
+        assert SkillReportDir(out).figure(name).read_bytes()[:8] == PNG, name
     for k in NAMES:
         assert k in doc and k in doc["metrics"], k
         assert doc[k] is not None, k
@@ -76,11 +82,12 @@ def test_report_writes_every_file_with_the_fixed_metric_names(
 
 
 def test_the_verdict_judges_stable_and_faithful_separately_with_evidence(
-    good_report: tuple[Path, dict[str, object]],
+    good_report: tuple[Path, SkillReport],
 ) -> None:
-    out, rep = good_report
+    out, report = good_report
+    rep = report.document
     v = rep["verdict"]
-    assert isinstance(v, dict)
+    assert v == report.verdict.to_json()
     assert v["stable"] is True and v["faithful"] in ("good", "warn", "fail")
     assert v["status"] == ("FAIL" if v["failures"] else ("WARN" if v["faithful"] == "warn" else "PASS"))
     assert v["ok"] == (not v["failures"])
@@ -140,18 +147,18 @@ def test_a_skill_trained_on_one_shape_fails_on_another(
         states[d * n : (d + 1) * n, :3] += (1 + 0.03 * d) * arc
     other = dataclasses.replace(skill_data, states=states)
     rep = report_skill(train_dir, other, tmp_path / "other", settings=small)
-    v = rep["verdict"]
-    assert v["stable"] and not v["ok"] and v["status"] == "FAIL" and v["faithful"] == "fail"
-    dtw = next(f for f in rep["fidelity"]["figures"] if f["name"] == "dtw")
+    v = rep.verdict
+    assert v.stable and not v.ok and v.status == "FAIL" and v.faithful == "fail"
+    dtw = next(f for f in rep.document["fidelity"]["figures"] if f["name"] == "dtw")
     assert dtw["status"] == "fail" and dtw["ratio"] > 2.0
-    assert any(f.startswith("Not faithful: DTW per sample") and "more demos" in f for f in v["failures"])
+    assert any(f.startswith("Not faithful: DTW per sample") and "more demos" in f for f in v.failures)
     # the same skill on its own demos is closer to them than on the other shape
     own = report_skill(train_dir, skill_data, tmp_path / "own", settings=small, thresholds=Thresholds())
-    own_dtw = next(f for f in own["fidelity"]["figures"] if f["name"] == "dtw")
+    own_dtw = next(f for f in own.document["fidelity"]["figures"] if f["name"] == "dtw")
     assert own_dtw["status"] == "good" and own_dtw["value"] < dtw["value"]
 
 
-def test_rerun_recording_verifies_with_the_pinned_cli(good_report: tuple[Path, dict[str, object]]) -> None:
+def test_rerun_recording_verifies_with_the_pinned_cli(good_report: tuple[Path, SkillReport]) -> None:
     out, _ = good_report
     rrd = out / "rollouts.rrd"
     assert rrd.read_bytes()[:4] in (b"RRF2", b"RRF0", b"RRF1")
@@ -170,10 +177,11 @@ def test_a_flow_with_a_fold_fails_with_the_det_j_warning(
     psi.lipschitz *= 40.0  # far above the certified per-step budget: steps can fold
     psi._cache_key = None
     rep = report_skill(train_dir, skill_data, tmp_path / "fold", settings=small, model=model)
-    v = rep["verdict"]
-    assert not v["ok"]
-    assert rep["min_det_jacobian"] <= 0
-    assert any(f.startswith("det J ≤ 0") for f in v["failures"]), v["failures"]
+    v = rep.verdict
+    assert not v.ok and v.stable is False
+    det = rep.metrics["min_det_jacobian"]
+    assert isinstance(det, float) and det <= 0
+    assert any(f.startswith("det J ≤ 0") for f in v.failures), v.failures
     html = (tmp_path / "fold" / "index.html").read_text()
     assert "Verdict: FAIL" in html and "det J ≤ 0" in html
 
@@ -193,13 +201,13 @@ def test_a_primitive_with_the_sign_flipped_fails_the_stability_check(
     orig = prim.forward
     prim.forward = lambda z: -orig(z)  # type: ignore[method-assign]
     rep = report_skill(train_dir, skill_data, tmp_path / "flip", settings=small, model=model)
-    v = rep["verdict"]
-    assert not v["ok"]
-    assert rep["convergence_rate"] < 1.0
-    assert any(f.startswith("Stability check failed") for f in v["failures"])
-    assert any("Lyapunov" in f for f in v["failures"])
-    assert not any(f.startswith("det J") for f in v["failures"])  # the flow is still fine
-    assert rep["min_det_jacobian"] > 0
+    v, m = rep.verdict, rep.metrics
+    assert not v.ok
+    assert isinstance(m["convergence_rate"], float) and m["convergence_rate"] < 1.0
+    assert any(f.startswith("Stability check failed") for f in v.failures)
+    assert any("Lyapunov" in f for f in v.failures)
+    assert not any(f.startswith("det J") for f in v.failures)  # the flow is still fine
+    assert isinstance(m["min_det_jacobian"], float) and m["min_det_jacobian"] > 0
 
 
 def test_changed_data_since_training_is_a_provenance_warning(
@@ -209,7 +217,7 @@ def test_changed_data_since_training_is_a_provenance_warning(
 
     changed = dataclasses.replace(skill_data, states=skill_data.states + 1e-4)
     rep = report_skill(train_dir, changed, tmp_path / "r", settings=small)
-    assert any(w.startswith("Provenance: the skill data differs") for w in rep["verdict"]["warnings"])
+    assert any(w.startswith("Provenance: the skill data differs") for w in rep.verdict.warnings)
 
 
 def test_warnings_for_conflicts_few_demos_and_overfitting() -> None:
@@ -253,7 +261,7 @@ def test_fidelity_decides_faithful_and_the_failure_says_what_to_try() -> None:
 
 
 def test_task_index_links_its_skills_with_a_timeline(
-    tmp_path: Path, good_report: tuple[Path, dict[str, object]], skill_data: SkillData
+    tmp_path: Path, good_report: tuple[Path, SkillReport], skill_data: SkillData
 ) -> None:
     out, _ = good_report
     second = tmp_path / "skills" / "other"
@@ -294,9 +302,7 @@ def test_cli_report_command(tmp_path: Path, train_dir: Path, skill_data: SkillDa
 CHROMIUM = Path("/usr/bin/chromium")
 
 
-def test_html_renders_in_headless_chromium(
-    good_report: tuple[Path, dict[str, object]], tmp_path: Path
-) -> None:
+def test_html_renders_in_headless_chromium(good_report: tuple[Path, SkillReport], tmp_path: Path) -> None:
     if not CHROMIUM.exists():
         pytest.skip(f"{CHROMIUM} not installed (Debian package `chromium`; .ci/run installs it)")
     out, _ = good_report
@@ -323,3 +329,36 @@ def test_html_renders_in_headless_chromium(
     assert int(total.group(1)) >= 8
     assert loaded.group(1) == total.group(1)
     assert 'id="verdict"' in dom and "Verdict: " in dom and 'id="fidelity"' in dom
+
+
+def test_a_task_index_reads_an_earlier_report_and_shows_a_broken_one_as_missing(tmp_path: Path) -> None:
+    earlier = {  # as the first report version wrote it: a verdict without status, stable, faithful
+        "skill": "a",
+        "group": "se3",
+        "chart": "decoupled",
+        "primitive": "tanh",
+        "n_demos": 3,
+        "verdict": {
+            "ok": False,
+            "text": "The skill failed 1 check(s).",
+            "failures": ["x"],
+            "warnings": ["y"],
+        },
+        "metrics": {"convergence_rate": 0.5},
+        "files": {"html": "index.html", "metrics": "metrics.json", "rerun": None, "figures": []},
+    }
+    for name, text in (("a", json.dumps(earlier)), ("b", "{")):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "metrics.json").write_text(text)
+    assert SkillReportDir(tmp_path / "a").read().verdict.status == "FAIL"
+    idx = report_task("t", {k: tmp_path / k for k in "abc"}, tmp_path / "task")
+    rows = re.findall(
+        r"<tr><td class='l'><a href='[^']*'>(\w)</a></td><td class='l'>(\w+)</td><td>(\d+)</td>"
+        r"<td class='l'>([^<]*)</td></tr>",
+        idx.read_text(),
+    )
+    assert rows == [
+        ("a", "FAIL", "2", "The skill failed 1 check(s)."),
+        ("b", "FAIL", "0", "no report (run `lieskill report`)"),
+        ("c", "FAIL", "0", "no report (run `lieskill report`)"),
+    ]

@@ -21,7 +21,7 @@ def test_the_report_runs_the_skill_on_the_simulated_arm(
 ) -> None:
     out = tmp_path / "reach"
     rep = report_skill(train_dir, skill_data, out, settings=small, sim=True)
-    assert rep["files"]["sim"] == "sim/sim.json"
+    assert rep.files.sim == "sim/sim.json" and rep.document["files"]["sim"] == "sim/sim.json"
     doc = json.loads((out / "sim" / "sim.json").read_text())
     assert set(doc) == {"pushed", "perturbed"}
     pushed, perturbed = doc["pushed"], doc["perturbed"]
@@ -29,7 +29,7 @@ def test_the_report_runs_the_skill_on_the_simulated_arm(
     assert len(pushed["pushes"]) == 1 and not pushed["run"]["perturbed_start"]
     assert perturbed["run"]["perturbed_start"] and not perturbed["pushes"]
     # the report's push: its time and size
-    push_s = rep["checks"]["push_step"] * skill_data.dt
+    push_s = rep.document["checks"]["push_step"] * skill_data.dt
     assert pushed["pushes"][0]["start_s"] == pytest.approx(push_s, abs=0.011)
     html = (out / "index.html").read_text()
     assert "On a simulated arm" in html and "pushed run" in html and "perturbed run" in html
@@ -41,5 +41,5 @@ def test_without_report_sim_there_is_no_section(
 ) -> None:
     out = tmp_path / "reach"
     rep = report_skill(train_dir, skill_data, out, settings=small)
-    assert "sim" not in rep["files"] and not (out / "sim").exists()
+    assert rep.files.sim is None and "sim" not in rep.document["files"] and not (out / "sim").exists()
     assert "On a simulated arm" not in (out / "index.html").read_text()

@@ -12,10 +12,11 @@ import pytest
 import torch
 from artifact_factory import packaged, r2_skill_data, se3_skill_data
 
-from lieskill.errors import ArtifactError, ModelError
+from lieskill.errors import ArtifactError, ConfigError, ModelError
 from lieskill.lie import group_from_spec
 from lieskill.runtime import DEFAULT_VELOCITY_LIMITS, VelocityLimits, load_skill, load_task
 from lieskill.runtime.artifact import manifest_digest
+from lieskill.schemas.config import VelocityLimitsConfig, parse_config
 from lieskill.stages.package import DEFAULT_LIMIT_MARGIN, demo_peak_speeds, velocity_limits
 
 POSE = [0.6, 0.0, 0.35, 0.0, 0.0, 0.0, 1.0]
@@ -90,13 +91,15 @@ def test_demo_peaks_are_the_training_velocities_as_body_twists() -> None:
 
 def test_configured_limits_replace_the_derived_ones() -> None:
     data = se3_skill_data(gripper=0.04)
-    lim = velocity_limits(data, {"margin": 3.0, "angular": 0.5})
+    lim = velocity_limits(data, VelocityLimitsConfig(margin=3.0, angular=0.5))
     peaks = demo_peak_speeds(data)
     assert lim.angular == 0.5 and lim.configured == ["angular"]
     assert lim.linear == pytest.approx(max(3.0 * peaks["linear"], 0.05))
     assert lim.gripper == pytest.approx(max(3.0 * peaks["gripper"], 0.02))
-    with pytest.raises(ArtifactError, match=r"velocity_limits\.linear"):
-        velocity_limits(data, {"linear": -1.0})
+    # a bad limit never reaches packaging: the configuration refuses it, naming the key
+    bad = {"skills": [{"name": "reach"}], "package": {"velocity_limits": {"linear": -1.0}}}
+    with pytest.raises(ConfigError, match=r"lieskill.yaml: package\.velocity_limits\.linear: .*-1\.0"):
+        parse_config(bad, "lieskill.yaml")
 
 
 @pytest.mark.parametrize("primitive", ["tanh", "linear"])

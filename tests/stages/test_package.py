@@ -16,8 +16,27 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "runtime"))
 from artifact_factory import quat_z, se3_skill_data, trained
 
 from lieskill.errors import ArtifactError, InputError
+from lieskill.schemas.config import WorkspaceConfig, parse_config
 from lieskill.schemas.manifest import ArtifactManifest, manifest_digest
 from lieskill.stages.package import package_skill, package_task
+
+#: the workspace configuration the fixture's skill is packaged with
+CONFIG = {"skills": [{"name": "reach", "model": {"group": "se3"}, "train": {"seed": 0}}]}
+
+
+def old_report(ok: bool = True, **metrics: object) -> dict[str, object]:
+    """A ``metrics.json`` as the first report version wrote it (no status, stable, faithful)."""
+    return {
+        "skill": "reach",
+        "group": "se3",
+        "chart": "decoupled",
+        "primitive": "tanh",
+        "n_demos": 4,
+        "verdict": {"ok": ok, "text": "The skill passed every check.", "failures": [], "warnings": []},
+        **metrics,
+        "metrics": metrics,
+        "files": {"html": "index.html", "metrics": "metrics.json", "rerun": None, "figures": []},
+    }
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +53,7 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     (report / "img" / "a.png").write_bytes(b"\x89PNG fake")
     (report / ".hidden").write_text("skip me")
     (report / "metrics.json").write_text(
-        json.dumps({"metrics": {"convergence_rate": 0.99, "rmse": 0.004}, "verdict": {"ok": True}})
+        json.dumps(old_report(convergence_rate=0.99, rmse=0.004, stable=True, note="text", gone=None))
     )
     folder = package_skill(
         train_dir,
@@ -42,7 +61,7 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
         tmp / "artifacts",
         report_dir=report,
         sources={"sources/demo.csv": src},
-        config={"skills": [{"name": "reach", "model": {"group": "se3"}, "train": {"seed": 0}}]},
+        config=parse_config(CONFIG),
         frame_id="base_link",
         child_frame_id="gripper_link",
     )
@@ -90,7 +109,11 @@ def test_manifest_content(built: tuple[Path, Path]) -> None:
     )
     np.testing.assert_allclose(m.target.pose, [0.5, 0.1, 0.3, 0, 0, 0, 1])
     assert m.normalisation is not None and len(m.normalisation["scale"]) == 6
-    assert m.training is not None and m.training.seed == 0 and m.training.model == {"group": "se3"}
+    cfg: WorkspaceConfig = parse_config(CONFIG)
+    assert m.training is not None and m.training.seed == 0
+    assert m.training.model == cfg.skills[0].model.model_dump(mode="json")
+    assert m.training.model["group"] == "se3"
+    assert m.training.train == cfg.skills[0].train.model_dump(mode="json")
     assert m.dataset is not None and m.dataset.n_demos == 4 and m.dataset.n_samples == 160
     src = tmp / "sources" / "demo.csv"
     assert [(s.path, s.sha256) for s in m.dataset.sources] == [
@@ -98,14 +121,63 @@ def test_manifest_content(built: tuple[Path, Path]) -> None:
     ]
     assert {"best_val_loss", "best_train_loss", "epochs_run"} <= set(m.metrics)
     assert m.metrics["report.convergence_rate"] == 0.99 and m.metrics["report.verdict_ok"] == 1
+    # numbers only (booleans as 0/1): no text, no null
+    assert m.metrics["report.stable"] == 1
+    assert "report.note" not in m.metrics and "report.gone" not in m.metrics
     assert m.tolerances["best_val_loss"] > 0
     for rel, digest in m.files.items():
         assert hashlib.sha256((folder / rel).read_bytes()).hexdigest() == digest
     assert (folder / "model.safetensors").read_bytes() == (
         tmp / "skills" / "reach" / "model.safetensors"
     ).read_bytes()
-    cfg = json.loads((folder / "config.json").read_text())
-    assert cfg["skill"] == "reach" and cfg["workspace"]["skills"][0]["name"] == "reach"
+    recorded = json.loads((folder / "config.json").read_text())
+    assert recorded["skill"] == "reach" and recorded["workspace"] == cfg.model_dump(mode="json")
+
+
+@pytest.mark.parametrize(
+    ("content", "why"),
+    [
+        (None, r"metrics\.json: no such file; run `lieskill report` or drop --report"),
+        ("{", r"metrics\.json: cannot read the report \(Expecting .*\); re-run `lieskill report`"),
+        ('{"metrics": {}, "verdict": {"ok": true}}', r"cannot read the report \(skill: Field required"),
+    ],
+    ids=["missing", "not-json", "not-a-report"],
+)
+def test_a_report_folder_without_a_readable_report_is_refused_by_name(
+    built: tuple[Path, Path], tmp_path: Path, content: str | None, why: str
+) -> None:
+    tmp, _ = built
+    report = tmp_path / "report"
+    report.mkdir()
+    (report / "index.html").write_text("<html>report</html>")
+    if content is not None:
+        (report / "metrics.json").write_text(content)
+    with pytest.raises(InputError, match=str(report / "metrics.json") + ": ") as exc:
+        package_skill(tmp / "skills" / "reach", se3_skill_data("reach"), tmp_path / "out", report_dir=report)
+    assert len(str(exc.value).splitlines()) == 1
+    assert exc.match(why)
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())  # nothing written
+
+
+def test_lieskill_package_refuses_a_broken_report_in_one_line_with_its_exit_code(
+    built: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from lieskill.cli import main
+
+    tmp, _ = built
+    se3_skill_data("reach").save(tmp_path / "data")
+    report = tmp_path / "report"
+    report.mkdir()
+    (report / "metrics.json").write_text('{"skill": "reach"}')
+    args = ["package", str(tmp / "skills" / "reach"), "--data", str(tmp_path / "data")]
+    with pytest.raises(SystemExit) as exc:
+        main([*args, "--out", str(tmp_path / "out"), "--report", str(report)])
+    err = capsys.readouterr().err
+    assert exc.value.code == InputError.exit_code and exc.value.code != 70
+    assert err.splitlines() == [
+        f"lieskill: error: {report / 'metrics.json'}: cannot read the report (group: Field required); "
+        "re-run `lieskill report`"
+    ]
 
 
 def test_packaging_is_deterministic(built: tuple[Path, Path], tmp_path: Path) -> None:

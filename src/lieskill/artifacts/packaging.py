@@ -86,19 +86,17 @@ def _recorded(ws: Workspace, sign_key: Path | None) -> dict[str, Any]:
     seg_key = cfg.segment.segments_file
     if seg_key:
         sources[seg_key] = ws.resolve(seg_key)
-    dump = cfg.model_dump(mode="json")
-    package = dump.get("package", {})
-    key = package.get("sign_key")
+    key = cfg.package.sign_key
     if sign_key is None and key:
         sign_key = Path(key) if Path(key).is_absolute() else ws.root / key
     return {
         "sign_key": sign_key,
-        "config": dump,
+        "config": cfg,
         "sources": sources,
         "segments_key": seg_key,
         "frame_id": cfg.package.frame_id,
         "child_frame_id": cfg.package.child_frame_id,
-        "limits": package.get("velocity_limits"),
+        "limits": cfg.package.velocity_limits,
     }
 
 

@@ -14,6 +14,7 @@ import typer
 
 from lieskill.cli.app import app
 from lieskill.errors import InputError
+from lieskill.stages.reported import SkillReportDir
 from lieskill.stages.trained import TrainedSkillDir
 
 __all__ = ["app"]
@@ -54,8 +55,8 @@ def report_command(
 
     if not TrainedSkillDir(path).is_trained():
         raise InputError(
-            f"{path}: neither a workspace ({CONFIG_FILE}) nor a train output folder (field_spec.json); "
-            "run `lieskill train` first"
+            f"{path}: neither a workspace ({CONFIG_FILE}) nor a train output folder "
+            f"({TrainedSkillDir.SPEC}); run `lieskill train` first"
         )
     if data is None or out is None:
         raise InputError(f"{path}: a train folder needs --data SKILLDATA_DIR and --out DIR")
@@ -68,8 +69,8 @@ def report_command(
     rep = report_skill(
         path, skill, out, n_random=n_random, seed=seed, progress=typer.echo, velocity_limits=limits
     )
-    v = rep["verdict"]
-    typer.echo(f"{v.get('status') or ('PASS' if v['ok'] else 'FAIL')}: {v['text']}")
-    for w in v["failures"] + v["warnings"]:
+    v = rep.verdict
+    typer.echo(f"{v.status}: {v.text}")
+    for w in v.failures + v.warnings:
         typer.echo(f"  - {w}")
-    typer.echo(f"wrote {out / 'index.html'}")
+    typer.echo(f"wrote {SkillReportDir(out).html}")

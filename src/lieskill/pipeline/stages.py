@@ -175,11 +175,12 @@ def run_report(
     from lieskill.reports.report import report_skill
     from lieskill.runtime import VelocityLimits
     from lieskill.stages.package import velocity_limits
+    from lieskill.stages.reported import SkillReportDir
     from lieskill.stages.skilldata import SkillData
 
     data = SkillData.load(ws.skill_data(skill))
     sources = {k: content_hash(p) for k, p in _source_map(ws, cfg).items()}
-    lim = velocity_limits(data, cfg.package.velocity_limits.model_dump())  # what the artifact records
+    lim = velocity_limits(data, cfg.package.velocity_limits)  # what the artifact records
     trained = ws.skill(skill) if train_dir is None else train_dir
     where = ws.reports / skill if out is None else out
     rep = report_skill(
@@ -194,9 +195,8 @@ def run_report(
         velocity_limits=VelocityLimits(linear=lim.linear, angular=lim.angular, gripper=lim.gripper),
         sim=cfg.report.sim,
     )
-    verdict = rep.get("verdict", {})
-    status = verdict.get("status") or ("PASS" if verdict.get("ok") else "FAIL")
-    echo(f"  report: {skill}: {status}: {verdict.get('text', '')} ({where / 'index.html'})")
+    v = rep.verdict
+    echo(f"  report: {skill}: {v.status}: {v.text} ({SkillReportDir(where).html})")
 
 
 def _source_map(ws: Workspace, cfg: WorkspaceConfig) -> dict[str, Path]:
@@ -225,11 +225,11 @@ def run_package(ws: Workspace, cfg: WorkspaceConfig, skill: str, echo: Echo = pr
         ws.artifacts,
         report_dir=report if report.is_dir() else None,
         sources=_source_map(ws, cfg),
-        config=cfg.model_dump(mode="json"),
+        config=cfg,
         segments_key=cfg.segment.segments_file,
         frame_id=cfg.package.frame_id,
         child_frame_id=cfg.package.child_frame_id,
-        limits=cfg.package.velocity_limits.model_dump(),
+        limits=cfg.package.velocity_limits,
         sign_key=ws.resolve(cfg.package.sign_key) if cfg.package.sign_key else None,
     )
     echo(f"  package: {skill}: {folder} and {folder.with_suffix('.lieskill')}")
@@ -278,7 +278,7 @@ def _runtime_task(ws: Workspace, cfg: WorkspaceConfig, task: str, data: dict[str
         d = data[name]
         _, model = load_trained(ws.skill(name))
         model.eval()
-        lim = velocity_limits(d, cfg.package.velocity_limits.model_dump())
+        lim = velocity_limits(d, cfg.package.velocity_limits)
         manifest = {"kind": "skill", "name": name, "group": d.group, "chart": d.chart}
         skills.append(
             Skill(

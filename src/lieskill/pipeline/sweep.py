@@ -45,6 +45,7 @@ from lieskill.pipeline.cache import atomic_dir, content_hash
 from lieskill.pipeline.workspace import Workspace
 from lieskill.schemas.config import WorkspaceConfig, parse_config
 from lieskill.schemas.sweep import Range, SweepFile
+from lieskill.stages.reported import Scalar, SkillReport, SkillReportDir
 
 __all__ = ["SweepResult", "Trial", "TrialRow", "plan_trials", "run_sweep", "trial_metrics"]
 
@@ -193,26 +194,29 @@ def plan_trials(sweep: SweepFile, cfg: WorkspaceConfig, skill: str, where: str) 
     return trials
 
 
-def trial_metrics(report: dict[str, Any]) -> dict[str, Any]:
-    """A trial's metrics from its report's ``metrics.json``.
+def trial_metrics(report: SkillReport) -> dict[str, str | bool | float]:
+    """A trial's metrics from its report.
 
-    ``status`` (PASS/WARN/FAIL), ``stable`` (the report's stability verdict), the
-    figures of :data:`FIGURES` (NaN when the report has none) and
-    ``worst_fidelity_ratio``: the largest fidelity ratio to the demos' spread (DESIGN's
-    figures; 1 is "as far off as the demos are from each other").
+    ``status`` (PASS/WARN/FAIL), ``stable`` (the report's stability verdict; a report of
+    an earlier version without one: not stable), the figures of :data:`FIGURES` (NaN
+    when the report has none) and ``worst_fidelity_ratio``: the largest fidelity ratio
+    to the demos' spread (DESIGN's figures; 1 is "as far off as the demos are from each
+    other").
     """
-    verdict = report.get("verdict", {})
-    out: dict[str, Any] = {
-        "status": str(verdict.get("status") or ("PASS" if verdict.get("ok") else "FAIL")),
-        "stable": bool(verdict.get("stable", report.get("stable", False))),
+    figures = {k: _number(report.metrics.get(k)) for k in FIGURES}
+    ratios = [v for k, v in figures.items() if k.startswith("fidelity_") and math.isfinite(v)]
+    return {
+        "status": report.verdict.status,
+        "stable": report.verdict.stable is True,
+        **figures,
+        "worst_fidelity_ratio": max(ratios) if ratios else math.nan,
+        "train_seconds": _number(report.metrics.get("train_seconds")),
     }
-    for k in FIGURES:
-        v = report.get(k)
-        out[k] = float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan
-    ratios = [out[k] for k in FIGURES if k.startswith("fidelity_") and math.isfinite(out[k])]
-    out["worst_fidelity_ratio"] = max(ratios) if ratios else math.nan
-    out["train_seconds"] = float(report.get("train_seconds") or math.nan)
-    return out
+
+
+def _number(v: Scalar) -> float:
+    """A metric as a float (NaN when it is missing or not a number)."""
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan
 
 
 def _trial_task(
@@ -245,7 +249,7 @@ def _trial_task(
         out.mkdir(parents=True, exist_ok=True)
         run_train(ws, cfg, skill, lines.append, resume=True, progress=False, out=out / "skill")
         run_report(ws, cfg, skill, lines.append, train_dir=out / "skill", out=out / "report")
-        metrics = trial_metrics(json.loads((out / "report" / "metrics.json").read_text()))
+        metrics = trial_metrics(SkillReportDir(out / "report").read())
         tune.report({"trial": k, "error": "", **metrics})
     except LieskillError as exc:  # the configuration's own failure: a row, not a retry
         tune.report({"trial": k, "error": str(exc).splitlines()[0][:500]})

@@ -3,7 +3,8 @@
 Entry points (imported lazily, so that ``import lieskill.reports`` stays cheap):
 
 - :func:`report_skill` (``lieskill.reports.report``): one skill's ``index.html``, PNGs,
-  ``metrics.json`` and ``rollouts.rrd``, written atomically; returns the metrics.
+  ``metrics.json`` and ``rollouts.rrd``, written atomically; returns the report as a
+  :class:`~lieskill.stages.reported.SkillReport` (the folder: ``SkillReportDir``).
 - :func:`report_task`: a task's index page linking its skills, with the timeline.
 
 The metric definitions are in :mod:`lieskill.fidelity.metrics`.

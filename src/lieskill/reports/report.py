@@ -4,7 +4,9 @@
 retraining: it evaluates the model (:mod:`lieskill.reports.evaluate`), judges it
 (:func:`assess`), draws the figures, and writes ``index.html``, the PNGs,
 ``metrics.json`` and ``rollouts.rrd`` into a temporary folder that then replaces
-``out_dir`` (atomic: a reader sees the old report or the new one, never half).
+``out_dir`` (atomic: a reader sees the old report or the new one, never half). It
+returns the report as a :class:`~lieskill.stages.reported.SkillReport`; the folder's
+file names are :class:`~lieskill.stages.reported.SkillReportDir`'s.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import logging
 import math
 import os
 import shutil
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -32,6 +34,14 @@ from lieskill.reports.evaluate import EvalSettings, Evaluation, evaluate_skill, 
 from lieskill.reports.html import FigureRef, SkillLink, skill_page, task_page
 from lieskill.runtime.skill import VelocityLimits
 from lieskill.skill import StableVectorField
+from lieskill.stages.reported import (
+    ReportFiles,
+    SkillReport,
+    SkillReportDir,
+    TaskReportDir,
+    VerdictRecord,
+    VerdictStatus,
+)
 from lieskill.stages.skilldata import SkillData
 from lieskill.stages.trained import TrainedSkillDir, TrainSummary
 
@@ -39,14 +49,14 @@ __all__ = ["Verdict", "assess", "report_skill", "report_task"]
 
 log = logging.getLogger(__name__)
 
-METRICS_FILE = "metrics.json"
-HTML_FILE = "index.html"
-RRD_FILE = "rollouts.rrd"
 VAL_TRAIN_RATIO = 3.0
 MIN_DEMOS = 3
 
 Progress = Callable[[str], None]
 """A progress sink: called with a short message before each phase."""
+
+Provenance = Mapping[str, str | Mapping[str, str]]
+"""Extra provenance of a report (the pipeline's: ``workspace`` and the ``sources``' content hashes)."""
 
 
 def _progress_fn(progress: Any, name: str) -> Callable[[str], None]:
@@ -86,23 +96,27 @@ class Verdict:
     faithful: Status = "good"
 
     @property
-    def status(self) -> str:
+    def status(self) -> VerdictStatus:
         """``PASS`` (stable, faithful), ``WARN`` (stable, a figure between 1× and 2× the spread), ``FAIL``."""
         if not self.ok:
             return "FAIL"
         return "WARN" if self.faithful == "warn" else "PASS"
 
+    def record(self) -> VerdictRecord:
+        """The verdict as ``metrics.json`` records it (``verdict``)."""
+        return VerdictRecord(
+            ok=self.ok,
+            status=self.status,
+            stable=self.stable,
+            faithful=self.faithful,
+            text=self.text,
+            failures=list(self.failures),
+            warnings=list(self.warnings),
+        )
+
     def to_dict(self) -> dict[str, Any]:
         """The ``verdict`` section of ``metrics.json``."""
-        return {
-            "ok": self.ok,
-            "status": self.status,
-            "stable": self.stable,
-            "faithful": self.faithful,
-            "text": self.text,
-            "failures": self.failures,
-            "warnings": self.warnings,
-        }
+        return self.record().to_json()
 
 
 _ADVICE = {
@@ -431,7 +445,7 @@ def _report_doc(
 
 
 def _provenance(
-    train_dir: Path, data: SkillData, summary: TrainSummary, data_now: str | None, extra: dict[str, Any]
+    train_dir: Path, data: SkillData, summary: TrainSummary, data_now: str | None, extra: Provenance
 ) -> dict[str, Any]:
     return {
         "train_dir": str(train_dir.resolve()),
@@ -482,9 +496,14 @@ def _write_files(
     tmp: Path,
     say: Callable[[str], None],
     sim: Callable[[Path], list[str]] | None = None,
-) -> None:
-    """Figures, the rerun recording, ``metrics.json``, ``index.html`` (and the simulated arm) into ``tmp``."""
+) -> SkillReport:
+    """Figures, the rerun recording, ``metrics.json``, ``index.html`` (and the simulated arm) into ``tmp``.
+
+    Returns:
+        The report ``metrics.json`` holds (``doc`` completed and made JSON-safe).
+    """
     rows, summary = figs_in
+    folder = SkillReportDir(tmp)
     say(f"report {data.name}: figures")
     figs = _figures(ev, rows, summary, tmp)
     say(f"report {data.name}: rerun recording")
@@ -493,26 +512,25 @@ def _write_files(
         from lieskill.reports.rerun_rec import write_recording
 
         pose = np.asarray(data.target, dtype=np.float64) if data.group.startswith("se3") else None
-        write_recording(ev, tmp / RRD_FILE, pose)
+        write_recording(ev, folder.rerun, pose)
     except Exception as exc:  # a report without a recording is still a report
         rrd_ok = False
         verdict.warnings.append(f"Report: the rerun recording could not be written ({exc}).")
         log.warning("rerun recording failed: %s", exc)
     sections = sim(tmp) if sim is not None else []
-    doc["verdict"] = verdict.to_dict()
-    doc["files"] = {
-        "html": HTML_FILE,
-        "metrics": METRICS_FILE,
-        "rerun": RRD_FILE if rrd_ok else None,
-        "figures": [f.path.name for f in figs],
-    }
-    if sim is not None:
-        doc["files"]["sim"] = "sim/sim.json"
-    clean = _clean(doc)
-    doc.clear()
-    doc.update(clean)
-    (tmp / METRICS_FILE).write_text(json.dumps(doc, indent=2, sort_keys=False, allow_nan=False))
-    skill_page(doc, figs, tmp / HTML_FILE, sections)
+    files = ReportFiles(
+        html=folder.HTML,
+        metrics=folder.METRICS,
+        rerun=folder.RERUN if rrd_ok else None,
+        figures=[f.path.name for f in figs],
+        sim=folder.SIM_DOC if sim is not None else None,
+    )
+    report = SkillReport.from_document(
+        _clean({**doc, "verdict": verdict.to_dict(), "files": files.to_json()})
+    )
+    folder.write(report)
+    skill_page(report, figs, folder.html, sections)
+    return report
 
 
 def _sim_defaults(ev: Evaluation, checks: dict[str, Any], dt: float) -> dict[str, float]:
@@ -536,11 +554,11 @@ def report_skill(
     progress: Progress | Any | None = None,
     model: StableVectorField | None = None,
     settings: EvalSettings | None = None,
-    provenance: dict[str, Any] | None = None,
+    provenance: Provenance | None = None,
     thresholds: Thresholds | None = None,
     velocity_limits: VelocityLimits | None = None,
     sim: bool = False,
-) -> dict[str, Any]:
+) -> SkillReport:
     """Write one skill's report (``index.html``, PNGs, ``metrics.json``, ``rollouts.rrd``) atomically.
 
     Args:
@@ -563,7 +581,7 @@ def report_skill(
             ``lieskill[sim]``): ``sim/`` and the "On a simulated arm" section.
 
     Returns:
-        The content of ``metrics.json``.
+        The report (:class:`~lieskill.stages.reported.SkillReport`: what ``metrics.json`` holds).
 
     Raises:
         InputError: the trained run is missing or unreadable.
@@ -588,9 +606,9 @@ def report_skill(
     doc = _report_doc(data, ev, verdict, (metrics, checks, spec_d, summary), split, prov)
     sim_fn = _sim_writer(model, data, ev, checks, velocity_limits, s.seed, say) if sim else None
     with atomic_directory(out_dir) as tmp:
-        _write_files(ev, data, doc, (_loss_rows(train_dir), summary), verdict, tmp, say, sim_fn)
-    say(f"report {data.name}: {verdict.status} -> {out_dir / HTML_FILE}")
-    return doc
+        report = _write_files(ev, data, doc, (_loss_rows(train_dir), summary), verdict, tmp, say, sim_fn)
+    say(f"report {data.name}: {report.verdict.status} -> {SkillReportDir(out_dir).html}")
+    return report
 
 
 def _judge(
@@ -631,7 +649,7 @@ def _sim_writer(
     say: Callable[[str], None],
 ) -> Callable[[Path], list[str]]:
     """What writes the simulated-arm section into the report folder being built (``report.sim``)."""
-    from lieskill.reports.sim_section import SIM_DIR, section_html, simulate_into
+    from lieskill.reports.sim_section import section_html, simulate_into
     from lieskill.runtime import Skill
 
     manifest = {"kind": "skill", "name": data.name, "group": data.group, "chart": data.chart}
@@ -642,7 +660,7 @@ def _sim_writer(
     defaults = _sim_defaults(ev, checks, data.dt)
 
     def sim_fn(tmp: Path) -> list[str]:
-        sim_dir = tmp / SIM_DIR
+        sim_dir = SkillReportDir(tmp).sim
         sim_doc = simulate_into(policy, sim_dir, defaults, seed, lambda m: say(f"report {data.name}: {m}"))
         return [section_html(sim_doc, sim_dir)]
 
@@ -728,16 +746,18 @@ def report_task(
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    index = TaskReportDir(out_dir)
     links: list[SkillLink] = []
+    reports: dict[str, SkillReport] = {}
     for name, folder in skill_reports.items():
+        where = SkillReportDir(Path(folder))
         try:
-            rep = json.loads((Path(folder) / METRICS_FILE).read_text())
-            v = rep["verdict"]
-            ok, text, nw = bool(v["ok"]), str(v["text"]), len(v["failures"]) + len(v["warnings"])
-        except (OSError, ValueError, KeyError):
+            reports[name] = rep = where.read()
+            v = rep.verdict
+            ok, text, nw = v.ok, v.text, len(v.failures) + len(v.warnings)
+        except InputError:
             ok, text, nw = False, "no report (run `lieskill report`)", 0
-        href = os.path.relpath(Path(folder) / HTML_FILE, out_dir)
-        links.append(SkillLink(name, href, ok, text, nw))
+        links.append(SkillLink(name, os.path.relpath(where.html, out_dir), ok, text, nw))
     timeline = None
     if skills_data:
         rows = (
@@ -746,29 +766,27 @@ def report_task(
             else _timeline_rows(Path("/nonexistent"), skills_data)
         )
         if rows:
-            timeline = F.fig_task_timeline(task, rows, out_dir / "timeline.png")
-    from lieskill.reports.sim_section import SIM_DIR
-
+            timeline = F.fig_task_timeline(task, rows, index.timeline)
     sections: list[str] = []
     if sim is not None:
         from lieskill.reports.sim_section import section_html, simulate_into
 
-        first = next(iter(skill_reports.values()), None)
-        defaults = _report_sim_defaults(Path(first) / METRICS_FILE) if first is not None else {}
-        with atomic_directory(out_dir / SIM_DIR) as tmp:
+        first = reports.get(next(iter(skill_reports))) if skill_reports else None
+        defaults = _report_sim_defaults(first) if first is not None else {}
+        with atomic_directory(index.sim) as tmp:
             sim_doc = simulate_into(sim, tmp, defaults, seed)
-        sections.append(section_html(sim_doc, out_dir / SIM_DIR))
-    elif (out_dir / SIM_DIR).is_dir():
-        shutil.rmtree(out_dir / SIM_DIR)  # a simulation of an earlier run: not of these skills
-    with atomic_file(out_dir / HTML_FILE) as tmp:
+        sections.append(section_html(sim_doc, index.sim))
+    elif index.sim.is_dir():
+        shutil.rmtree(index.sim)  # a simulation of an earlier run: not of these skills
+    with atomic_file(index.html) as tmp:
         task_page(task, links, tmp, timeline, sections)
-    return out_dir / HTML_FILE
+    return index.html
 
 
-def _report_sim_defaults(metrics: Path) -> dict[str, float]:
-    """A written report's push and perturbation (its ``metrics.json``), for a task's simulated arm."""
+def _report_sim_defaults(report: SkillReport) -> dict[str, float]:
+    """A written report's push and perturbation (its settings and checks), for a task's simulated arm."""
     try:
-        rep = json.loads(metrics.read_text())
+        rep = report.document
         st, ck = rep["settings"], rep["checks"]
         extent, dt = float(ck["pos_extent_m"]), float(rep["provenance"]["dt"])
         return {
@@ -777,5 +795,5 @@ def _report_sim_defaults(metrics: Path) -> dict[str, float]:
             "perturb_m": float(st["perturb_pos_frac"]) * extent,
             "perturb_rad": float(st["perturb_rot_rad"]),
         }
-    except (OSError, ValueError, KeyError, TypeError):
+    except (ValueError, KeyError, TypeError):
         return {}

@@ -17,10 +17,11 @@ from pathlib import Path
 from typing import Any
 
 from lieskill.runtime import Skill, Task
+from lieskill.stages.reported import SkillReportDir
 
 __all__ = ["SIM_DIR", "section_html", "simulate_into"]
 
-SIM_DIR = "sim"
+SIM_DIR = SkillReportDir.SIM  # the report folder's name for it (lieskill.stages.reported)
 RUNS = ("pushed", "perturbed")
 
 

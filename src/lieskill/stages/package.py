@@ -34,6 +34,7 @@ from lieskill import __version__
 from lieskill.atomic import atomic_directory, atomic_file, clean_stale_temps
 from lieskill.digest import sha256_hex, tree_sha256
 from lieskill.errors import ArtifactError, InputError
+from lieskill.schemas.config import SkillConfig, VelocityLimitsConfig, WorkspaceConfig
 from lieskill.schemas.manifest import (
     MANIFEST_FILE,
     ArtifactManifest,
@@ -47,6 +48,7 @@ from lieskill.schemas.manifest import (
     manifest_digest,
 )
 from lieskill.skill import FieldSpec, StableVectorField
+from lieskill.stages.reported import SkillReport, SkillReportDir, parse_report
 from lieskill.stages.skilldata import SkillData
 from lieskill.stages.train import load_trained
 from lieskill.stages.trained import TrainedSkillDir, TrainSummary
@@ -80,8 +82,9 @@ _METRIC_KEYS = (
     "train_seconds",
 )
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
-#: Command limits = this × the demos' peak speeds (unless configured).
-DEFAULT_LIMIT_MARGIN = 2.0
+#: Command limits = this × the demos' peak speeds, unless configured
+#: (``package.velocity_limits.margin``'s default).
+DEFAULT_LIMIT_MARGIN = VelocityLimitsConfig().margin
 #: Smallest derived limits of SE(3)/SO(3) skills (m/s, rad/s, gripper units/s): demos
 #: that barely rotate still leave the skill room to correct an orientation.
 LIMIT_FLOORS = {"linear": 0.05, "angular": 0.25, "gripper": 0.02}
@@ -118,39 +121,33 @@ def demo_peak_speeds(data: SkillData) -> dict[str, float]:
     return out
 
 
-def velocity_limits(data: SkillData, config: Mapping[str, Any] | None = None) -> VelocityLimitsInfo:
+def velocity_limits(data: SkillData, config: VelocityLimitsConfig | None = None) -> VelocityLimitsInfo:
     """The command limits recorded in a skill's manifest.
 
     Each part is ``margin × the demos' peak speed`` (:func:`demo_peak_speeds`; SE(3)
-    and SO(3) parts at least :data:`LIMIT_FLOORS`), unless ``config`` sets it: a
-    ``{margin, linear, angular, gripper}`` mapping (``package.velocity_limits``),
-    where a number replaces the derived limit. A part the demos never move and that
-    has no floor (an Rⁿ skill at rest) gets no limit.
-
-    Raises:
-        ArtifactError: a configured limit or margin that is not a positive number.
+    and SO(3) parts at least :data:`LIMIT_FLOORS`), unless ``config``
+    (``package.velocity_limits``, validated: positive, finite numbers) sets it: a
+    number there replaces the derived limit. A part the demos never move and that has
+    no floor (an Rⁿ skill at rest) gets no limit.
     """
-    cfg = dict(config or {})
-    margin = cfg.get("margin", DEFAULT_LIMIT_MARGIN)
-    for key in ("margin", "linear", "angular", "gripper"):
-        v = cfg.get(key)
-        if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-            raise ArtifactError(f"package.velocity_limits.{key}: {v!r} is not a positive number")
+    cfg = config if config is not None else VelocityLimitsConfig()
+    fixed = {"linear": cfg.linear, "angular": cfg.angular, "gripper": cfg.gripper}
     peaks = demo_peak_speeds(data)
     physical = data.group.startswith("se3") or data.group == "so3"
     limits: dict[str, float | None] = {}
     configured = []
     for key, peak in peaks.items():
-        if cfg.get(key) is not None:
-            limits[key] = float(cfg[key])
+        given = fixed[key]
+        if given is not None:
+            limits[key] = float(given)
             configured.append(key)
             continue
         floor = LIMIT_FLOORS[key] if physical else 0.0
-        derived = max(float(margin) * peak, floor) if math.isfinite(peak) else floor
+        derived = max(cfg.margin * peak, floor) if math.isfinite(peak) else floor
         limits[key] = derived if derived > 0 else None
     return VelocityLimitsInfo(
         **limits,
-        margin=float(margin),
+        margin=float(cfg.margin),
         demo_peak={k: v for k, v in peaks.items() if math.isfinite(v)},
         configured=configured,
     )
@@ -171,22 +168,50 @@ def _read_tree(folder: Path, prefix: str) -> dict[str, bytes]:
     return out
 
 
-def _report_metrics(report_dir: Path) -> dict[str, float | int | str | None]:
-    """Scalar headline metrics of a bundled report's ``metrics.json`` (``report.<name>``)."""
-    try:
-        rep = json.loads((report_dir / "metrics.json").read_text())
-    except (OSError, ValueError):
-        return {}
+def _artifact_files(
+    weights: bytes, skill: str, config: WorkspaceConfig | None, report_dir: Path | None
+) -> tuple[dict[str, bytes], SkillReport | None]:
+    """The weights, ``config.json`` and the bundled report's files by path, and that report.
+
+    Raises:
+        InputError: the report folder is missing, or its ``metrics.json`` is missing or not a report.
+    """
+    cfg_doc = {
+        "skill": skill,
+        "workspace": config.model_dump(mode="json") if config is not None else None,
+        "lieskill_version": __version__,
+    }
+    files = {MODEL_FILE: weights, CONFIG_FILE: _json_bytes(cfg_doc)}
+    if report_dir is None:
+        return files, None
+    bundled, report = _bundled_report(SkillReportDir(Path(report_dir)))
+    return {**files, **bundled}, report
+
+
+def _bundled_report(folder: SkillReportDir) -> tuple[dict[str, bytes], SkillReport]:
+    """A report folder's files as ``report/<relpath>`` and the report its bundled ``metrics.json`` holds.
+
+    Raises:
+        InputError: no such folder, no ``metrics.json`` in it, or one that is not a report.
+    """
+    if not folder.root.is_dir():
+        raise InputError(f"{folder.root}: no such report folder; run `lieskill report` or drop --report")
+    bundled = _read_tree(folder.root, REPORT_DIR)
+    text = bundled.get(f"{REPORT_DIR}/{folder.METRICS}")
+    if text is None:
+        raise InputError(f"{folder.metrics}: no such file; run `lieskill report` or drop --report")
+    return bundled, parse_report(text, folder.metrics)
+
+
+def _report_metrics(report: SkillReport) -> dict[str, float | int | str | None]:
+    """A bundled report's numeric headline metrics as ``report.<name>`` (booleans 0/1) and its verdict."""
     out: dict[str, float | int | str | None] = {}
-    inner = rep.get("metrics") if isinstance(rep, dict) else None
-    for k, v in (inner if isinstance(inner, dict) else {}).items():
+    for k, v in report.metrics.items():
         if isinstance(v, bool):
             out[f"report.{k}"] = int(v)
         elif isinstance(v, (int, float)) and math.isfinite(v):
             out[f"report.{k}"] = v
-    verdict = rep.get("verdict") if isinstance(rep, dict) else None
-    if isinstance(verdict, dict) and isinstance(verdict.get("ok"), bool):
-        out["report.verdict_ok"] = int(verdict["ok"])
+    out["report.verdict_ok"] = int(report.verdict.ok)
     return out
 
 
@@ -252,13 +277,13 @@ def package_skill(
     *,
     report_dir: Path | None = None,
     sources: Mapping[str, Path] | None = None,
-    config: Mapping[str, Any] | None = None,
+    config: WorkspaceConfig | None = None,
     name: str | None = None,
     segments_key: str | None = None,
     frame_id: str = "world",
     child_frame_id: str = "end_effector",
     tolerances: Mapping[str, float] | None = None,
-    limits: Mapping[str, Any] | None = None,
+    limits: VelocityLimitsConfig | None = None,
     sign_key: Path | None = None,
 ) -> Path:
     """Package a trained skill as ``out_dir/<name>/`` and ``out_dir/<name>.lieskill``.
@@ -268,11 +293,14 @@ def package_skill(
             ``metrics.jsonl``, ``train_summary.json``).
         data: the skill's training data (target, group, chart, fingerprint).
         out_dir: the artifacts folder (``WORKSPACE/artifacts``).
-        report_dir: a report folder to bundle as ``report/`` (hidden files skipped).
+        report_dir: a report folder to bundle as ``report/`` (hidden files skipped); its
+            ``metrics.json`` (:class:`~lieskill.stages.reported.SkillReportDir`) gives the
+            ``report.<name>`` headline metrics.
         sources: recorded input path (relative to the workspace) → file or folder;
             each gets its sha256 in the manifest (``lieskill verify`` finds them by it).
-        config: the workspace configuration (``WorkspaceConfig`` JSON dump) that
-            produced the skill; written to ``config.json`` for ``lieskill verify``.
+        config: the workspace configuration that produced the skill; its JSON dump is
+            written to ``config.json`` for ``lieskill verify``, its ``skills:`` entry of the
+            skill recorded in the manifest's training section.
         name: artifact name (default: the skill's name).
         segments_key: the key of ``sources`` that is the manual segments file.
         frame_id: the frame the target pose is expressed in.
@@ -280,7 +308,8 @@ def package_skill(
         tolerances: relative metric tolerances for ``verify --tolerant``
             (default :data:`DEFAULT_TOLERANCES`).
         limits: ``package.velocity_limits`` (margin and fixed limits,
-            :func:`velocity_limits`); default: twice the demos' peak speeds.
+            :func:`velocity_limits`); default: :class:`VelocityLimitsConfig`'s (twice the
+            demos' peak speeds).
         sign_key: an Ed25519 private key file (``lieskill keygen``) to sign the manifest with.
 
     Returns:
@@ -288,23 +317,15 @@ def package_skill(
 
     Raises:
         ArtifactError: the train output is unreadable or does not belong to ``data``.
-        InputError: a recorded input does not exist.
+        InputError: a recorded input does not exist, or the report folder is missing or
+            its ``metrics.json`` is not a report.
     """
     spec, net, weights, summary, fingerprint = _read_train_outputs(Path(train_dir), data)
     art_name = name or data.name
-    cfg_doc = {
-        "skill": data.name,
-        "workspace": dict(config) if config is not None else None,
-        "lieskill_version": __version__,
-    }
-    files: dict[str, bytes] = {MODEL_FILE: weights, CONFIG_FILE: _json_bytes(cfg_doc)}
+    files, report = _artifact_files(weights, data.name, config, report_dir)
     headline = summary.headline(_METRIC_KEYS)
-    if report_dir is not None:
-        rd = Path(report_dir)
-        if not rd.is_dir():
-            raise InputError(f"{rd}: no such report folder; run `lieskill report` or drop --report")
-        files.update(_read_tree(rd, REPORT_DIR))
-        headline.update(_report_metrics(rd))
+    if report is not None:
+        headline.update(_report_metrics(report))
     fs = spec.to_dict()
     manifest = ArtifactManifest(
         lieskill_version=__version__,
@@ -353,13 +374,9 @@ def _read_train_outputs(
     return spec, net, weights, summary, fingerprint
 
 
-def _skill_config(config: Mapping[str, Any] | None, skill: str) -> dict[str, Any] | None:
-    """The ``skills:`` entry of ``skill`` in a workspace configuration dump (the last one named so)."""
-    found: dict[str, Any] | None = None
-    for s in (config or {}).get("skills", []):
-        if s.get("name") == skill:
-            found = dict(s)
-    return found
+def _skill_config(config: WorkspaceConfig | None, skill: str) -> SkillConfig | None:
+    """The ``skills:`` entry of ``skill`` in a workspace configuration (``None``: no such entry)."""
+    return next((s for s in (config.skills if config is not None else []) if s.name == skill), None)
 
 
 def _network_info(field_spec: dict[str, Any], net: StableVectorField) -> NetworkInfo:
@@ -371,12 +388,12 @@ def _network_info(field_spec: dict[str, Any], net: StableVectorField) -> Network
     )
 
 
-def _training_info(summary: TrainSummary, skill_cfg: dict[str, Any] | None) -> TrainingInfo:
-    """The seed, the skill's model and train configuration and the train summary."""
+def _training_info(summary: TrainSummary, skill_cfg: SkillConfig | None) -> TrainingInfo:
+    """The seed, the skill's model and train configuration (JSON dumps) and the train summary."""
     return TrainingInfo(
         seed=summary.seed,
-        model=skill_cfg.get("model") if skill_cfg else None,
-        train=skill_cfg.get("train") if skill_cfg else None,
+        model=skill_cfg.model.model_dump(mode="json") if skill_cfg else None,
+        train=skill_cfg.train.model_dump(mode="json") if skill_cfg else None,
         summary=summary.to_json(),
     )
 
