@@ -21,6 +21,7 @@ from lieskill.errors import InputError
 from lieskill.pipeline import Workspace
 from lieskill.pipeline.workspace import CONFIG_FILE
 from lieskill.runtime.artifact import MANIFEST_FILE
+from lieskill.stages.reported import SkillReportDir
 from lieskill.stages.trained import TrainedSkillDir
 
 __all__ = ["PackageJob", "package_tasks_of", "plan_package", "run_package_stages", "workspace_of"]
@@ -148,7 +149,7 @@ def plan_package(
         return PackageJob(train_dir, data, out, report, None, {"sign_key": sign_key})
     ws = Workspace.open(root)
     options = _recorded(ws, sign_key)
-    if report is None and (ws.reports / name / "index.html").is_file():
+    if report is None and SkillReportDir(ws.reports / name).html.is_file():
         report = ws.reports / name
     return PackageJob(train_dir, data, out, report, ws, options)
 
