@@ -21,6 +21,7 @@ from lieskill.errors import InputError
 from lieskill.pipeline import Workspace
 from lieskill.pipeline.workspace import CONFIG_FILE
 from lieskill.runtime.artifact import MANIFEST_FILE
+from lieskill.stages.reported import SkillReportDir
 from lieskill.stages.trained import TrainedSkillDir
 
 __all__ = ["PackageJob", "package_tasks_of", "plan_package", "run_package_stages", "workspace_of"]
@@ -86,19 +87,17 @@ def _recorded(ws: Workspace, sign_key: Path | None) -> dict[str, Any]:
     seg_key = cfg.segment.segments_file
     if seg_key:
         sources[seg_key] = ws.resolve(seg_key)
-    dump = cfg.model_dump(mode="json")
-    package = dump.get("package", {})
-    key = package.get("sign_key")
+    key = cfg.package.sign_key
     if sign_key is None and key:
         sign_key = Path(key) if Path(key).is_absolute() else ws.root / key
     return {
         "sign_key": sign_key,
-        "config": dump,
+        "config": cfg,
         "sources": sources,
         "segments_key": seg_key,
         "frame_id": cfg.package.frame_id,
         "child_frame_id": cfg.package.child_frame_id,
-        "limits": package.get("velocity_limits"),
+        "limits": cfg.package.velocity_limits,
     }
 
 
@@ -150,7 +149,7 @@ def plan_package(
         return PackageJob(train_dir, data, out, report, None, {"sign_key": sign_key})
     ws = Workspace.open(root)
     options = _recorded(ws, sign_key)
-    if report is None and (ws.reports / name / "index.html").is_file():
+    if report is None and SkillReportDir(ws.reports / name).html.is_file():
         report = ws.reports / name
     return PackageJob(train_dir, data, out, report, ws, options)
 
