@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 from lieskill.datasets.demo import Demo
 from lieskill.errors import DataError
 from lieskill.schemas.config import PrepareConfig
-from lieskill.stages.prepare import load_prepared, prepare_demos, save_prepared
+from lieskill.stages.prepare import PreparedSet, prepare_demos
 
 FPS = 100
 
@@ -89,8 +89,8 @@ def test_round_trip(tmp_path: Path) -> None:
         [demo, Demo("b", FPS, demo.poses[::-1].copy(), demo.gripper, ("finger",), "x")],
         PrepareConfig(),
     )
-    save_prepared(prep, tmp_path / "p")
-    back = load_prepared(tmp_path / "p")
+    prep.save(tmp_path / "p")
+    back = PreparedSet.load(tmp_path / "p")
     assert [d.name for d in back.demos] == ["circle", "b"]
     assert back.fps == FPS and back.gripper_names == ("finger",)
     for x, y in zip(prep.demos, back.demos, strict=True):

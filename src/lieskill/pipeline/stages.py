@@ -61,12 +61,12 @@ def run_ingest(ws: Workspace, cfg: WorkspaceConfig, echo: Echo = print) -> None:
 def run_prepare(ws: Workspace, cfg: WorkspaceConfig, echo: Echo = print) -> None:
     """Filter the store's demos into ``prepared/`` (atomically)."""
     from lieskill.datasets.store import read_store
-    from lieskill.stages.prepare import prepare_demos, save_prepared
+    from lieskill.stages.prepare import prepare_demos
 
     demos = read_store(ws.store)
     prep = prepare_demos(demos, cfg.prepare)
     with atomic_dir(ws.prepared) as tmp:
-        save_prepared(prep, tmp)
+        prep.save(tmp)
     echo(
         f"  prepare: {len(prep.demos)} demos filtered "
         f"(SG window {cfg.prepare.window}, order {cfg.prepare.order})"
@@ -75,10 +75,10 @@ def run_prepare(ws: Workspace, cfg: WorkspaceConfig, echo: Echo = print) -> None
 
 def run_segment(ws: Workspace, cfg: WorkspaceConfig, echo: Echo = print) -> None:
     """Cut the prepared demos and write proposals and skill data into ``segments/`` (atomically)."""
-    from lieskill.stages.prepare import load_prepared
+    from lieskill.stages.prepare import PreparedSet
     from lieskill.stages.segment import segment_demos, write_segments
 
-    prep = load_prepared(ws.prepared)
+    prep = PreparedSet.load(ws.prepared)
     seg_file = ws.resolve(cfg.segment.segments_file) if cfg.segment.segments_file else None
     result = segment_demos(prep, cfg, seg_file)
     with atomic_dir(ws.segments) as tmp:

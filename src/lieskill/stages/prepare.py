@@ -97,6 +97,19 @@ class PreparedSet:
         """Sample period (s)."""
         return 1.0 / self.fps
 
+    def save(self, folder: Path) -> None:
+        """Write the set into ``folder`` (created): :func:`save_prepared`."""
+        save_prepared(self, folder)
+
+    @classmethod
+    def load(cls, folder: Path) -> PreparedSet:
+        """Read a folder the set was saved to: :func:`load_prepared`.
+
+        Raises:
+            InputError: The folder is missing or unreadable.
+        """
+        return load_prepared(folder)
+
 
 def sg_chart(
     values: NDArray[np.float64], window: int, order: int, fps: float
