@@ -176,10 +176,10 @@ def test_a_failed_remote_stage_lets_the_other_finish(
     mod = sys.modules["lieskill.stages.train"]
     good = mod.train_skill  # type: ignore[attr-defined]
 
-    def train_skill(data: Any, *a: Any, **kw: Any) -> None:
+    def train_skill(data: Any, *a: Any, **kw: Any) -> Any:
         if data.name == "approach":
             raise TrainingError("skill approach: the demos do not reach a common target")
-        good(data, *a, **kw)
+        return good(data, *a, **kw)
 
     monkeypatch.setattr(mod, "train_skill", train_skill)
     lines: list[str] = []
