@@ -67,6 +67,9 @@ class CandidateRecord(_Record):
     best_val_loss: float = math.nan
 
 
+_ABSENT_WHEN_UNSET = ("train_demos", "val_demos", "selected_candidate", "candidates")
+
+
 class TrainSummary(_Record):
     """A finished training run (``train_summary.json``), what the report, packaging and verify read.
 
@@ -118,8 +121,18 @@ class TrainSummary(_Record):
     candidates: list[CandidateRecord] | None = None
 
     def to_json(self) -> dict[str, Any]:
-        """The file's JSON object (keys that are ``None`` left out, as earlier versions wrote it)."""
-        return self.model_dump(mode="python", exclude_none=True)
+        """The file's JSON object, as earlier versions wrote it.
+
+        The keys a run without them never wrote (model selection's, the recorded split,
+        the ramp fit's details) are left out when unset; the others are always there
+        (``null`` when unknown, e.g. ``resumed_from_epoch``).
+        """
+        out = self.model_dump(mode="python")
+        for key in _ABSENT_WHEN_UNSET:
+            if out[key] is None:
+                del out[key]
+        out["start_ramp"] = {k: v for k, v in out["start_ramp"].items() if v is not None}
+        return out
 
     def headline(self, keys: tuple[str, ...]) -> dict[str, float | int | str | None]:
         """The values of ``keys`` that the run recorded (the artifact's headline metrics)."""

@@ -20,6 +20,7 @@ from lieskill.stages.skilldata import SkillData
 from lieskill.stages.train import build_field_spec, load_trained, split_demos, train_skill
 from lieskill.stages.train.loop import MODEL_FILE, scheduled_lr
 from lieskill.stages.train.spec import AUTO_POSITION_FRACTION
+from lieskill.stages.trained import TrainSummary
 
 
 def _cfg(**kw: object) -> TrainConfig:
@@ -49,6 +50,9 @@ def test_training_reduces_validation_loss_and_writes_outputs(
     assert min(r["val_loss"] for r in m) < 0.85 * res.summary.initial_val_loss
     summary = json.loads((out / "train_summary.json").read_text())
     assert summary == res.summary.to_json()
+    # the typed summary writes what earlier versions wrote: unknowns as null, no selection keys
+    assert summary["resumed_from_epoch"] is None and "candidates" not in summary
+    assert TrainSummary.model_validate(summary).to_json() == summary
     assert summary["stop_reason"] == "epochs" and summary["epochs_run"] == 6
     assert summary["n_train_demos"] == 4 and summary["n_val_demos"] == 2
     assert summary["param_count"] > 0 and summary["seed"] == 0
