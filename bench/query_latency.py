@@ -37,11 +37,11 @@ def _time(fn, repeat: int) -> float:  # type: ignore[no-untyped-def]
     return best
 
 
-def make(layout: list[list[object]], constraint: str) -> StableVectorField:
-    m = sum(int(n) for _, n in layout)  # type: ignore[call-overload]
-    spec = FieldSpec(
+def thesis_spec(layout: list[list[object]], scale: list[float], constraint: str) -> FieldSpec:
+    """A tanh field of the thesis' sizes (ψ 512 × 512, K = 5, β-net 100 × 100): the timed model."""
+    return FieldSpec(
         layout=layout,  # type: ignore[arg-type]
-        scale=[0.1] * m,
+        scale=scale,
         constraint={"kind": constraint, "delta": 5, "box": None},
         hidden=[512, 512],
         activation="relu",
@@ -58,6 +58,11 @@ def make(layout: list[list[object]], constraint: str) -> StableVectorField:
         speed_bound=3.0,
         start_ramp=0.0,
     )
+
+
+def make(layout: list[list[object]], constraint: str) -> StableVectorField:
+    m = sum(int(n) for _, n in layout)  # type: ignore[call-overload]
+    spec = thesis_spec(layout, [0.1] * m, constraint)
     torch.manual_seed(0)
     model = StableVectorField(spec).eval()
     for p in model.parameters():

@@ -32,33 +32,15 @@ from safetensors.torch import save_file
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from lieskill.runtime import load_skill
-from lieskill.skill import FieldSpec, StableVectorField
+from lieskill.skill import StableVectorField
 from lieskill.stages.package import package_skill
 from lieskill.stages.skilldata import SkillData
-from query_latency import _time, floor  # type: ignore[import-not-found]
+from query_latency import _time, floor, thesis_spec  # type: ignore[import-not-found]
 
 
 def build(tmp: Path, constraint: str) -> Path:
     """A packaged swipe-sized skill (random weights) in ``tmp``; returns the zip."""
-    spec = FieldSpec(
-        layout=[["pos", 3], ["rot", 3]],
-        scale=[0.1, 0.1, 0.1, 1.0, 1.0, 1.0],
-        constraint={"kind": constraint, "delta": 5, "box": None},
-        hidden=[512, 512],
-        activation="relu",
-        steps=5,
-        kappa=0.95,
-        lipschitz_share=0.8,
-        primitive="tanh",
-        prim_hidden=[100, 100],
-        prim_activation="relu",
-        omega_hidden=[200, 200],
-        eps=0.05,
-        plane=None,
-        rate=1.0,
-        speed_bound=3.0,
-        start_ramp=0.0,
-    )
+    spec = thesis_spec([["pos", 3], ["rot", 3]], [0.1, 0.1, 0.1, 1.0, 1.0, 1.0], constraint)
     torch.manual_seed(0)
     prev = torch.get_default_dtype()
     torch.set_default_dtype(torch.float32)
