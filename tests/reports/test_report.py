@@ -362,3 +362,19 @@ def test_a_task_index_reads_an_earlier_report_and_shows_a_broken_one_as_missing(
         ("b", "FAIL", "0", "no report (run `lieskill report`)"),
         ("c", "FAIL", "0", "no report (run `lieskill report`)"),
     ]
+
+
+def test_progress_goes_to_a_callable_or_a_rich_progress(
+    tmp_path: Path, train_dir: Path, skill_data: SkillData, small: EvalSettings
+) -> None:
+    """The report says each phase: to a callable, or as the description of one rich task."""
+    from rich.console import Console
+    from rich.progress import Progress
+
+    said: list[str] = []
+    report_skill(train_dir, skill_data, tmp_path / "a", settings=small, progress=said.append)
+    assert any("figures" in m for m in said) and said[-1].startswith(f"report {skill_data.name}: ")
+    with Progress(console=Console(file=open(tmp_path / "bar.txt", "w"), force_terminal=False)) as bar:
+        report_skill(train_dir, skill_data, tmp_path / "b", settings=small, progress=bar)
+        (task,) = bar.tasks
+    assert task.description == said[-1].replace(str(tmp_path / "a"), str(tmp_path / "b"))

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from rich.progress import Progress as RichProgress
 
 from lieskill.atomic import atomic_directory, atomic_file
 from lieskill.digest import file_sha256
@@ -59,19 +60,19 @@ Provenance = Mapping[str, str | Mapping[str, str]]
 """Extra provenance of a report (the pipeline's: ``workspace`` and the ``sources``' content hashes)."""
 
 
-def _progress_fn(progress: Any, name: str) -> Callable[[str], None]:
+def _progress_fn(progress: Progress | RichProgress | None, name: str) -> Callable[[str], None]:
     """A message sink from ``None``, a callable, or a rich ``Progress`` (one task, described by phase)."""
     if progress is None:
         return lambda _m: None
-    if hasattr(progress, "add_task") and hasattr(progress, "update"):
-        task = progress.add_task(f"report {name}", total=None)
+    if isinstance(progress, RichProgress):
+        bar = progress
+        task = bar.add_task(f"report {name}", total=None)
 
         def update(msg: str) -> None:
-            progress.update(task, description=msg)
+            bar.update(task, description=msg)
 
         return update
-    fn: Callable[[str], None] = progress
-    return fn
+    return progress
 
 
 @dataclass
@@ -551,7 +552,7 @@ def report_skill(
     *,
     n_random: int = 1000,
     seed: int = 0,
-    progress: Progress | Any | None = None,
+    progress: Progress | RichProgress | None = None,
     model: StableVectorField | None = None,
     settings: EvalSettings | None = None,
     provenance: Provenance | None = None,
