@@ -45,8 +45,13 @@ def se3_skill(n_demos: int = 4, n: int = 30, seed: int = 0, name: str = "reach")
     )
 
 
-def train_tiny(data: SkillData, out: Path, epochs: int = 3) -> Path:
-    """Train a tiny field on the data (a few seconds) and return its train folder."""
+def train_tiny(
+    data: SkillData, out: Path, epochs: int = 3, candidates: list[dict[str, float]] | None = None
+) -> Path:
+    """Train a tiny field on the data (a few seconds) and return its train folder.
+
+    ``candidates``: model selection's overrides (default: none, one model).
+    """
     from lieskill.stages.train import train_skill
 
     model = ModelConfig(
@@ -56,7 +61,7 @@ def train_tiny(data: SkillData, out: Path, epochs: int = 3) -> Path:
     )
     train = TrainConfig(
         epochs=epochs, batch_size=64, lr=1e-2, patience=50, checkpoint_every=5, threads=1,
-        epoch_samples=None, candidates=[],
+        epoch_samples=None, candidates=candidates or [],
     )
     train_skill(data, model, train, out)
     return out

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from report_data import train_tiny
 
 from lieskill.reports.evaluate import EvalSettings
 from lieskill.reports.report import assess, report_skill, report_task
@@ -378,3 +379,22 @@ def test_progress_goes_to_a_callable_or_a_rich_progress(
         report_skill(train_dir, skill_data, tmp_path / "b", settings=small, progress=bar)
         (task,) = bar.tasks
     assert task.description == said[-1].replace(str(tmp_path / "a"), str(tmp_path / "b"))
+
+
+def test_the_report_shows_model_selection_with_every_candidates_figures(
+    tmp_path: Path, skill_data: SkillData
+) -> None:
+    """A skill trained with candidates: the page lists each, its figures, and the one kept."""
+    train = train_tiny(skill_data, tmp_path / "train", epochs=2, candidates=[{"trajectory_weight": 1.0}])
+    s = EvalSettings(n_random=16, grid_points=200, slice_res=9, n_perturbed=1, n_demos_perturbed=1)
+    rep = report_skill(train, skill_data, tmp_path / "rep", settings=s)
+    summary = rep.document["config"]["train_summary"]
+    kept = summary["selected_candidate"]
+    assert kept in (0, 1) and len(summary["candidates"]) == 2
+    html = (tmp_path / "rep" / "index.html").read_text()
+    section = html[html.index("id='selection'") :]
+    assert "the base configuration" in section and "trajectory_weight=1.0" in section
+    assert section.count("kept") >= 2  # the prose and the kept candidate's row
+    for c in summary["candidates"]:
+        assert set(c["figures"]["pos"]) == {"dtw", "frechet", "end", "duration"}
+        assert f"{c['figures']['pos']['dtw']:.2f}×" in section

@@ -11,6 +11,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -189,6 +190,41 @@ def _faithful_section(report: dict[str, Any]) -> str:
     return "".join(out)
 
 
+def _ratio_text(v: object) -> str:
+    return "–" if not isinstance(v, (int, float)) or not math.isfinite(v) else f"{float(v):.2f}×"
+
+
+def _selection_section(doc: dict[str, Any]) -> str:
+    """Model selection: every candidate trained, its validation figures, and the one kept ("" if none).
+
+    The score is the sum over the chart's blocks of the DTW ratio; the other figures are the
+    candidates' Fréchet, end and arrival ratios on the validation demos (recorded, not scored).
+    """
+    summary = (doc.get("config") or {}).get("train_summary") or {}
+    cands = summary.get("candidates") or []
+    if not cands:
+        return ""
+    chosen = summary.get("selected_candidate")
+    rows = []
+    for c in cands:
+        figs = c.get("figures") or {b: {"dtw": r} for b, r in (c.get("ratios") or {}).items()}
+        per = "; ".join(
+            f"{b}: " + ", ".join(f"{k} {_ratio_text(v)}" for k, v in f.items()) for b, f in figs.items()
+        )
+        over = ", ".join(f"{k}={v}" for k, v in (c.get("overrides") or {}).items())
+        over = over or "the base configuration"
+        mark = "kept" if c.get("index") == chosen else ""
+        seconds = _fmt(c.get("train_seconds"))
+        rows.append([c.get("index"), over, _fmt(c.get("score")), per, seconds, mark])
+    text = (
+        "<h2 id='selection'>Model selection</h2><p>Every candidate was trained and rolled out from the "
+        "validation demos' starts; the one with the lowest score (the DTW-per-sample ratios to the demos' "
+        "spread, summed over the chart's blocks) was kept. The other ratios are shown, not scored.</p>"
+    )
+    header = ["candidate", "configuration", "score", "ratios per block", "train s", ""]
+    return text + _table(rows, header, left=4)
+
+
 def _stable_section(report: SkillReport) -> str:
     """The stable judgement's evidence: random, perturbed and pushed starts, Lyapunov, det J."""
     ck, mt = report.document.get("checks", {}), report.metrics
@@ -257,6 +293,7 @@ def skill_page(
         parts.append("<p>No warnings.</p>")
     parts.append(_faithful_section(doc))
     parts.append(_stable_section(report))
+    parts.append(_selection_section(doc))
     parts.extend(sections)
 
     parts.append("<h2>Headline metrics</h2>")

@@ -57,6 +57,8 @@ class CandidateRecord(_Record):
         ratios: per block, the median ratio of its rollouts' DTW to the demos' spread.
         train_seconds: its training time.
         best_val_loss: its best validation loss (of its own objective).
+        figures: per block, every fidelity figure's ratio to the demos' spread (``dtw``,
+            ``frechet``, ``end``, ``duration``): recorded, not scored (empty in older files).
     """
 
     index: int
@@ -65,6 +67,7 @@ class CandidateRecord(_Record):
     ratios: dict[str, float] = Field(default_factory=dict)
     train_seconds: float = 0.0
     best_val_loss: float = math.nan
+    figures: dict[str, dict[str, float]] = Field(default_factory=dict)
 
 
 _ABSENT_WHEN_UNSET = ("train_demos", "val_demos", "selected_candidate", "candidates")

@@ -308,6 +308,12 @@ def test_model_selection_keeps_the_most_faithful_candidate(
     scores = [c["score"] for c in sel["candidates"]]
     assert len(scores) == 3 and sel["selected"] == int(np.argmin(scores))
     assert sel["candidates"][1]["overrides"] == {"trajectory_weight": 0.0}
+    for c in sel["candidates"]:  # every figure recorded per block; the score is the DTW ratios' sum
+        assert set(c["figures"]) == set(c["ratios"])
+        for block, figs in c["figures"].items():
+            assert set(figs) == {"dtw", "frechet", "end", "duration"}
+            assert figs["dtw"] == c["ratios"][block]
+        assert c["score"] == pytest.approx(sum(c["ratios"].values()))
     assert res.summary.selected_candidate == sel["selected"]
     # a learning rate of 1e-6 barely moves the weights: it is never the most faithful
     assert sel["selected"] != 2

@@ -49,7 +49,7 @@ from lieskill.stages.skilldata import SkillData
 from lieskill.stages.train.checkpoint import TrainState, load_checkpoint, save_checkpoint
 from lieskill.stages.train.objective import Objective
 from lieskill.stages.train.ramp import fit_start_ramp
-from lieskill.stages.train.select import CandidateScore, fidelity_score, replace_dir, write_selection
+from lieskill.stages.train.select import CandidateScore, replace_dir, validation_fidelity, write_selection
 from lieskill.stages.train.spec import build_field_spec_with_warnings
 from lieskill.stages.trained import (
     CandidateRecord,
@@ -312,7 +312,7 @@ def train_skill(
     Without candidates this is :func:`_train_one`. With them, the base configuration
     and every candidate (its overrides applied) are trained, each into its own
     resumable folder ``.NAME.candidate-K`` next to ``out_dir``; each is scored by its
-    validation-demo fidelity (:func:`~lieskill.stages.train.select.fidelity_score`),
+    validation-demo fidelity (:func:`~lieskill.stages.train.select.validation_fidelity`),
     the best one's outputs become ``out_dir`` (atomically), with ``selection.json``
     listing every candidate, and the candidates' folders are removed.
 
@@ -354,12 +354,13 @@ def train_skill(
     for k, (cfg, work, res) in enumerate(zip(configs, works, trained, strict=True)):
         _, net = load_trained(work)
         with _torch_settings(cfg.threads):  # the same threads wherever it runs (bit-equal scores)
-            score, ratios = fidelity_score(net, data, val)
+            fit = validation_fidelity(net, data, val)
         over = {} if k == 0 else train.candidates[k - 1].model_dump(exclude_none=True)
         loss = _loss(res.summary.best_val_loss)
-        scores.append(CandidateScore(k, over, score, ratios, res.summary.train_seconds, loss))
+        seconds = res.summary.train_seconds
+        scores.append(CandidateScore(k, over, fit.score, fit.ratios, seconds, loss, fit.figures))
         results.append(res)
-        log.info("skill %r candidate %d %s: score %.4g %s", data.name, k, over, score, ratios)
+        log.info("skill %r candidate %d %s: score %.4g %s", data.name, k, over, fit.score, fit.figures)
     best = min(range(len(scores)), key=lambda i: (scores[i].score, i))
     chosen = results[best]
     records = [CandidateRecord.model_validate(vars(c)) for c in scores]

@@ -8,9 +8,13 @@ sampled at the demo's own time steps, over the validation demos' own spread (eac
 demo's DTW per sample to its nearest other demo, the median) — and keeps the one with
 the lowest score. The score is the sum over the chart's blocks (positions, rotations,
 gripper) of the median ratio, so a candidate that reproduces positions but not
-orientations does not win. ``selection.json`` in the skill's folder records every
-candidate's configuration, score, figures and training time; the summary names the
-selected one.
+orientations does not win. The ratios are the report's own (:mod:`lieskill.fidelity.judge`,
+its references and fallbacks included), and every block's other figures — Fréchet, the end
+at the demo's end time and, for point attractors, the arrival time, each over the demos'
+spread — are recorded next to them (``figures``) though they do not enter the score, so a
+reviewer sees what the chosen candidate gave up. ``selection.json`` in the skill's folder
+records every candidate's configuration, score, figures and training time; the summary
+names the selected one.
 
 Rollouts integrate the control law on the group, ``x ← x·exp(Δt·ξ(x))`` (thesis
 eq. 3.20), batched through :class:`~lieskill.skill.fast.CompiledField`.
@@ -30,14 +34,15 @@ import torch
 from numpy.typing import NDArray
 
 from lieskill import atomic
-from lieskill.fidelity.judge import nearest_other, pairwise_path_distances, rollout_distances
+from lieskill.fidelity.judge import judge_paths
 from lieskill.lie import group_from_spec
 from lieskill.skill import GroupField, StableVectorField, StartRamp
 from lieskill.skill.fast import CompiledField
 from lieskill.stages.skilldata import SkillData
 from lieskill.stages.trained import TrainedSkillDir
 
-__all__ = ["SELECTION_FILE", "CandidateScore", "fidelity_score", "rollouts_from_starts"]
+__all__ = ["SELECTION_FILE", "CandidateScore", "ValidationFidelity", "fidelity_score", "rollouts_from_starts",
+           "validation_fidelity"]
 
 SELECTION_FILE = TrainedSkillDir.SELECTION
 F64 = NDArray[np.float64]
@@ -54,6 +59,8 @@ class CandidateScore:
         ratios: per block, the median ratio of the rollouts' DTW to the demos' spread.
         train_seconds: the candidate's training time.
         best_val_loss: its best validation loss (of its own objective).
+        figures: per block, every fidelity figure's ratio (``dtw``, ``frechet``, ``end``,
+            ``duration``), recorded, not scored.
     """
 
     index: int
@@ -62,6 +69,22 @@ class CandidateScore:
     ratios: dict[str, float] = field(default_factory=dict)
     train_seconds: float = 0.0
     best_val_loss: float = math.nan
+    figures: dict[str, dict[str, float]] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ValidationFidelity:
+    """A trained field's fidelity on validation demos (see the module docstring).
+
+    Attributes:
+        score: the sum over blocks of the DTW ratio (lower is better; ``inf`` if not finite).
+        ratios: per block, the DTW ratio (median rollout DTW per sample over the demos' spread).
+        figures: per block, every figure's ratio (``dtw``, ``frechet``, ``end``, ``duration``).
+    """
+
+    score: float
+    ratios: dict[str, float]
+    figures: dict[str, dict[str, float]]
 
 
 def _group(data: SkillData) -> Any:
@@ -103,33 +126,36 @@ def rollouts_from_starts(
     return [traj[: substeps * (len(sl) - 1) + 1, k] for k, sl in enumerate(slices)]
 
 
-def fidelity_score(
-    net: StableVectorField, data: SkillData, demos: list[int]
-) -> tuple[float, dict[str, float]]:
-    """The selection score of a trained field on the demos ``demos`` (see the module docstring).
+def validation_fidelity(net: StableVectorField, data: SkillData, demos: list[int]) -> ValidationFidelity:
+    """Model selection's figures of a trained field on the demos ``demos`` (module docstring).
 
-    Fewer than two demos have no spread: the ratio is then the DTW over 5 % of the
-    block's extent (the report's fallback).
+    Per block of the chart (positions, rotations, gripper), the rollouts from the demos'
+    starts against the demos by :func:`~lieskill.fidelity.judge.judge_paths` in chart
+    coordinates at the target (the target is the origin), so the references are the
+    report's: the demos' spread, or 5 % of the block's extent for one demo or no spread.
     """
     rolls = rollouts_from_starts(net, data, demos)
     demo_y = [np.asarray(data.states[data.demo_slices()[i]], dtype=np.float64) for i in demos]
+    point = net.spec.primitive != "limit_cycle"
     ratios: dict[str, float] = {}
+    figures: dict[str, dict[str, float]] = {}
     for b in net.layout.blocks:
         d = [y[:, b.slice] for y in demo_y]
         r = [y[:, b.slice] for y in rolls]
-        dist = rollout_distances(d, r, "dtw")
-        if len(d) >= 2:
-            spread = nearest_other(pairwise_path_distances(d, "dtw"))
-            ref = float(np.median(spread))
-        else:
-            ref = 0.0
-        if not ref > 0:
-            allp = np.concatenate(d)
-            ref = 0.05 * max(float(np.max(np.ptp(allp, axis=0))), 1e-9)
+        fid = judge_paths(d, r, dt=float(data.dt), duration=point)
         key = b.kind if b.kind not in ratios else f"{b.kind}{b.start}"
-        ratios[key] = float(np.median(dist)) / ref
+        figures[key] = {c.name: float(c.ratio) for c in fid.comparisons}
+        ratios[key] = figures[key]["dtw"]
     score = float(sum(ratios.values()))
-    return (score if math.isfinite(score) else math.inf), ratios
+    return ValidationFidelity(score if math.isfinite(score) else math.inf, ratios, figures)
+
+
+def fidelity_score(
+    net: StableVectorField, data: SkillData, demos: list[int]
+) -> tuple[float, dict[str, float]]:
+    """The selection score of a trained field on the demos ``demos`` and its per-block DTW ratios."""
+    fit = validation_fidelity(net, data, demos)
+    return fit.score, fit.ratios
 
 
 def write_selection(out_dir: Path, scores: list[CandidateScore], chosen: int) -> None:
