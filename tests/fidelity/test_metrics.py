@@ -103,3 +103,19 @@ def test_dtw_is_fast_for_thousand_sample_demos() -> None:
     M.dtw_distance(a + 0.01, a)
     M.frechet_distance(a + 0.01, a)
     assert time.perf_counter() - t0 < 5.0  # generous: a behaviour check, not a benchmark
+
+
+def test_rmse_spread_is_the_nearest_other_demos_index_aligned_rmse() -> None:
+    t = np.linspace(0.0, 1.0, 50)[:, None]
+    a = np.hstack([t, np.zeros_like(t)])
+    b = a + np.array([0.0, 0.3])  # 0.3 away at every sample
+    c = a + np.array([0.0, 0.1])
+    spread = M.rmse_spread([a, b, c])
+    assert spread == pytest.approx([0.1, 0.2, 0.1])
+    # a shorter demo is held at its last sample past its end, as an arrived rollout stays
+    short = a[:25]
+    got = M.rmse_spread([a, short])
+    held = np.vstack([short, np.repeat(short[-1:], 25, 0)])
+    assert got[0] == pytest.approx(M.rmse_pos(held, a))
+    assert got[1] == pytest.approx(0.0)
+    assert np.isnan(M.rmse_spread([a])).all()

@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from report_data import train_tiny
 
@@ -21,6 +22,7 @@ from lieskill.stages.train import load_trained
 
 NAMES = [
     "rmse_pos_m",
+    "demo_rmse_pos_m",
     "rmse_rot_rad",
     "dtw_pos_m",
     "frechet_pos_m",
@@ -52,7 +54,7 @@ def good_report(
 
 
 def test_report_writes_every_file_with_the_fixed_metric_names(
-    good_report: tuple[Path, SkillReport],
+    good_report: tuple[Path, SkillReport], skill_data: SkillData
 ) -> None:
     out, rep = good_report
     assert not (out / "stale.txt").exists()  # replaced as a whole
@@ -80,6 +82,11 @@ def test_report_writes_every_file_with_the_fixed_metric_names(
     assert {r["split"] for r in doc["per_demo"]} == {"train", "val"}
     assert doc["settings"]["n_random"] == 48 and doc["settings"]["tol_pos_m"] > 0
     assert 0 <= doc["convergence_rate"] <= 1 and doc["epochs"] == 3
+    # rmse_pos_m's reference: the demos' own index-aligned RMSE to their nearest other demo
+    from lieskill.fidelity.metrics import rmse_spread
+
+    demo_pos = [skill_data.poses[sl][:, :3] for sl in skill_data.demo_slices()]  # the target is the identity
+    assert doc["demo_rmse_pos_m"] == pytest.approx(float(np.mean(rmse_spread(demo_pos))))
 
 
 def test_the_verdict_judges_stable_and_faithful_separately_with_evidence(
@@ -131,8 +138,6 @@ def test_a_skill_trained_on_one_shape_fails_on_another(
 ) -> None:
     # the reach skill (straight exponential approaches) judged against curved demos to the same target
     import dataclasses
-
-    import numpy as np
 
     from lieskill.fidelity.judge import Thresholds
 
@@ -235,8 +240,6 @@ def test_warnings_for_conflicts_few_demos_and_overfitting() -> None:
 
 
 def test_fidelity_decides_faithful_and_the_failure_says_what_to_try() -> None:
-    import numpy as np
-
     from lieskill.fidelity import judge as FI
 
     settings = EvalSettings().__dict__

@@ -46,6 +46,7 @@ __all__ = [
     "quat_angle",
     "rmse_pos",
     "rmse_rot",
+    "rmse_spread",
 ]
 
 F64 = NDArray[np.float64]
@@ -119,6 +120,22 @@ def final_rot_err(rollout_q: NDArray[np.floating], demo_q: NDArray[np.floating])
     """``final_rot_err_rad``: geodesic angle between the last rollout and the last demo orientation."""
     a, b = _as2d(rollout_q), _as2d(demo_q)
     return float(quat_angle(a[-1], b[-1]))
+
+
+def rmse_spread(demos: Sequence[NDArray[np.floating]]) -> F64:
+    """The demos' own index-aligned RMSE: per demo i, ``min_{j≠i} rmse_pos(demo_j, demo_i)``.
+
+    The reference of ``rmse_pos_m`` (a rollout from demo i's start against demo i, sample by
+    sample): demo j is taken at demo i's time stamps, held at its last sample past its end,
+    as a rollout that has arrived stays at the target. ``nan`` per demo when there is one.
+    """
+    paths = [_as2d(d) for d in demos]
+    out = np.full(len(paths), np.nan)
+    for i, a in enumerate(paths):
+        others = [b[np.minimum(np.arange(len(a)), len(b) - 1)] for j, b in enumerate(paths) if j != i]
+        if others:
+            out[i] = min(rmse_pos(b, a) for b in others)
+    return out
 
 
 def pairwise_distances(a: NDArray[np.floating], b: NDArray[np.floating]) -> F64:

@@ -645,6 +645,7 @@ def _evaluate(
     metrics["min_det_jacobian"] = checks.pop("min_det_jacobian")
     if cycle and pos:
         metrics.update(_cycle_metrics(run, d, (traj, roll_chart), pos, fid))
+    metrics["demo_rmse_pos_m"] = _demo_rmse(run, d, cycle)
     return Evaluation(
         skill=data.name,
         group=data.group,
@@ -681,6 +682,18 @@ def _evaluate(
         feature=feature,
         settings=asdict(s),
     )
+
+
+def _demo_rmse(run: Runner, d: _Demos, cycle: bool) -> float | None:
+    """``demo_rmse_pos_m``: the demos' own index-aligned position RMSE to their nearest other, the mean.
+
+    The reference of ``rmse_pos_m`` (:func:`lieskill.fidelity.metrics.rmse_spread`); ``None``
+    for limit cycles (their index-aligned error is mostly phase), one demo, or no positions.
+    """
+    pos = [run.pos_quat(x)[0] for x in d.states]
+    if cycle or len(pos) < 2 or any(p is None for p in pos):
+        return None
+    return float(np.mean(M.rmse_spread([p for p in pos if p is not None])))
 
 
 def _pick_demos(demo_ids: list[int], split: tuple[list[int], list[int]], n: int) -> list[int]:
