@@ -41,8 +41,14 @@ from lieskill.skill.fast import CompiledField
 from lieskill.stages.skilldata import SkillData
 from lieskill.stages.trained import TrainedSkillDir
 
-__all__ = ["SELECTION_FILE", "CandidateScore", "ValidationFidelity", "fidelity_score", "rollouts_from_starts",
-           "validation_fidelity"]
+__all__ = [
+    "SELECTION_FILE",
+    "CandidateScore",
+    "ValidationFidelity",
+    "fidelity_score",
+    "rollouts_from_starts",
+    "validation_fidelity",
+]
 
 SELECTION_FILE = TrainedSkillDir.SELECTION
 F64 = NDArray[np.float64]
