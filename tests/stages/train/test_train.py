@@ -342,3 +342,28 @@ def test_train_summary_reads_an_old_file_and_refuses_a_broken_one(tmp_path: Path
     folder.summary.unlink()
     with pytest.raises(InputError, match="re-run `lieskill train`"):
         folder.read_summary()
+
+
+@pytest.mark.parametrize(
+    ("primitive", "names"),
+    [("tanh", {"dtw", "frechet", "end", "duration"}), ("limit_cycle", {"dtw", "frechet"})],
+)
+def test_validation_fidelity_records_the_figures_of_the_primitive(primitive: str, names: set[str]) -> None:
+    """Point attractors record every path figure; a cycle (no end, no arrival) DTW and Fréchet."""
+    from lieskill.schemas.skill import PrimitiveConfig
+    from lieskill.skill import StableVectorField
+    from lieskill.stages.train.select import fidelity_score, validation_fidelity
+    from lieskill.stages.train.spec import build_field_spec
+
+    th = np.linspace(0, 4 * np.pi, 120)
+    states = [r * np.stack([np.cos(th), np.sin(th)], 1) for r in (0.19, 0.2, 0.21)]
+    vels = [r * np.stack([-np.sin(th), np.cos(th)], 1) * 2.0 for r in (0.19, 0.2, 0.21)]
+    data = SkillData.from_demos("loop", "r2", np.zeros(2), states, vels, float(th[1] - th[0]) / 2.0)
+    prim = PrimitiveConfig(kind=primitive, hidden=[8], omega_hidden=[8])  # type: ignore[arg-type]
+    model = ModelConfig(group="r2", flow={"hidden": [8], "steps": 2}, primitive=prim)  # type: ignore[arg-type]
+    torch.manual_seed(0)
+    net = StableVectorField(build_field_spec(data, model)).eval()
+    fit = validation_fidelity(net, data, [0, 1, 2])
+    assert set(fit.figures) == {"pos"} and set(fit.figures["pos"]) == names
+    assert fit.score == fit.ratios["pos"] == fit.figures["pos"]["dtw"] > 0
+    assert fidelity_score(net, data, [0, 1, 2]) == (fit.score, fit.ratios)

@@ -139,6 +139,7 @@ def validation_fidelity(net: StableVectorField, data: SkillData, demos: list[int
     starts against the demos by :func:`~lieskill.fidelity.judge.judge_paths` in chart
     coordinates at the target (the target is the origin), so the references are the
     report's: the demos' spread, or 5 % of the block's extent for one demo or no spread.
+    Limit cycles record DTW and Fréchet only (no end, no arrival).
     """
     rolls = rollouts_from_starts(net, data, demos)
     demo_y = [np.asarray(data.states[data.demo_slices()[i]], dtype=np.float64) for i in demos]
@@ -150,7 +151,8 @@ def validation_fidelity(net: StableVectorField, data: SkillData, demos: list[int
         r = [y[:, b.slice] for y in rolls]
         fid = judge_paths(d, r, dt=float(data.dt), duration=point)
         key = b.kind if b.kind not in ratios else f"{b.kind}{b.start}"
-        figures[key] = {c.name: float(c.ratio) for c in fid.comparisons}
+        # a cycle has no end: its report judges the period, radius and shape instead
+        figures[key] = {c.name: float(c.ratio) for c in fid.comparisons if point or c.name != "end"}
         ratios[key] = figures[key]["dtw"]
     score = float(sum(ratios.values()))
     return ValidationFidelity(score if math.isfinite(score) else math.inf, ratios, figures)
