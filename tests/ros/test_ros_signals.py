@@ -18,6 +18,7 @@ def test_a_signal_while_the_main_thread_holds_a_lock_only_sets_the_flag() -> Non
         "import os, signal, threading, time\n"
         "from lieskill.ros.signals import StopSignals\n"
         "lock = threading.Lock()\n"
+        "before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)\n"
         "stop = StopSignals().install()\n"
         "with lock:  # as the control loop holds the node's lock for most of a period\n"
         "    os.kill(os.getpid(), signal.SIGTERM)\n"
@@ -27,8 +28,8 @@ def test_a_signal_while_the_main_thread_holds_a_lock_only_sets_the_flag() -> Non
         "        time.sleep(0.001)\n"
         "assert stop.requested and stop.name == 'SIGTERM', stop.name\n"
         "stop.restore()\n"
-        "assert signal.getsignal(signal.SIGINT) is signal.default_int_handler\n"
-        "assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL\n"
+        # the handlers the process had (a parent that ignores SIGINT passes SIG_IGN on through exec)
+        "assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before\n"
         "print('ok')\n"
     )
     env = {"PATH": "/usr/bin:/bin", "PYTHONPATH": str(REPO / "src")}
