@@ -198,8 +198,9 @@ def _ratio_text(v: object) -> str:
 def _selection_section(doc: dict[str, Any]) -> str:
     """Model selection: every candidate trained, its validation figures, and the one kept ("" if none).
 
-    The score is the sum over the chart's blocks of the DTW ratio; the other figures are the
-    candidates' Fréchet, end and arrival ratios on the validation demos (recorded, not scored).
+    The score is the validation verdict's excess, Σ log max(ratio, 1) over the blocks' figures
+    (DTW, Fréchet, end, arrival on the validation demos); files of an earlier version scored the
+    DTW ratios' sum.
     """
     summary = (doc.get("config") or {}).get("train_summary") or {}
     cands = summary.get("candidates") or []
@@ -218,9 +219,10 @@ def _selection_section(doc: dict[str, Any]) -> str:
         seconds = _fmt(c.get("train_seconds"))
         rows.append([c.get("index"), over, _fmt(c.get("score")), per, seconds, mark])
     text = (
-        "<h2 id='selection'>Model selection</h2><p>Every candidate was trained and rolled out from the "
-        "validation demos' starts; the one with the lowest score (the DTW-per-sample ratios to the demos' "
-        "spread, summed over the chart's blocks) was kept. The other ratios are shown, not scored.</p>"
+        "<h2 id='selection'>Model selection</h2><p>Every candidate was trained, rolled out from the "
+        "validation demos' starts and judged as this report judges the skill: per block and figure, the "
+        "ratio to the demos' spread. The one with the lowest score was kept: the sum of log max(ratio, 1), "
+        "0 when every figure is within the spread (ties: the lower sum of the DTW ratios).</p>"
     )
     header = ["candidate", "configuration", "score", "ratios per block", "train s", ""]
     return text + _table(rows, header, left=4)

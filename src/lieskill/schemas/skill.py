@@ -179,7 +179,14 @@ class TrainConfig(StrictModel):
     weight_decay: float = Field(1e-5, ge=0.0, le=1.0)
     val_fraction: float = Field(1 / 3, ge=0.0, lt=1.0, description="share of demos for validation")
     patience: int = Field(
-        15, ge=1, le=1_000_000, description="epochs without validation improvement before stopping"
+        40,
+        ge=1,
+        le=1_000_000,
+        description=(
+            "epochs without validation improvement before stopping (40: Adamax's validation loss can "
+            "rise for 10-40 epochs after an early minimum and then fall far below it; a shorter "
+            "patience stopped such runs inside the rise)"
+        ),
     )
     seed: int = Field(0, ge=0, le=MAX_SEED)
     checkpoint_every: int = Field(
@@ -247,6 +254,7 @@ class TrainConfig(StrictModel):
         max_length=16,
         description=(
             "model selection: also train these variants of this configuration and keep the one whose "
-            "rollouts from the validation demos' starts are most faithful (DTW against the demos' spread)"
+            "rollouts from the validation demos' starts come nearest to a pass (every fidelity figure "
+            "against the demos' spread: Σ log max(ratio, 1))"
         ),
     )

@@ -53,12 +53,14 @@ class CandidateRecord(_Record):
     Attributes:
         index: 0 for the base configuration, k for ``train.candidates[k − 1]``.
         overrides: the candidate's overrides of the training configuration.
-        score: its validation fidelity (lower is better).
+        score: its validation verdict's excess, Σ log max(ratio, 1) over ``figures``
+            (lower is better; older files: the sum of ``ratios``).
         ratios: per block, the median ratio of its rollouts' DTW to the demos' spread.
         train_seconds: its training time.
         best_val_loss: its best validation loss (of its own objective).
         figures: per block, every fidelity figure's ratio to the demos' spread (``dtw``,
-            ``frechet``, ``end``, ``duration``): recorded, not scored (empty in older files).
+            ``frechet``, ``end``, ``duration``; empty in older files).
+        dtw_score: the sum of ``ratios``, the tie-break (``None`` in older files).
     """
 
     index: int
@@ -68,6 +70,7 @@ class CandidateRecord(_Record):
     train_seconds: float = 0.0
     best_val_loss: float = math.nan
     figures: dict[str, dict[str, float]] = Field(default_factory=dict)
+    dtw_score: float | None = None
 
 
 _ABSENT_WHEN_UNSET = ("train_demos", "val_demos", "selected_candidate", "candidates")

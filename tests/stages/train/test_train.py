@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -297,7 +298,7 @@ def test_model_selection_keeps_the_most_faithful_candidate(
     tmp_path: Path, r2_data: SkillData, tiny_model: ModelConfig, tiny_train: TrainConfig
 ) -> None:
     from lieskill.schemas.skill import TrainCandidate
-    from lieskill.stages.train.select import SELECTION_FILE, fidelity_score
+    from lieskill.stages.train.select import SELECTION_FILE, validation_fidelity, verdict_excess
 
     cfg = tiny_train.model_copy(
         update={"candidates": [TrainCandidate(trajectory_weight=0.0), TrainCandidate(seed=3, lr=1e-6)]}
@@ -306,14 +307,16 @@ def test_model_selection_keeps_the_most_faithful_candidate(
     res = train_skill(r2_data, tiny_model, cfg, out)
     sel = json.loads((out / SELECTION_FILE).read_text())
     scores = [c["score"] for c in sel["candidates"]]
-    assert len(scores) == 3 and sel["selected"] == int(np.argmin(scores))
+    keys = [(c["score"], c["dtw_score"], c["index"]) for c in sel["candidates"]]
+    assert len(scores) == 3 and sel["selected"] == min(range(3), key=keys.__getitem__)
     assert sel["candidates"][1]["overrides"] == {"trajectory_weight": 0.0}
-    for c in sel["candidates"]:  # every figure recorded per block; the score is the DTW ratios' sum
+    for c in sel["candidates"]:  # every figure per block; the score is the verdict's excess
         assert set(c["figures"]) == set(c["ratios"])
         for block, figs in c["figures"].items():
             assert set(figs) == {"dtw", "frechet", "end", "duration"}
             assert figs["dtw"] == c["ratios"][block]
-        assert c["score"] == pytest.approx(sum(c["ratios"].values()))
+        assert c["score"] == pytest.approx(verdict_excess(c["figures"]))
+        assert c["dtw_score"] == pytest.approx(sum(c["ratios"].values()))
     assert res.summary.selected_candidate == sel["selected"]
     # a learning rate of 1e-6 barely moves the weights: it is never the most faithful
     assert sel["selected"] != 2
@@ -322,7 +325,8 @@ def test_model_selection_keeps_the_most_faithful_candidate(
     # the saved model is the selected candidate's: its score recomputes
     _, net = load_trained(out)
     _, val, _ = split_demos(r2_data, cfg)
-    assert fidelity_score(net, r2_data, val)[0] == pytest.approx(scores[sel["selected"]], rel=1e-5)
+    kept = scores[sel["selected"]]
+    assert validation_fidelity(net, r2_data, val).score == pytest.approx(kept, rel=1e-5, abs=1e-9)
     assert not list(tmp_path.glob(".sel.candidate-*"))  # candidates' folders removed
 
 
@@ -352,7 +356,7 @@ def test_validation_fidelity_records_the_figures_of_the_primitive(primitive: str
     """Point attractors record every path figure; a cycle (no end, no arrival) DTW and Fréchet."""
     from lieskill.schemas.skill import PrimitiveConfig
     from lieskill.skill import StableVectorField
-    from lieskill.stages.train.select import fidelity_score, validation_fidelity
+    from lieskill.stages.train.select import validation_fidelity, verdict_excess
     from lieskill.stages.train.spec import build_field_spec
 
     th = np.linspace(0, 4 * np.pi, 120)
@@ -365,5 +369,5 @@ def test_validation_fidelity_records_the_figures_of_the_primitive(primitive: str
     net = StableVectorField(build_field_spec(data, model)).eval()
     fit = validation_fidelity(net, data, [0, 1, 2])
     assert set(fit.figures) == {"pos"} and set(fit.figures["pos"]) == names
-    assert fit.score == fit.ratios["pos"] == fit.figures["pos"]["dtw"] > 0
-    assert fidelity_score(net, data, [0, 1, 2]) == (fit.score, fit.ratios)
+    assert fit.dtw_score == fit.ratios["pos"] == fit.figures["pos"]["dtw"] > 0
+    assert fit.score == verdict_excess(fit.figures) >= math.log(max(fit.ratios["pos"], 1.0))

@@ -312,7 +312,7 @@ def train_skill(
     Without candidates this is :func:`_train_one`. With them, the base configuration
     and every candidate (its overrides applied) are trained, each into its own
     resumable folder ``.NAME.candidate-K`` next to ``out_dir``; each is scored by its
-    validation-demo fidelity (:func:`~lieskill.stages.train.select.validation_fidelity`),
+    validation-demo verdict (:func:`~lieskill.stages.train.select.validation_fidelity`),
     the best one's outputs become ``out_dir`` (atomically), with ``selection.json``
     listing every candidate, and the candidates' folders are removed.
 
@@ -358,10 +358,12 @@ def train_skill(
         over = {} if k == 0 else train.candidates[k - 1].model_dump(exclude_none=True)
         loss = _loss(res.summary.best_val_loss)
         seconds = res.summary.train_seconds
-        scores.append(CandidateScore(k, over, fit.score, fit.ratios, seconds, loss, fit.figures))
+        scores.append(
+            CandidateScore(k, over, fit.score, fit.ratios, seconds, loss, fit.figures, fit.dtw_score)
+        )
         results.append(res)
         log.info("skill %r candidate %d %s: score %.4g %s", data.name, k, over, fit.score, fit.figures)
-    best = min(range(len(scores)), key=lambda i: (scores[i].score, i))
+    best = min(range(len(scores)), key=lambda i: scores[i].key())
     chosen = results[best]
     records = [CandidateRecord.model_validate(vars(c)) for c in scores]
     summary = chosen.summary.model_copy(update={"selected_candidate": best, "candidates": records})

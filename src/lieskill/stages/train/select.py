@@ -2,19 +2,23 @@
 
 With ``train.candidates`` (overrides of the training configuration: the objective's
 weights, its mode, a seed, a learning rate) the train stage trains the base
-configuration and every candidate, scores each by its *validation-demo fidelity* —
-DESIGN "Fidelity": the DTW per sample of the rollout from each validation demo's start,
-sampled at the demo's own time steps, over the validation demos' own spread (each
-demo's DTW per sample to its nearest other demo, the median) — and keeps the one with
-the lowest score. The score is the sum over the chart's blocks (positions, rotations,
-gripper) of the median ratio, so a candidate that reproduces positions but not
-orientations does not win. The ratios are the report's own (:mod:`lieskill.fidelity.judge`,
-its references and fallbacks included), and every block's other figures — Fréchet, the end
-at the demo's end time and, for point attractors, the arrival time, each over the demos'
-spread — are recorded next to them (``figures``) though they do not enter the score, so a
-reviewer sees what the chosen candidate gave up. ``selection.json`` in the skill's folder
-records every candidate's configuration, score, figures and training time; the summary
-names the selected one.
+configuration and every candidate, judges each on the validation demos as the report
+judges a skill — DESIGN "Fidelity": the rollout from each validation demo's start,
+sampled at the demo's own time steps, against the demos' own spread, per block of the
+chart (positions, rotations, gripper) and per figure (DTW per sample, Fréchet and, for
+point attractors, the end at the demo's end time and the arrival time) — and keeps the
+one whose verdict is nearest to a pass. The score is the verdict's excess
+
+    score = Σ_blocks Σ_figures log max(ratio, 1),
+
+the log of how many times over its reference each failing figure is, summed: 0 when
+every figure is within the demos' spread, scale-free, and a candidate that reproduces the
+path but not the timing, or the positions but not the orientations, does not win. Ties
+(two candidates within the spread everywhere) go to the lower sum of the blocks' DTW
+ratios (``dtw_score``), then to the earlier candidate. The ratios are the report's own
+(:mod:`lieskill.fidelity.judge`, its references and fallbacks included).
+``selection.json`` in the skill's folder records every candidate's configuration, score,
+figures and training time; the summary names the selected one.
 
 Rollouts integrate the control law on the group, ``x ← x·exp(Δt·ξ(x))`` (thesis
 eq. 3.20), batched through :class:`~lieskill.skill.fast.CompiledField`.
@@ -45,9 +49,9 @@ __all__ = [
     "SELECTION_FILE",
     "CandidateScore",
     "ValidationFidelity",
-    "fidelity_score",
     "rollouts_from_starts",
     "validation_fidelity",
+    "verdict_excess",
 ]
 
 SELECTION_FILE = TrainedSkillDir.SELECTION
@@ -61,12 +65,13 @@ class CandidateScore:
     Attributes:
         index: 0 for the base configuration, k for ``train.candidates[k − 1]``.
         overrides: the candidate's overrides of the training configuration.
-        score: the sum over blocks of the median DTW-per-sample ratio (lower is better).
+        score: the verdict's excess, Σ log max(ratio, 1) over blocks and figures (lower is better).
         ratios: per block, the median ratio of the rollouts' DTW to the demos' spread.
         train_seconds: the candidate's training time.
         best_val_loss: its best validation loss (of its own objective).
         figures: per block, every fidelity figure's ratio (``dtw``, ``frechet``, ``end``,
-            ``duration``), recorded, not scored.
+            ``duration``): what ``score`` sums.
+        dtw_score: the sum of ``ratios``, the tie-break.
     """
 
     index: int
@@ -76,6 +81,12 @@ class CandidateScore:
     train_seconds: float = 0.0
     best_val_loss: float = math.nan
     figures: dict[str, dict[str, float]] = field(default_factory=dict)
+    dtw_score: float = math.nan
+
+    def key(self) -> tuple[float, float, int]:
+        """The selection order: the verdict's excess, then the DTW ratios' sum, then the index."""
+        dtw = self.dtw_score if math.isfinite(self.dtw_score) else math.inf
+        return (self.score, dtw, self.index)
 
 
 @dataclass(frozen=True)
@@ -83,14 +94,32 @@ class ValidationFidelity:
     """A trained field's fidelity on validation demos (see the module docstring).
 
     Attributes:
-        score: the sum over blocks of the DTW ratio (lower is better; ``inf`` if not finite).
+        score: the verdict's excess, :func:`verdict_excess` of ``figures`` (lower is better).
         ratios: per block, the DTW ratio (median rollout DTW per sample over the demos' spread).
         figures: per block, every figure's ratio (``dtw``, ``frechet``, ``end``, ``duration``).
+        dtw_score: the sum of ``ratios`` (``inf`` if not finite), the tie-break.
     """
 
     score: float
     ratios: dict[str, float]
     figures: dict[str, dict[str, float]]
+    dtw_score: float
+
+
+def verdict_excess(figures: dict[str, dict[str, float]]) -> float:
+    """Σ over blocks and figures of ``log max(ratio, 1)``: how far a verdict is from a pass.
+
+    0 when every ratio is within its reference (the demos' spread); a figure twice its
+    reference adds log 2 whatever it measures, so no unit or block dominates by its
+    scale. A ratio that is not finite (NaN, ∞) makes the excess ∞.
+    """
+    total = 0.0
+    for figs in figures.values():
+        for r in figs.values():
+            if not math.isfinite(r):
+                return math.inf
+            total += math.log(max(r, 1.0))
+    return total
 
 
 def _group(data: SkillData) -> Any:
@@ -154,16 +183,9 @@ def validation_fidelity(net: StableVectorField, data: SkillData, demos: list[int
         # a cycle has no end: its report judges the period, radius and shape instead
         figures[key] = {c.name: float(c.ratio) for c in fid.comparisons if point or c.name != "end"}
         ratios[key] = figures[key]["dtw"]
-    score = float(sum(ratios.values()))
-    return ValidationFidelity(score if math.isfinite(score) else math.inf, ratios, figures)
-
-
-def fidelity_score(
-    net: StableVectorField, data: SkillData, demos: list[int]
-) -> tuple[float, dict[str, float]]:
-    """The selection score of a trained field on the demos ``demos`` and its per-block DTW ratios."""
-    fit = validation_fidelity(net, data, demos)
-    return fit.score, fit.ratios
+    dtw = float(sum(ratios.values()))
+    dtw = dtw if math.isfinite(dtw) else math.inf
+    return ValidationFidelity(verdict_excess(figures), ratios, figures, dtw)
 
 
 def write_selection(out_dir: Path, scores: list[CandidateScore], chosen: int) -> None:
