@@ -174,6 +174,18 @@ def rollout_group(
     return rec, hit, err(x).numpy()
 
 
+def kept_model(summary: Any) -> str:
+    """Which model selection kept (``train_summary``'s ``selected_candidate``), in words."""
+    k = getattr(summary, "selected_candidate", None)
+    cands = getattr(summary, "candidates", None) or []
+    if k is None or not cands:
+        return "single"
+    over = cands[k].overrides if k < len(cands) else {}
+    if not over:
+        return "velocity"
+    return "trajectory" if float(over.get("trajectory_weight", 0.0)) > 0 else f"candidate {k}"
+
+
 def _fmt(v: Any, digits: int = 3) -> str:
     if v is None:
         return "–"

@@ -45,6 +45,7 @@ import torch
 from scipy.signal import savgol_filter
 
 from _common import (
+    kept_model,
     machine_info,
     machine_markdown,
     markdown_table,
@@ -256,6 +257,7 @@ def evaluate_shape(name: str, shape: Shape, group: str, train: TrainConfig) -> d
     row["best_loss"] = summary.best_val_loss
     row["stop"] = summary.stop_reason
     row["ramp_s"] = summary.start_ramp.tau_s  # the fitted start ramp τ
+    row["kept"] = kept_model(summary)  # the model selection kept
     row["per_demo"] = per_demo
     row["fidelity"] = fid.to_dict()
     return row
@@ -273,6 +275,7 @@ COLS = (
     "stable",
     "train_s",
     "epochs",
+    "kept",
     "stop",
     "ramp_s",
 )
@@ -287,6 +290,7 @@ def _evaluate_item(args: tuple[str, Shape, str, TrainConfig]) -> dict[str, Any]:
 def _mean(rows: list[dict[str, Any]], label: str) -> dict[str, Any]:
     out: dict[str, Any] = {"shape": label, **{k: float(np.mean([r[k] for r in rows])) for k in MEAN_KEYS}}
     out["status"] = f"{sum(r['ratio'] <= 1.0 for r in rows)}/{len(rows)} ≤ 1"
+    out["kept"] = f"{sum(r.get('kept') == 'trajectory' for r in rows)}/{len(rows)} trajectory"
     return out
 
 
@@ -386,7 +390,8 @@ def markdown(payload: dict[str, Any]) -> str:
             "(≤ 1: as close to the demos as they are to each other); `status`: the report's fidelity "
             "verdict; `stable`: share of the 10×10 grid within the tolerance after 2000 steps; "
             "`train_s`: training wall time (s); `ramp_s`: the start ramp τ fitted after training "
-            "(s, 0: none).",
+            "(s, 0: none); `kept`: the model selection kept (the velocity regression, or with the "
+            "trajectory term).",
             markdown_table(rows, COLS),
         ]
     )

@@ -47,6 +47,7 @@ from scipy.spatial.transform import Rotation
 
 from _common import (
     REPO,
+    kept_model,
     machine_info,
     machine_markdown,
     markdown_table,
@@ -212,6 +213,7 @@ def evaluate(
     row["best_loss"] = summary.best_val_loss
     row["stop"] = summary.stop_reason
     row["ramp_s"] = summary.start_ramp.tau_s  # the fitted start ramp τ
+    row["kept"] = kept_model(summary)  # the model selection kept
     return {
         "summary": row,
         "fidelity": {k: v.to_dict() for k, v in fid.items()},
@@ -251,6 +253,7 @@ COLS = (
     "end_log_err_median",
     "train_s",
     "epochs",
+    "kept",
     "ramp_s",
 )
 
@@ -284,7 +287,8 @@ def markdown(payload: dict[str, Any]) -> str:
             "own DTW per sample to their nearest other held-out demo (median), `ratio_pos` / `ratio_rot`: "
             "the rollouts' median DTW per sample over that spread (positions / rotations). "
             "`end_log_err_median`: "
-            f"‖log(x_H⁻¹·x)‖ after {SUCCESS_STEPS} steps, median over all starts.",
+            f"‖log(x_H⁻¹·x)‖ after {SUCCESS_STEPS} steps, median over all starts. `kept`: the model "
+            "selection kept (the velocity regression, or with the trajectory term).",
             markdown_table([s], COLS),
         ]
     )

@@ -79,6 +79,7 @@ def test_lasa_main_on_fake_shapes(tmp_path: Path, monkeypatch: pytest.MonkeyPatc
         assert 0.0 <= r["stable"] <= 1.0
     for r in payload["shapes"]:
         assert r["status"] in ("good", "warn", "fail")
+        assert r["kept"] in ("velocity", "trajectory")  # the default's two candidates
         assert r["spread"] > 0 and r["ratio"] == pytest.approx(
             next(f["ratio"] for f in r["fidelity"]["figures"] if f["name"] == "dtw")
         )
