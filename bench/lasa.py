@@ -258,6 +258,7 @@ def evaluate_shape(name: str, shape: Shape, group: str, train: TrainConfig) -> d
     row["stop"] = summary.stop_reason
     row["ramp_s"] = summary.start_ramp.tau_s  # the fitted start ramp τ
     row["kept"] = kept_model(summary)  # the model selection kept
+    row["candidates"] = [c.model_dump() for c in summary.candidates or []]  # each one's figures
     row["per_demo"] = per_demo
     row["fidelity"] = fid.to_dict()
     return row

@@ -214,6 +214,7 @@ def evaluate(
     row["stop"] = summary.stop_reason
     row["ramp_s"] = summary.start_ramp.tau_s  # the fitted start ramp τ
     row["kept"] = kept_model(summary)  # the model selection kept
+    row["candidates"] = [c.model_dump() for c in summary.candidates or []]  # each one's figures
     return {
         "summary": row,
         "fidelity": {k: v.to_dict() for k, v in fid.items()},

@@ -198,9 +198,9 @@ def _ratio_text(v: object) -> str:
 def _selection_section(doc: dict[str, Any]) -> str:
     """Model selection: every candidate trained, its validation figures, and the one kept ("" if none).
 
-    The score is the validation verdict's excess, Σ log max(ratio, 1) over the blocks' figures
-    (DTW, Fréchet, end, arrival on the validation demos); files of an earlier version scored the
-    DTW ratios' sum.
+    The score is the number of figures the validation verdict fails (DTW, Fréchet, end, arrival
+    per block; a warning counts by how far into the warning band it is); files of an earlier
+    version scored the DTW ratios' sum.
     """
     summary = (doc.get("config") or {}).get("train_summary") or {}
     cands = summary.get("candidates") or []
@@ -221,8 +221,9 @@ def _selection_section(doc: dict[str, Any]) -> str:
     text = (
         "<h2 id='selection'>Model selection</h2><p>Every candidate was trained, rolled out from the "
         "validation demos' starts and judged as this report judges the skill: per block and figure, the "
-        "ratio to the demos' spread. The one with the lowest score was kept: the sum of log max(ratio, 1), "
-        "0 when every figure is within the spread (ties: the lower sum of the DTW ratios).</p>"
+        "ratio to the demos' spread. The one with the lowest score was kept: the number of figures that "
+        "fail (beyond 2× the spread), a warning counted by how far into the warning band it is "
+        "(ties: the lower sum of the DTW ratios).</p>"
     )
     header = ["candidate", "configuration", "score", "ratios per block", "train s", ""]
     return text + _table(rows, header, left=4)

@@ -254,7 +254,7 @@ class TrainConfig(StrictModel):
         max_length=16,
         description=(
             "model selection: also train these variants of this configuration and keep the one whose "
-            "rollouts from the validation demos' starts come nearest to a pass (every fidelity figure "
-            "against the demos' spread: Σ log max(ratio, 1))"
+            "rollouts from the validation demos' starts come nearest to a pass (the fewest fidelity "
+            "figures failed against the demos' spread; ties: the lower DTW)"
         ),
     )

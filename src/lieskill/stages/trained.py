@@ -53,8 +53,8 @@ class CandidateRecord(_Record):
     Attributes:
         index: 0 for the base configuration, k for ``train.candidates[k − 1]``.
         overrides: the candidate's overrides of the training configuration.
-        score: its validation verdict's excess, Σ log max(ratio, 1) over ``figures``
-            (lower is better; older files: the sum of ``ratios``).
+        score: the figures its validation verdict fails (``select.verdict_score`` of
+            ``figures``; lower is better; older files: the sum of ``ratios``).
         ratios: per block, the median ratio of its rollouts' DTW to the demos' spread.
         train_seconds: its training time.
         best_val_loss: its best validation loss (of its own objective).

@@ -1,4 +1,4 @@
-"""Model selection's score: the validation verdict's excess (``lieskill.stages.train.select``)."""
+"""Model selection's score: the figures the validation verdict fails (``lieskill.stages.train.select``)."""
 
 from __future__ import annotations
 
@@ -6,33 +6,59 @@ import math
 
 import pytest
 
-from lieskill.stages.train.select import CandidateScore, verdict_excess
+from lieskill.fidelity.judge import Thresholds
+from lieskill.stages.train.select import CandidateScore, verdict_score
 
 
-def test_excess_is_zero_within_the_spread_and_adds_logs_beyond() -> None:
-    assert verdict_excess({"pos": {"dtw": 0.4, "end": 1.0}, "rot": {"dtw": 0.9}}) == 0.0
-    two = verdict_excess({"pos": {"dtw": 2.0, "end": 0.1}, "rot": {"dtw": 4.0}})
-    assert two == pytest.approx(math.log(2.0) + math.log(4.0))
+def test_score_counts_failed_figures_and_warnings_by_their_band() -> None:
+    assert verdict_score({"pos": {"dtw": 0.4, "end": 1.0}, "rot": {"dtw": 0.9}}) == 0.0
+    # a fail counts 1 however far out; a warning by its place in the band (log scale): √2 is half-way
+    assert verdict_score({"pos": {"dtw": 2.5, "end": 0.1}, "rot": {"dtw": 400.0}}) == pytest.approx(2.0)
+    assert verdict_score({"pos": {"dtw": math.sqrt(2.0)}}) == pytest.approx(0.5)
+    assert verdict_score({"pos": {"dtw": 2.0}}) == pytest.approx(1.0)
     # scale-free: a block's figures count by their ratio, not by the block's unit
-    assert verdict_excess({"pos": {"dtw": 8.0}}) == verdict_excess({"rot": {"frechet": 8.0}})
+    assert verdict_score({"pos": {"dtw": 1.7}}) == verdict_score({"rot": {"frechet": 1.7}})
+    # the report's own bands: with good ≤ 2×, fail > 4×, a 2× figure is good
+    assert verdict_score({"pos": {"dtw": 2.0}}, Thresholds(faithful=2.0, fail=4.0)) == 0.0
+    assert verdict_score({"pos": {"dtw": 2.1}}, Thresholds(faithful=2.0, fail=2.0)) == 1.0
 
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf])
-def test_excess_of_a_figure_that_is_not_finite_is_infinite(bad: float) -> None:
-    assert verdict_excess({"pos": {"dtw": 0.5, "duration": bad}}) == math.inf
+def test_score_of_a_figure_that_is_not_finite_is_infinite(bad: float) -> None:
+    assert verdict_score({"pos": {"dtw": 0.5, "duration": bad}}) == math.inf
 
 
 def test_selection_keeps_the_candidate_nearest_a_pass_not_the_lowest_dtw() -> None:
-    """The door grasp's case: a lower DTW sum that fails end and arrival loses to a whole verdict."""
+    """The door grasp's case: a lower DTW sum that fails end and arrival loses to the whole verdict."""
     path_only = {"pos": {"dtw": 4.5, "frechet": 2.6, "end": 4.3, "duration": 3.2}, "lin": {"dtw": 13.7}}
     timed = {"pos": {"dtw": 5.9, "frechet": 6.3, "end": 0.2, "duration": 1.1}, "lin": {"dtw": 16.0}}
     cands = [
-        CandidateScore(0, {}, verdict_excess(path_only), {"pos": 4.5, "lin": 13.7}, dtw_score=18.2),
-        CandidateScore(1, {}, verdict_excess(timed), {"pos": 5.9, "lin": 16.0}, dtw_score=21.9),
+        CandidateScore(0, {}, verdict_score(path_only), {"pos": 4.5, "lin": 13.7}, dtw_score=18.2),
+        CandidateScore(1, {}, verdict_score(timed), {"pos": 5.9, "lin": 16.0}, dtw_score=21.9),
     ]
     assert min(cands, key=CandidateScore.key).index == 1
-    # a tie in the excess (both within the spread) goes to the lower DTW sum, then the index
+
+
+def test_a_tight_reference_does_not_outweigh_the_path() -> None:
+    """LASA's case: both fail arrival (a 0.02 s spread); the one on the path is kept.
+
+    Summed logs of the ratios would keep the other: 300× against 3× on arrival outweighs
+    13.5× against 2.2× on DTW and 12× against 1.5× on Fréchet.
+    """
+    on_path = {"pos": {"dtw": 2.2, "frechet": 1.5, "end": 0.7, "duration": 300.0}}
+    off_path = {"pos": {"dtw": 13.5, "frechet": 12.0, "end": 0.7, "duration": 3.0}}
+    logs = [sum(math.log(max(r, 1.0)) for r in f["pos"].values()) for f in (off_path, on_path)]
+    assert logs[0] < logs[1]
+    cands = [
+        CandidateScore(0, {}, verdict_score(off_path), dtw_score=13.5),
+        CandidateScore(1, {}, verdict_score(on_path), dtw_score=2.2),
+    ]
+    assert min(cands, key=CandidateScore.key).index == 1
+
+
+def test_ties_go_to_the_lower_dtw_then_the_earlier_candidate() -> None:
     a = CandidateScore(0, {}, 0.0, dtw_score=1.5)
     b = CandidateScore(1, {}, 0.0, dtw_score=0.7)
     c = CandidateScore(2, {}, 0.0, dtw_score=math.nan)
-    assert [s.index for s in sorted([c, a, b], key=CandidateScore.key)] == [1, 0, 2]
+    d = CandidateScore(3, {}, 0.0, dtw_score=0.7)
+    assert [s.index for s in sorted([c, d, a, b], key=CandidateScore.key)] == [1, 3, 0, 2]

@@ -298,7 +298,7 @@ def test_model_selection_keeps_the_most_faithful_candidate(
     tmp_path: Path, r2_data: SkillData, tiny_model: ModelConfig, tiny_train: TrainConfig
 ) -> None:
     from lieskill.schemas.skill import TrainCandidate
-    from lieskill.stages.train.select import SELECTION_FILE, validation_fidelity, verdict_excess
+    from lieskill.stages.train.select import SELECTION_FILE, validation_fidelity, verdict_score
 
     cfg = tiny_train.model_copy(
         update={"candidates": [TrainCandidate(trajectory_weight=0.0), TrainCandidate(seed=3, lr=1e-6)]}
@@ -310,12 +310,12 @@ def test_model_selection_keeps_the_most_faithful_candidate(
     keys = [(c["score"], c["dtw_score"], c["index"]) for c in sel["candidates"]]
     assert len(scores) == 3 and sel["selected"] == min(range(3), key=keys.__getitem__)
     assert sel["candidates"][1]["overrides"] == {"trajectory_weight": 0.0}
-    for c in sel["candidates"]:  # every figure per block; the score is the verdict's excess
+    for c in sel["candidates"]:  # every figure per block; the score counts the failed ones
         assert set(c["figures"]) == set(c["ratios"])
         for block, figs in c["figures"].items():
             assert set(figs) == {"dtw", "frechet", "end", "duration"}
             assert figs["dtw"] == c["ratios"][block]
-        assert c["score"] == pytest.approx(verdict_excess(c["figures"]))
+        assert c["score"] == pytest.approx(verdict_score(c["figures"]))
         assert c["dtw_score"] == pytest.approx(sum(c["ratios"].values()))
     assert res.summary.selected_candidate == sel["selected"]
     # a learning rate of 1e-6 barely moves the weights: it is never the most faithful
@@ -356,7 +356,7 @@ def test_validation_fidelity_records_the_figures_of_the_primitive(primitive: str
     """Point attractors record every path figure; a cycle (no end, no arrival) DTW and Fréchet."""
     from lieskill.schemas.skill import PrimitiveConfig
     from lieskill.skill import StableVectorField
-    from lieskill.stages.train.select import validation_fidelity, verdict_excess
+    from lieskill.stages.train.select import validation_fidelity, verdict_score
     from lieskill.stages.train.spec import build_field_spec
 
     th = np.linspace(0, 4 * np.pi, 120)
@@ -370,4 +370,4 @@ def test_validation_fidelity_records_the_figures_of_the_primitive(primitive: str
     fit = validation_fidelity(net, data, [0, 1, 2])
     assert set(fit.figures) == {"pos"} and set(fit.figures["pos"]) == names
     assert fit.dtw_score == fit.ratios["pos"] == fit.figures["pos"]["dtw"] > 0
-    assert fit.score == verdict_excess(fit.figures) >= math.log(max(fit.ratios["pos"], 1.0))
+    assert fit.score == verdict_score(fit.figures) >= min(1.0, math.log2(max(fit.ratios["pos"], 1.0)))

@@ -7,15 +7,20 @@ judges a skill — DESIGN "Fidelity": the rollout from each validation demo's st
 sampled at the demo's own time steps, against the demos' own spread, per block of the
 chart (positions, rotations, gripper) and per figure (DTW per sample, Fréchet and, for
 point attractors, the end at the demo's end time and the arrival time) — and keeps the
-one whose verdict is nearest to a pass. The score is the verdict's excess
+one whose verdict is nearest to a pass. The score counts the figures the report would
+fail, in the report's own bands (:class:`~lieskill.fidelity.judge.Thresholds`: good up to
+1× the spread, warn up to 2×, fail beyond):
 
-    score = Σ_blocks Σ_figures log max(ratio, 1),
+    score = Σ_blocks Σ_figures min(1, log⁺(ratio / faithful) / log(fail / faithful)),
 
-the log of how many times over its reference each failing figure is, summed: 0 when
-every figure is within the demos' spread, scale-free, and a candidate that reproduces the
-path but not the timing, or the positions but not the orientations, does not win. Ties
-(two candidates within the spread everywhere) go to the lower sum of the blocks' DTW
-ratios (``dtw_score``), then to the earlier candidate. The ratios are the report's own
+0 for a good figure, 1 for a failed one, and a warned one by how far into the warning band
+it is (log scale). A figure counts for no more than one failure however far out it is, so a
+reference the demos make unrealistically tight (LASA's resampled demos all arrive within
+0.02 s of each other, the door's end within 0.3 mm) cannot outweigh the path. A candidate
+that reproduces the path but not the timing, or the positions but not the orientations,
+does not win. Ties (the same figures failed) go to the lower sum of the blocks' DTW ratios
+(``dtw_score``: the path, the first figure the report judges), then to the earlier
+candidate. The ratios are the report's own
 (:mod:`lieskill.fidelity.judge`, its references and fallbacks included).
 ``selection.json`` in the skill's folder records every candidate's configuration, score,
 figures and training time; the summary names the selected one.
@@ -38,7 +43,7 @@ import torch
 from numpy.typing import NDArray
 
 from lieskill import atomic
-from lieskill.fidelity.judge import judge_paths
+from lieskill.fidelity.judge import Thresholds, judge_paths
 from lieskill.lie import group_from_spec
 from lieskill.skill import GroupField, StableVectorField, StartRamp
 from lieskill.skill.fast import CompiledField
@@ -51,7 +56,7 @@ __all__ = [
     "ValidationFidelity",
     "rollouts_from_starts",
     "validation_fidelity",
-    "verdict_excess",
+    "verdict_score",
 ]
 
 SELECTION_FILE = TrainedSkillDir.SELECTION
@@ -65,7 +70,7 @@ class CandidateScore:
     Attributes:
         index: 0 for the base configuration, k for ``train.candidates[k − 1]``.
         overrides: the candidate's overrides of the training configuration.
-        score: the verdict's excess, Σ log max(ratio, 1) over blocks and figures (lower is better).
+        score: :func:`verdict_score` of ``figures``, the figures failed (lower is better).
         ratios: per block, the median ratio of the rollouts' DTW to the demos' spread.
         train_seconds: the candidate's training time.
         best_val_loss: its best validation loss (of its own objective).
@@ -84,7 +89,7 @@ class CandidateScore:
     dtw_score: float = math.nan
 
     def key(self) -> tuple[float, float, int]:
-        """The selection order: the verdict's excess, then the DTW ratios' sum, then the index."""
+        """The selection order: the figures failed, then the DTW ratios' sum, then the index."""
         dtw = self.dtw_score if math.isfinite(self.dtw_score) else math.inf
         return (self.score, dtw, self.index)
 
@@ -94,7 +99,7 @@ class ValidationFidelity:
     """A trained field's fidelity on validation demos (see the module docstring).
 
     Attributes:
-        score: the verdict's excess, :func:`verdict_excess` of ``figures`` (lower is better).
+        score: :func:`verdict_score` of ``figures``, the figures failed (lower is better).
         ratios: per block, the DTW ratio (median rollout DTW per sample over the demos' spread).
         figures: per block, every figure's ratio (``dtw``, ``frechet``, ``end``, ``duration``).
         dtw_score: the sum of ``ratios`` (``inf`` if not finite), the tie-break.
@@ -106,19 +111,23 @@ class ValidationFidelity:
     dtw_score: float
 
 
-def verdict_excess(figures: dict[str, dict[str, float]]) -> float:
-    """Σ over blocks and figures of ``log max(ratio, 1)``: how far a verdict is from a pass.
+def verdict_score(figures: dict[str, dict[str, float]], thresholds: Thresholds | None = None) -> float:
+    """The figures a verdict fails: Σ over figures of ``min(1, log⁺(r/faithful) / log(fail/faithful))``.
 
-    0 when every ratio is within its reference (the demos' spread); a figure twice its
-    reference adds log 2 whatever it measures, so no unit or block dominates by its
-    scale. A ratio that is not finite (NaN, ∞) makes the excess ∞.
+    0 when every ratio is within its reference (good), 1 per failed figure (beyond
+    ``thresholds.fail`` × the reference), a warned figure by how far into the warning band
+    it is on a log scale, so no unit or block dominates by its scale and no figure by how
+    tight its reference is. A ratio that is not finite (NaN, ∞) makes the score ∞.
     """
+    th = thresholds or Thresholds()
+    band = math.log(th.fail / th.faithful)
     total = 0.0
     for figs in figures.values():
         for r in figs.values():
             if not math.isfinite(r):
                 return math.inf
-            total += math.log(max(r, 1.0))
+            over = math.log(max(r / th.faithful, 1.0))
+            total += min(1.0, over / band) if band > 0 else float(over > 0)
     return total
 
 
@@ -185,7 +194,7 @@ def validation_fidelity(net: StableVectorField, data: SkillData, demos: list[int
         ratios[key] = figures[key]["dtw"]
     dtw = float(sum(ratios.values()))
     dtw = dtw if math.isfinite(dtw) else math.inf
-    return ValidationFidelity(verdict_excess(figures), ratios, figures, dtw)
+    return ValidationFidelity(verdict_score(figures), ratios, figures, dtw)
 
 
 def write_selection(out_dir: Path, scores: list[CandidateScore], chosen: int) -> None:
