@@ -23,9 +23,20 @@ def test_score_counts_failed_figures_and_warnings_by_their_band() -> None:
     assert verdict_score({"pos": {"dtw": 2.1}}, Thresholds(faithful=2.0, fail=2.0)) == 1.0
 
 
-@pytest.mark.parametrize("bad", [math.nan, math.inf])
-def test_score_of_a_figure_that_is_not_finite_is_infinite(bad: float) -> None:
-    assert verdict_score({"pos": {"dtw": 0.5, "duration": bad}}) == math.inf
+def test_a_figure_that_could_not_be_computed_makes_the_score_infinite() -> None:
+    assert verdict_score({"pos": {"dtw": 0.5, "duration": math.nan}}) == math.inf
+
+
+def test_an_infinite_ratio_is_one_failed_figure() -> None:
+    """A rollout that has not arrived by the demo's end fails arrival: once, not infinitely.
+
+    LASA's BendedLine: the trajectory-term model (DTW 2.1×, Fréchet 1.5×, arrival ∞) is
+    nearer a pass than the velocity regression (DTW 13×, Fréchet 11×, arrival 49×).
+    """
+    late = {"pos": {"dtw": 2.13, "frechet": 1.51, "end": 0.83, "duration": math.inf}}
+    off = {"pos": {"dtw": 13.2, "frechet": 11.5, "end": 0.05, "duration": 49.0}}
+    assert verdict_score(late) == pytest.approx(2.0 + math.log2(1.51))
+    assert verdict_score(late) < verdict_score(off) == 3.0
 
 
 def test_selection_keeps_the_candidate_nearest_a_pass_not_the_lowest_dtw() -> None:

@@ -117,15 +117,20 @@ def verdict_score(figures: dict[str, dict[str, float]], thresholds: Thresholds |
     0 when every ratio is within its reference (good), 1 per failed figure (beyond
     ``thresholds.fail`` × the reference), a warned figure by how far into the warning band
     it is on a log scale, so no unit or block dominates by its scale and no figure by how
-    tight its reference is. A ratio that is not finite (NaN, ∞) makes the score ∞.
+    tight its reference is. An infinite ratio is a failed figure like any other (the arrival
+    time of a rollout that has not arrived by the demo's end); a NaN ratio (a figure that
+    could not be computed) makes the score ∞.
     """
     th = thresholds or Thresholds()
     band = math.log(th.fail / th.faithful)
     total = 0.0
     for figs in figures.values():
         for r in figs.values():
-            if not math.isfinite(r):
+            if math.isnan(r):
                 return math.inf
+            if math.isinf(r):
+                total += 1.0
+                continue
             over = math.log(max(r / th.faithful, 1.0))
             total += min(1.0, over / band) if band > 0 else float(over > 0)
     return total
