@@ -24,6 +24,7 @@ def test_limit_cycle_report_has_cycle_metrics(tmp_path: Path) -> None:
     assert isinstance(period, float) and math.isclose(period, 2.0, rel_tol=0.02)
     assert m["cycle_height_dev_m"] == 0.0  # planar: the rollouts lie in the plane
     assert m["demo_rmse_pos_m"] is None  # a cycle's index-aligned error is mostly phase: no reference
+    assert m["rmse_floor_pos_m"] is None
     radius = m["cycle_radius_err_m"]
     assert isinstance(radius, float) and radius >= 0
     assert m["rmse_rot_rad"] is None and m["final_rot_err_rad"] is None  # R² has no rotation

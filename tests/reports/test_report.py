@@ -87,6 +87,12 @@ def test_report_writes_every_file_with_the_fixed_metric_names(
 
     demo_pos = [skill_data.poses[sl][:, :3] for sl in skill_data.demo_slices()]  # the target is the identity
     assert doc["demo_rmse_pos_m"] == pytest.approx(float(np.mean(rmse_spread(demo_pos))))
+    # and the least RMSE one rollout per start could have (these demos start apart: 0 unless shared)
+    from lieskill.fidelity.floor import START_TOL_FRACTION, rmse_floor
+    from lieskill.fidelity.judge import motion_extent
+
+    tol = START_TOL_FRACTION * motion_extent(demo_pos)
+    assert doc["rmse_floor_pos_m"] == pytest.approx(float(np.mean(rmse_floor(demo_pos, tol))), abs=1e-12)
 
 
 def test_the_verdict_judges_stable_and_faithful_separately_with_evidence(

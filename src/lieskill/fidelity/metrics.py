@@ -19,7 +19,9 @@ steps as the demo has samples, compared sample by sample):
 
 Whole skill: ``convergence_rate`` (fraction of random starts that converge),
 ``min_det_jacobian`` (minimum of det J_f over a dense grid), ``train_loss``,
-``val_loss``, ``train_seconds``, ``epochs`` and, for limit cycles,
+``val_loss``, ``train_seconds``, ``epochs``, the references ``demo_rmse_pos_m`` (:func:`rmse_spread`)
+and ``rmse_floor_pos_m`` (:mod:`lieskill.fidelity.floor`: the least RMSE one rollout per start
+can have) and, for limit cycles,
 ``cycle_period_s``, ``cycle_radius_err_m``, ``cycle_height_dev_m``
 (:func:`cycle_metrics`).
 """

@@ -43,6 +43,7 @@ import torch
 from numpy.typing import NDArray
 
 from lieskill.fidelity import cycles as CY
+from lieskill.fidelity import floor as FL
 from lieskill.fidelity import judge as FI
 from lieskill.fidelity import metrics as M
 from lieskill.reports.runner import Runner
@@ -646,6 +647,7 @@ def _evaluate(
     if cycle and pos:
         metrics.update(_cycle_metrics(run, d, (traj, roll_chart), pos, fid))
     metrics["demo_rmse_pos_m"] = _demo_rmse(run, d, cycle)
+    metrics["rmse_floor_pos_m"] = _rmse_floor(run, d, cycle)
     return Evaluation(
         skill=data.name,
         group=data.group,
@@ -694,6 +696,21 @@ def _demo_rmse(run: Runner, d: _Demos, cycle: bool) -> float | None:
     if cycle or len(pos) < 2 or any(p is None for p in pos):
         return None
     return float(np.mean(M.rmse_spread([p for p in pos if p is not None])))
+
+
+def _rmse_floor(run: Runner, d: _Demos, cycle: bool) -> float | None:
+    """``rmse_floor_pos_m``: the least mean position RMSE any deterministic skill can have here.
+
+    Demos that start within :data:`~lieskill.fidelity.floor.START_TOL_FRACTION` of the motion's
+    extent of each other share one rollout (:func:`lieskill.fidelity.floor.rmse_floor`); ``None``
+    as for ``demo_rmse_pos_m``.
+    """
+    pos = [run.pos_quat(x)[0] for x in d.states]
+    if cycle or len(pos) < 2 or any(p is None for p in pos):
+        return None
+    paths = [p for p in pos if p is not None]
+    tol = FL.START_TOL_FRACTION * FI.motion_extent(paths)
+    return float(np.mean(FL.rmse_floor(paths, tol)))
 
 
 def _pick_demos(demo_ids: list[int], split: tuple[list[int], list[int]], n: int) -> list[int]:

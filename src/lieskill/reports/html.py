@@ -123,6 +123,10 @@ def _table(rows: Sequence[Sequence[object]], header: Sequence[str], left: int = 
 _HEADLINE = [
     ("rmse_pos_m", "position RMSE vs the demos (m)"),
     ("demo_rmse_pos_m", "the demos' own position RMSE to their nearest other demo (m)"),
+    (
+        "rmse_floor_pos_m",
+        "the least position RMSE any skill can have: demos that start together share one rollout (m)",
+    ),
     ("rmse_rot_rad", "rotation RMSE vs the demos (rad)"),
     ("dtw_pos_m", "DTW distance / demo length (m)"),
     ("frechet_pos_m", "discrete Fréchet distance (m)"),
