@@ -73,3 +73,26 @@ def test_a_longer_demo_alone_sets_the_path_past_the_others_ends() -> None:
     long, short = _ramp(40, 0, length=80), _ramp(10, 0, length=30)
     c = FL.common_path([long, short])
     np.testing.assert_allclose(c[30:], long[30:], atol=1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(0.0, 10.0), min_size=2, max_size=15))
+def test_the_arrival_floor_is_the_least_median_error_of_one_arrival_time(times: list[float]) -> None:
+    t = np.array(times)
+    starts = np.zeros((len(t), 3))  # one shared start
+    floor = FL.arrival_floor(t, starts, tol=1e-9)
+    best = float(np.median(floor))
+    grid = np.concatenate([t, (t[:, None] + t[None, :]).ravel() / 2])  # where the minimum can lie
+    lowest = min(float(np.median(np.abs(t - g))) for g in grid)
+    if len(t) % 2:
+        assert best == pytest.approx(lowest, abs=1e-12)
+    else:  # numpy's median averages two deviations: the shorth's half width bounds it from above
+        assert lowest - 1e-12 <= best <= 0.5 * float(np.ptp(t)) + 1e-12
+
+
+def test_demos_that_start_apart_have_no_arrival_floor() -> None:
+    t = np.array([1.0, 2.0, 5.0])
+    starts = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    assert FL.arrival_floor(t, starts, tol=0.5) == pytest.approx([0.0, 0.0, 0.0])
+    both = FL.arrival_floor(t, starts, tol=1.0)  # chained into one group
+    assert np.median(both) == pytest.approx(0.5)  # T* = 1.5: |1.5 − 1|, |1.5 − 2|, |1.5 − 5|

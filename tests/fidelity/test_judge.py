@@ -181,3 +181,27 @@ def test_fidelity_serialises_to_json_with_non_finite_as_null() -> None:
     assert doc["status"] == "fail" and doc["thresholds"]["fail"] == 2.0
     assert [f["name"] for f in doc["figures"]] == ["dtw", "frechet", "end"]
     assert doc["figures"][0]["per_demo"][0] is None
+
+
+def test_demos_from_one_start_with_different_timings_set_a_reachable_arrival_reference() -> None:
+    start = np.array([0.2, 0.1, 0.0])
+    rates = [2.0, 2.02, 3.0, 3.03, 4.0, 4.04]  # three timing pairs: each demo has a near twin
+    demos = [_reach(300, start, rate=r) for r in rates]
+    one = [_reach(450, start, rate=3.5) for _ in demos]  # one rollout, between the faster pairs
+    dur = FI.judge_paths(demos, one, target=np.zeros(3), dt=0.01).get("duration")
+    assert dur is not None
+    twins = float(np.median(dur.demo_spread))
+    td = []
+    for d in demos:  # the judge's arrival: within 5 % of the start's distance (or the demo's end)
+        rad = max(FI.ARRIVAL_FRACTION * np.linalg.norm(d[0]), np.linalg.norm(d[-1])) * (1 + 1e-12)
+        td.append(FI.arrival_time(d, np.arange(len(d)) * 0.01, np.zeros(3), rad))
+    nearest = max(abs(a - b) for a, b in zip(td[::2], td[1::2], strict=True))  # each twin pair
+    assert nearest > 0 and dur.reference > 5 * nearest
+    assert twins == pytest.approx(dur.reference)
+    # near the best one rollout can do: no failure (against the twins' 0.01 s it would be 14×)
+    assert dur.ratio < 1.2 and dur.status != "fail", dur.sentence()
+    assert dur.note is not None and "start together" in dur.note
+    # the same timings from separate starts: each demo's nearest other stays the reference
+    apart = [_reach(300, start * (1 + k), rate=r) for k, r in enumerate(rates)]
+    d2 = FI.judge_paths(apart, [d.copy() for d in apart], target=np.zeros(3), dt=0.01).get("duration")
+    assert d2 is not None and d2.note is not None and "start together" not in d2.note

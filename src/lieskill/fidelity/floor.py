@@ -17,6 +17,10 @@ a sum of weighted Euclidean norms of ``c``, hence convex: the Weiszfeld iteratio
 running at t) decreases f monotonically to its global minimum. Each demo's floor is
 its RMSE to its group's ``c``; a demo alone in its group has floor 0. The figure is a
 lower bound up to the start differences within a group (at most ``tol``).
+
+The same holds for the arrival time (:func:`arrival_floor`): one rollout from a shared start
+arrives once, so the median over the group of ``|T − Tᵢ|`` is at least half the shortest
+interval that holds half of the group's arrival times (the "shorth").
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ from numpy.typing import NDArray
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
-__all__ = ["START_TOL_FRACTION", "common_path", "rmse_floor", "start_groups"]
+__all__ = ["START_TOL_FRACTION", "arrival_floor", "common_path", "rmse_floor", "start_groups"]
 
 F64 = NDArray[np.float64]
 
@@ -107,4 +111,33 @@ def rmse_floor(demos: Sequence[NDArray[np.floating]], tol: float) -> F64:
         if len(g) > 1:
             members = [ds[i] for i in g]
             out[g] = _rmse_each(common_path(members), members)
+    return out
+
+
+def arrival_floor(arrivals: NDArray[np.floating], starts: NDArray[np.floating], tol: float) -> F64:
+    """Per demo, ``|T* − Tᵢ|`` for the best single arrival time T* of the demos that start with it.
+
+    T* is the midpoint of the shortest interval holding ``⌊m/2⌋ + 1`` of the group's m arrival
+    times, the minimiser of the group's median ``|T − Tᵢ|`` (for odd m exactly; for even m the
+    median averages two deviations and this is an upper bound of that minimum).
+
+    Args:
+        arrivals: (n,) demo arrival times (finite).
+        starts: (n, d) demo starts.
+        tol: demos whose starts are within ``tol`` (single linkage) share one rollout.
+
+    Returns:
+        (n,) floors; 0 for a demo that starts alone.
+    """
+    t = np.asarray(arrivals, dtype=np.float64).reshape(-1)
+    out = np.zeros(len(t))
+    for g in start_groups(np.asarray(starts, dtype=np.float64).reshape(len(t), -1), tol):
+        if len(g) < 2:
+            continue
+        tg = np.sort(t[g])
+        k = len(tg) // 2 + 1
+        widths = tg[k - 1 :] - tg[: len(tg) - k + 1]
+        j = int(np.argmin(widths))
+        best = 0.5 * (tg[j] + tg[j + k - 1])
+        out[g] = np.abs(t[g] - best)
     return out

@@ -17,7 +17,9 @@ Definitions (DESIGN "Fidelity"):
   (:attr:`Thresholds.faithful` × the spread); warn up to 2× (:attr:`Thresholds.fail`);
   fail beyond. The same for the discrete Fréchet distance, for the end pose (the
   distance of the rollout's end to the target against the demos' ends around it) and for
-  the duration (arrival time, :func:`arrival_time`).
+  the duration (arrival time, :func:`arrival_time`). The arrival's spread is never below
+  what a skill can reach: demos that start together (within 1 % of the extent) get one
+  rollout, which arrives once (:func:`lieskill.fidelity.floor.arrival_floor`).
 - One demo (or demos whose spread is 0, below 0.01 % of the extent): no spread; the reference falls back to
   :attr:`Thresholds.fallback_fraction` of the motion's extent (:func:`motion_extent`),
   and the :class:`Comparison` says so in its ``note``.
@@ -44,6 +46,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from lieskill.fidelity.floor import START_TOL_FRACTION, arrival_floor
 from lieskill.fidelity.metrics import dtw_many, frechet_many
 
 __all__ = [
@@ -526,8 +529,10 @@ def duration_figure(
     from its start when it first comes within the same ``r_i`` (a rollout may be longer
     than its demo, continuing at its time step; ``inf`` if it never arrives). The skill's
     value per demo is ``|arrival(rollout_i) − arrival(demo_i)|``; the demos' own spread
-    per demo is ``min_{j≠i} |arrival(demo_i) − arrival(demo_j)|``; the fallback is a share
-    of the demos' median arrival time.
+    per demo is ``min_{j≠i} |arrival(demo_i) − arrival(demo_j)|``, but never below what one
+    rollout can reach when demos start together (:func:`lieskill.fidelity.floor.arrival_floor`:
+    a skill from one start arrives once, however the demos from it were timed); the fallback is
+    a share of the demos' median arrival time.
     """
     ds = [_path(d) for d in demos]
     rs = _clip_rollouts(ds, rollouts)
@@ -541,11 +546,14 @@ def duration_figure(
         t_r.append(arrival_time(r, _times(len(r), tk, dt), tgt, rad))
     td, tr = np.array(t_d), np.array(t_r)
     D = np.abs(td[:, None] - td[None, :])
+    starts = np.stack([d[0] for d in ds])
+    shared = arrival_floor(td, starts, START_TOL_FRACTION * motion_extent(ds))
+    nearest = nearest_other(D)
     c = compare_distance(
         "duration",
         "arrival time error",
         np.abs(tr - td),
-        nearest_other(D),
+        np.maximum(nearest, shared),
         float(np.median(td)),
         thresholds,
         "s",
@@ -553,6 +561,12 @@ def duration_figure(
     )
     arrive_r, arrive_d = _fmt(float(np.median(tr)), "s"), _fmt(float(np.median(td)), "s")
     note = f"rollouts arrive in {arrive_r}, the demos in {arrive_d}"
+    if len(td) > 1 and np.nanmedian(nearest) < c.reference and (shared > nearest).any():
+        note += (
+            f"; demos that start together arrive at different times and one rollout from their start "
+            f"arrives once: the spread is what it can reach at best, {_fmt(c.reference, 's')}, not each "
+            f"demo's nearest other's {_fmt(float(np.nanmedian(nearest)), 's')}"
+        )
     return replace(c, note=f"{c.note}; {note}" if c.note else note)
 
 
