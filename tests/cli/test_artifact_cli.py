@@ -26,7 +26,9 @@ START = "0.62,0.0,0.75,1,0,0,0"
 
 
 def _tiny_workspace(root: Path, example: str) -> Path:
-    cfg = example_config(example, 5.0, 2).model_dump(mode="json")
+    # 2 epochs, no binding wall-clock cap: `verify` re-trains and compares weights, which a cap
+    # makes depend on the machine's load (a loaded run stopped the approach after 1 epoch)
+    cfg = example_config(example, 100_000.0, 2).model_dump(mode="json")
     for s in cfg["skills"]:
         s["model"]["flow"]["hidden"] = [8, 8]
         s["model"]["primitive"].update(hidden=[8], omega_hidden=[8])
