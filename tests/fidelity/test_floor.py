@@ -30,7 +30,8 @@ def test_demos_with_one_start_and_different_timings_have_a_floor_far_above_their
     assert floor.mean() > 2 * spread.mean()
     # no path does better: the floor is the minimum of a convex function (checked numerically)
     c = FL.common_path(demos)
-    res = minimize(lambda x: _mean_rmse(x.reshape(c.shape), demos), c.mean(0).repeat(len(c)), method="Powell")
+    x0 = np.tile(c.mean(0), len(c))
+    res = minimize(lambda x: _mean_rmse(x.reshape(c.shape), demos), x0, method="Powell")
     assert floor.mean() <= res.fun + 1e-6
     assert floor.mean() == pytest.approx(_mean_rmse(c, demos))
     # and every demo taken as the rollout is worse
@@ -55,8 +56,8 @@ def test_the_common_path_is_a_minimum(seed: int, n: int) -> None:
 def test_identical_demos_and_separate_starts_have_no_floor() -> None:
     a = _ramp(20, 5)
     assert FL.rmse_floor([a, a.copy(), a.copy()], tol=1e-6) == pytest.approx(0.0, abs=1e-12)
-    far = [a, a + 10.0, a - 10.0]  # the same timings would be no excuse here: each start is its own
-    assert FL.rmse_floor([far[0], _ramp(20, 15) + 10.0, far[2]], tol=1.0) == pytest.approx(0.0)
+    # different timings from starts 10 apart: each start is its own, so no floor
+    assert FL.rmse_floor([a, _ramp(20, 15) + 10.0, a - 10.0], tol=1.0) == pytest.approx(0.0)
     assert FL.rmse_floor([], tol=1.0).shape == (0,)
     with pytest.raises(ValueError, match="at least one demo"):
         FL.common_path([])

@@ -32,6 +32,8 @@ from numpy.typing import NDArray
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
+from lieskill.fidelity.metrics import pairwise_distances, rmse_pos
+
 __all__ = ["START_TOL_FRACTION", "arrival_floor", "common_path", "rmse_floor", "start_groups"]
 
 F64 = NDArray[np.float64]
@@ -48,7 +50,7 @@ def start_groups(starts: NDArray[np.floating], tol: float) -> list[list[int]]:
     s = np.asarray(starts, dtype=np.float64)
     if len(s) == 0:
         return []
-    near = np.sqrt(((s[:, None, :] - s[None, :, :]) ** 2).sum(-1)) <= tol
+    near = pairwise_distances(s, s) <= tol
     _, label = connected_components(csr_matrix(near), directed=False)
     groups: dict[int, list[int]] = {}
     for i, g in enumerate(label.tolist()):
@@ -57,7 +59,7 @@ def start_groups(starts: NDArray[np.floating], tol: float) -> list[list[int]]:
 
 
 def _rmse_each(c: F64, demos: Sequence[F64]) -> F64:
-    return np.array([np.sqrt(np.mean(np.sum((c[: len(d)] - d) ** 2, axis=1))) for d in demos])
+    return np.array([rmse_pos(c[: len(d)], d) for d in demos])
 
 
 def common_path(demos: Sequence[NDArray[np.floating]]) -> F64:

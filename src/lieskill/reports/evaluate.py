@@ -646,8 +646,7 @@ def _evaluate(
     metrics["min_det_jacobian"] = checks.pop("min_det_jacobian")
     if cycle and pos:
         metrics.update(_cycle_metrics(run, d, (traj, roll_chart), pos, fid))
-    metrics["demo_rmse_pos_m"] = _demo_rmse(run, d, cycle)
-    metrics["rmse_floor_pos_m"] = _rmse_floor(run, d, cycle)
+    metrics["demo_rmse_pos_m"], metrics["rmse_floor_pos_m"] = _rmse_references(run, d, cycle)
     return Evaluation(
         skill=data.name,
         group=data.group,
@@ -686,31 +685,22 @@ def _evaluate(
     )
 
 
-def _demo_rmse(run: Runner, d: _Demos, cycle: bool) -> float | None:
-    """``demo_rmse_pos_m``: the demos' own index-aligned position RMSE to their nearest other, the mean.
+def _rmse_references(run: Runner, d: _Demos, cycle: bool) -> tuple[float | None, float | None]:
+    """The references of ``rmse_pos_m``: ``demo_rmse_pos_m`` and ``rmse_floor_pos_m``.
 
-    The reference of ``rmse_pos_m`` (:func:`lieskill.fidelity.metrics.rmse_spread`); ``None``
-    for limit cycles (their index-aligned error is mostly phase), one demo, or no positions.
+    ``demo_rmse_pos_m``: the demos' own index-aligned position RMSE to their nearest other,
+    the mean (:func:`lieskill.fidelity.metrics.rmse_spread`). ``rmse_floor_pos_m``: the least
+    mean RMSE any deterministic skill can have here: demos that start within
+    :data:`~lieskill.fidelity.floor.START_TOL_FRACTION` of the motion's extent of each other
+    share one rollout (:func:`lieskill.fidelity.floor.rmse_floor`). Both ``None`` for limit
+    cycles (their index-aligned error is mostly phase), one demo, or no positions.
     """
     pos = [run.pos_quat(x)[0] for x in d.states]
     if cycle or len(pos) < 2 or any(p is None for p in pos):
-        return None
-    return float(np.mean(M.rmse_spread([p for p in pos if p is not None])))
-
-
-def _rmse_floor(run: Runner, d: _Demos, cycle: bool) -> float | None:
-    """``rmse_floor_pos_m``: the least mean position RMSE any deterministic skill can have here.
-
-    Demos that start within :data:`~lieskill.fidelity.floor.START_TOL_FRACTION` of the motion's
-    extent of each other share one rollout (:func:`lieskill.fidelity.floor.rmse_floor`); ``None``
-    as for ``demo_rmse_pos_m``.
-    """
-    pos = [run.pos_quat(x)[0] for x in d.states]
-    if cycle or len(pos) < 2 or any(p is None for p in pos):
-        return None
+        return None, None
     paths = [p for p in pos if p is not None]
     tol = FL.START_TOL_FRACTION * FI.motion_extent(paths)
-    return float(np.mean(FL.rmse_floor(paths, tol)))
+    return float(np.mean(M.rmse_spread(paths))), float(np.mean(FL.rmse_floor(paths, tol)))
 
 
 def _pick_demos(demo_ids: list[int], split: tuple[list[int], list[int]], n: int) -> list[int]:
