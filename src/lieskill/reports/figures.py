@@ -239,8 +239,8 @@ def _err_series(ev: Evaluation, a: F64) -> F64:
         dist, _ = cKDTree(tails).query(pts)
         out: F64 = np.asarray(dist, dtype=np.float64)
         return out
-    out = np.linalg.norm(pts, axis=1)
-    return out
+    norms: F64 = np.asarray(np.linalg.norm(pts, axis=1), dtype=np.float64)
+    return norms
 
 
 def fig_perturbed(ev: Evaluation, path: Path) -> Path:

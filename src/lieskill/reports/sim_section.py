@@ -82,9 +82,9 @@ def simulate_into(
         s.pop("timing", None)
     from lieskill.sim.outputs import json_ready
 
-    doc = json_ready(doc)
-    (out / "sim.json").write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n", encoding="utf-8")
-    return doc
+    ready: dict[str, Any] = json_ready(doc)
+    (out / "sim.json").write_text(json.dumps(ready, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    return ready
 
 
 def _e(x: object) -> str:

@@ -89,10 +89,10 @@ class _CountingLoader(yaml.SafeLoader):
         super().__init__(stream)
         self.nodes_written = 0
 
-    def compose_node(self, parent: Node | None, index: Any) -> Node | None:
+    def compose_node(self, parent: Node | None, index: Any) -> Node:
         if not self.check_event(yaml.AliasEvent):
             self.nodes_written += 1
-        node: Node | None = super().compose_node(parent, index)
+        node: Node = super().compose_node(parent, index)
         return node
 
 
