@@ -65,6 +65,7 @@ def make_spec(
         "prim_hidden": [16, 16],
         "omega_hidden": [16],
         "plane": plane,
+        "rotation": primitive == "tanh",  # the default tanh primitive turns
         **kw,
     }
     return FieldSpec(**d)  # type: ignore[arg-type]

@@ -33,8 +33,15 @@ def test_an_old_file_without_the_later_keys_loads_with_their_old_values() -> Non
     for key in LEGACY_KEYS:
         d.pop(key, None)
     old = FieldSpec.from_dict(d)
-    assert (old.rate, old.speed_bound, old.start_ramp) == (1.0, 3.0, 0.0)
-    StableVectorField(old)  # builds
+    assert (old.rate, old.speed_bound, old.start_ramp, old.rotation) == (1.0, 3.0, 0.0, False)
+    prim = StableVectorField(old).primitive  # builds, as those versions built it: no turn
+    assert getattr(prim, "skew_net", None) is None
+
+
+def test_a_turning_primitive_is_saved_and_one_without_writes_no_key() -> None:
+    spec = make_spec("r2", "lieflows", "tanh")
+    assert spec.rotation and spec.to_dict()["rotation"] is True
+    assert "rotation" not in make_spec("r2", "lieflows", "tanh", rotation=False).to_dict()
 
 
 def test_a_missing_key_every_version_wrote_is_refused_by_name() -> None:

@@ -211,6 +211,7 @@ def test_refused_cache_still_gives_the_same_field(cache: Path, monkeypatch: pyte
         rate=1.0,
         speed_bound=3.0,
         start_ramp=0.0,
+        rotation=True,
     )
     model = StableVectorField(spec).double().eval()
     with pytest.warns(NativeKernelWarning):

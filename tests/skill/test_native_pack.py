@@ -1,4 +1,4 @@
-"""The packer writes the kernel's ABI-2 layout byte for byte, from each part's own packed form.
+"""The packer writes the kernel's ABI-3 layout byte for byte, from each part's own packed form.
 
 The expected arrays are written out here from the model's attributes in the order
 the C reader (``_native/field_kernel.c``) consumes them, independently of the
@@ -43,7 +43,7 @@ def _nets(prim: Primitive) -> tuple[int, list[MLP]]:
     if isinstance(prim, LimitCyclePrimitive):
         return 2, [prim.beta_net, prim.omega_net]
     if isinstance(prim, TanhPrimitive):
-        return 1, [prim.beta_net]
+        return 1, [prim.beta_net] if prim.skew_net is None else [prim.beta_net, prim.skew_net]
     assert isinstance(prim, LinearPrimitive)
     return 0, []
 
@@ -124,6 +124,7 @@ def test_pack_writes_the_abi_layout_with_a_box(constraint: str, primitive: str) 
     ("primitive", "change"),
     [
         ("tanh", {"rate": 0.3, "eps": 0.2, "activation": "elu", "prim_activation": "softplus"}),
+        ("tanh", {"rotation": False}),  # a spec written before the turn: one network
         ("limit_cycle", {"rate": 2.5, "prim_activation": "tanh"}),
         ("linear", {"rate": 4.0, "activation": "tanh"}),
     ],

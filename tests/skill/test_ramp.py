@@ -100,7 +100,9 @@ CASES = [("r2", "tanh", 0), ("se3", "tanh", 1), ("so3", "linear", 2), ("se3", "l
 def test_a_ramped_rollout_follows_the_fields_own_path(group: str, primitive: str, seed: int) -> None:
     torch.manual_seed(seed)
     G = GROUPS[group]()
-    spec = make_spec(group, "lieflows", primitive, start_ramp=0.4)
+    # the ramp is a time warp whatever g is; without the tanh primitive's turn, whose perturbed
+    # weights (rotation at its bound, ~28 rad/s) Euler at this step follows only to a few %
+    spec = make_spec(group, "lieflows", primitive, start_ramp=0.4, rotation=False)
     net = perturb(StableVectorField(spec).double(), seed).eval()
     free = GroupField(G, G.identity(), net)
     gen = torch.Generator().manual_seed(seed)

@@ -109,6 +109,13 @@ class PrimitiveConfig(StrictModel):
     speed_bound: float = Field(
         3.0, gt=0.0, le=6.0, description="speed nets' output bound b: speeds within e^±b time units"
     )
+    rotation: bool = Field(
+        True,
+        description=(
+            "tanh only: a learned skew-symmetric turn about the target in the latent space, so paths "
+            "may curl or spiral in (stable for every weight: it leaves ‖z‖² and its decrease unchanged)"
+        ),
+    )
     plane: Literal["fit"] | PlaneConfig = "fit"
     plane_fit_tail: float = Field(
         0.5,

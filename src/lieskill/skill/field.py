@@ -36,12 +36,13 @@ __all__ = ["LEGACY_KEYS", "FieldSpec", "StableVectorField"]
 PRIMITIVES = ("linear", "tanh", "limit_cycle")
 
 
-LEGACY_KEYS: dict[str, Any] = {"rate": 1.0, "speed_bound": 3.0, "start_ramp": 0.0}
+LEGACY_KEYS: dict[str, Any] = {"rate": 1.0, "speed_bound": 3.0, "start_ramp": 0.0, "rotation": False}
 """Keys that field specs written by earlier versions lack, with the value those versions used.
 
 ``rate`` (the primitive's time unit) and ``speed_bound`` came with the data-derived time
-scale, ``start_ramp`` with the start ramp; ``start_ramp`` is also left out of new files
-when it is 0 (:meth:`FieldSpec.to_dict`). These are a file-format map, not model defaults:
+scale, ``start_ramp`` with the start ramp, ``rotation`` with the tanh primitive's latent
+turn; ``start_ramp`` and ``rotation`` are also left out of new files when they are 0 /
+false (:meth:`FieldSpec.to_dict`). These are a file-format map, not model defaults:
 the one set of defaults is the configuration's (:class:`~lieskill.schemas.skill.ModelConfig`,
 turned into a spec by :func:`lieskill.stages.train.spec.field_spec`)."""
 
@@ -71,6 +72,8 @@ class FieldSpec:
         speed_bound: the primitive's speed networks' output bound (speeds within rate·e^{±bound}).
         start_ramp: τ (s) of the start ramp every execution applies (0: none), see
             :class:`~lieskill.skill.ramp.StartRamp`; fitted by training, not part of the field.
+        rotation: the tanh primitive's skew-symmetric latent turn
+            (:class:`~lieskill.skill.primitives.TanhPrimitive`).
     """
 
     layout: list[list[Any]]
@@ -90,16 +93,18 @@ class FieldSpec:
     rate: float
     speed_bound: float
     start_ramp: float
+    rotation: bool
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form (for manifests and config files).
 
-        ``start_ramp`` is left out when it is 0 (no ramp), so that an artifact without one
-        loads in a runtime that predates the ramp.
+        ``start_ramp`` is left out when it is 0 (no ramp) and ``rotation`` when it is false,
+        so that an artifact without them loads in a runtime that predates them.
         """
         d = asdict(self)
-        if not d["start_ramp"]:
-            del d["start_ramp"]
+        for key in ("start_ramp", "rotation"):
+            if not d[key]:
+                del d[key]
         return d
 
     @classmethod
@@ -151,7 +156,13 @@ class StableVectorField(nn.Module):
             return LinearPrimitive(spec.rate)
         if spec.primitive == "tanh":
             return TanhPrimitive(
-                m, spec.prim_hidden, spec.prim_activation, spec.eps, spec.rate, spec.speed_bound
+                m,
+                spec.prim_hidden,
+                spec.prim_activation,
+                spec.eps,
+                spec.rate,
+                spec.speed_bound,
+                rotation=bool(spec.rotation),
             )
         if spec.primitive == "limit_cycle":
             if spec.plane is None:

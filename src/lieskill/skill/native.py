@@ -58,7 +58,7 @@ if TYPE_CHECKING:
 __all__ = ["ABI", "NativeField", "NativeKernel", "NativeKernelWarning", "kernel"]
 
 #: Version of the flat configuration layout shared with the C source (``LS_ABI``).
-ABI = 2
+ABI = 3
 _SOURCE = Path(__file__).with_name("_native") / "field_kernel.c"
 _FLAGS = ("-O3", "-march=native", "-shared", "-fPIC", "-fno-math-errno")
 _ACT = {"relu": 0, "tanh": 1, "elu": 2, "softplus": 3}
@@ -399,7 +399,7 @@ def _primitive_parts(
 def pack(cf: CompiledField) -> tuple[NDArray[np.int32], NDArray[np.float64]]:
     """The flat configuration and parameters of ``cf`` in the kernel's reading order.
 
-    The layout (ABI 2): ints ``[ABI, m, L, dims(L+1), act, K, n_bound, bound idx…,
+    The layout (ABI 3): ints ``[ABI, m, L, dims(L+1), act, K, n_bound, bound idx…,
     has_origin, n_blocks, (start, size, kind, pinned, identity)…, δ, has_box,
     primitive, n_nets, (layers, dims…, act)…, −ABI]`` and reals ``[h, (Wᵀ_l, b_l)…,
     B…, ψ(0)?, box (c, w)?, scale, 1/scale, ε, s, (bound, (W, b)…)…, A?, A⁻¹?]``.

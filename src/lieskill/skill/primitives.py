@@ -3,7 +3,14 @@
 - ``linear``: g = −z.
 - ``tanh``: g = −β(z) ⊙ tanh(z), β = exp(nn(z)) + ε (thesis eq. 4.6–4.7 with the
   stabilising minus sign the printed eq. 4.6 lacks). V = ‖z‖² decreases strictly
-  away from 0 whatever nn outputs, since β > 0 and z·tanh(z) > 0.
+  away from 0 whatever nn outputs, since β > 0 and z·tanh(z) > 0. With ``rotation``
+  it adds a turn about the origin, ``σ(‖z‖)·Ω(z)·z`` with Ω(z) skew-symmetric (its
+  m(m−1)/2 entries a bounded network's outputs) and σ(r) = tanh(r)/r: z·Ω(z)z = 0
+  for every Ω, so V̇ = −2 z·(β ⊙ tanh z) is unchanged and still < 0 for z ≠ 0; the
+  only equilibrium is 0 (z·g(z) = 0 forces z = 0) and the linearisation there,
+  −diag(β(0)) + Ω(0), has every eigenvalue's real part ≤ −min β(0) < 0. Paths can
+  then curl or spiral into the target in the latent space (a G's hook, a turn about
+  the goal) instead of the flow having to unwind them into monotone ones.
 - ``limit_cycle``: in plane coordinates w = A z (a fixed rotation and scale that
   map the demonstrations' cycle plane onto (u, v)), with d = ‖(u, v)‖:
   ``g_uv = −e^{β}·tanh(d − 1)·(u, v) + s·e^{ω}·(−v, u)`` and ``g_rest = −e^{γ} ⊙ tanh(w_rest)``,
@@ -18,6 +25,7 @@ speeds stay within rate·[e^{−b}, e^{b}] (+ε): bounded, so fixed-step rollout
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -29,6 +37,7 @@ from lieskill.skill.layout import ChartLayout
 from lieskill.skill.networks import MLP
 
 __all__ = [
+    "NATIVE_MAX_SKEW",
     "CyclePlane",
     "KernelForm",
     "LimitCyclePrimitive",
@@ -118,15 +127,20 @@ class LinearPrimitive(Primitive):
 
 
 class TanhPrimitive(Primitive):
-    """g(z) = −β(z) ⊙ tanh(z) with β = exp(nn(z)) + ε (thesis eq. 4.6, 4.7, signed).
+    """g(z) = −β(z) ⊙ tanh(z) [+ σ(‖z‖)·Ω(z)·z] with β = exp(nn(z)) + ε (thesis eq. 4.6, 4.7, signed).
 
     Args:
         dim: latent dimension m.
-        hidden: β-net hidden widths (thesis: 2×100).
-        activation: β-net activation.
+        hidden: β-net hidden widths (thesis: 2×100); the Ω-net has the same.
+        activation: β-net (and Ω-net) activation.
         eps: the floor ε > 0 of β, so that no region crawls (in units of ``rate``).
-        rate: the time unit (1/s): ż = −rate·β ⊙ tanh(z).
-        speed_bound: b, the β-net's output bound: β ∈ [e^{−b}, e^{b}] + ε.
+        rate: the time unit (1/s): ż = rate·g(z).
+        speed_bound: b, the β-net's output bound: β ∈ [e^{−b}, e^{b}] + ε; the Ω-net's
+            k = m(m−1)/2 entries lie in (−e^{b}/√k, e^{b}/√k), so ‖Ω‖₂ < √2·e^{b}.
+        rotation: add the skew-symmetric turn ``σ(‖z‖)·Ω(z)·z``, σ(r) = tanh(r)/r, which
+            leaves V = ‖z‖² and its decrease unchanged (module docstring); m ≥ 2 only
+            (a 1-D latent has no rotation: the flag is then ignored). Its network's last
+            layer starts small, so an untrained primitive barely turns.
     """
 
     kind = "tanh"
@@ -139,24 +153,66 @@ class TanhPrimitive(Primitive):
         eps: float = 0.05,
         rate: float = 1.0,
         speed_bound: float = 3.0,
+        rotation: bool = False,
     ) -> None:
         super().__init__()
         if eps <= 0:
             raise ModelError(f"tanh primitive needs eps > 0 (no spurious equilibria), got {eps}")
-        self.beta_net = MLP(dim, dim, hidden, activation, bound=_bound(speed_bound))
+        b = _bound(speed_bound)
+        self.beta_net = MLP(dim, dim, hidden, activation, bound=b)
         self.eps = float(eps)
         self._set_rate(rate)
+        self.rotation = bool(rotation) and dim >= 2
+        self.skew_net: MLP | None = None
+        if self.rotation:
+            rows, cols = torch.triu_indices(dim, dim, 1)
+            self._skew_rows, self._skew_cols = rows, cols  # Ω's upper triangle, row-major
+            # each entry within e^b/√k: ‖w‖ < e^b, so ‖Ω‖₂ ≤ ‖Ω‖_F < √2·e^b (β's range)
+            k = rows.numel()
+            self.skew_net = MLP(dim, k, hidden, activation, bound=math.exp(b) / math.sqrt(k))
+
+    def turn(self, z: Tensor) -> Tensor:
+        """The rotational part ``σ(‖z‖)·Ω(z)·z`` (N, m) (zero without ``rotation``).
+
+        ``(Ω z)_i = Σ_{j>i} w_ij z_j − Σ_{j<i} w_ji z_j`` for the network's upper-triangle
+        entries w; σ(r) = tanh(r)/r (→ 1 − r²/3 as r → 0) bounds its speed by ‖Ω‖·tanh(r).
+        """
+        if self.skew_net is None:
+            return torch.zeros_like(z)
+        w = self.skew_net(z)
+        i, j = self._skew_rows, self._skew_cols
+        out = torch.zeros_like(z).index_add(1, i, w * z[:, j]).index_add(1, j, -w * z[:, i])
+        r = torch.linalg.vector_norm(z, dim=-1, keepdim=True)
+        small = r < 1e-4
+        sigma = torch.where(small, 1 - r * r / 3, torch.tanh(r) / torch.where(small, 1.0, r))
+        return sigma * out
 
     def forward(self, z: Tensor) -> Tensor:
-        """ż = −rate·(exp(nn(z)) + ε) ⊙ tanh(z)."""
+        """ż = rate·(−(exp(nn(z)) + ε) ⊙ tanh(z) + σ(‖z‖)·Ω(z)·z)."""
         beta = torch.exp(self.beta_net(z)) + self.eps
+        zdot = -beta * torch.tanh(z)
+        if self.skew_net is not None:
+            zdot = zdot + self.turn(z)
         if self.rate != 1.0:
-            beta = beta * self.rate
-        return -beta * torch.tanh(z)
+            zdot = zdot * self.rate
+        return zdot
 
     def kernel_form(self) -> KernelForm:
-        """The kernel's ``tanh`` formula (eq. 4.6–4.7): ε and the β-net."""
-        return KernelForm("tanh", self.rate, eps=self.eps, nets=(self.beta_net,))
+        """The kernel's ``tanh`` formula (eq. 4.6–4.7): ε, the β-net and the Ω-net if any.
+
+        Raises:
+            ValueError: Ω has more entries than the kernel's buffers hold (then torch).
+        """
+        nets: tuple[MLP, ...] = (self.beta_net,)
+        if self.skew_net is not None:
+            if self._skew_rows.numel() > NATIVE_MAX_SKEW:
+                raise ValueError(f"no native kernel for a rotation of {self._skew_rows.numel()} entries")
+            nets = (self.beta_net, self.skew_net)
+        return KernelForm("tanh", self.rate, eps=self.eps, nets=nets)
+
+
+NATIVE_MAX_SKEW = 32
+"""The most Ω entries the native kernel evaluates (``LS_MAX_DIM``): a latent of up to 8 dims."""
 
 
 @dataclass(frozen=True)

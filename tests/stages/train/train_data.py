@@ -51,6 +51,7 @@ def r2_field(primitive: str = "tanh", rate: float = 1.0, seed: int = 0) -> Stabl
         rate=rate,
         speed_bound=3.0,
         start_ramp=0.0,
+        rotation=True,
     )
     net = StableVectorField(spec)
     with torch.no_grad():  # a non-trivial flow and speed field

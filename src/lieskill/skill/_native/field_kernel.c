@@ -10,7 +10,7 @@
  *             through psi (one GEMM per layer for all points), bound the bounded
  *             outputs B tanh(o/B), D = psi(X) - anchors (- psi(0) for lieflows),
  *             D_b = alpha_b D_b with the product rule on the tangent rows, X += h D
- *   z = X value row, J_ij = dz_i/du_j;  zdot = g(z) (linear | tanh | limit cycle)
+ *   z = X value row, J_ij = dz_i/du_j;  zdot = g(z) (linear | tanh [+ turn] | limit cycle)
  *   ydot = scale * J^{-1} zdot                (partial-pivot LU in double)
  *
  * The large products go through the BLAS ?gemm_ pointer the caller passes (the
@@ -32,7 +32,7 @@
 #endif
 typedef LS_REAL real;
 
-#define LS_ABI 2
+#define LS_ABI 3
 #define LS_MAX_LAYERS 16
 #define LS_MAX_DIM 32
 #define LS_MAX_BLOCKS 16
@@ -272,7 +272,10 @@ static int parse(const int *cfg, const real *par, model *md) {
     if (md->prim < PRIM_LINEAR || md->prim > PRIM_CYCLE || (md->prim == PRIM_CYCLE && md->m < 2)) return -4;
     md->n_nets = ci(&cu);
     if (md->n_nets < 0 || md->n_nets > LS_MAX_NETS) return -4;
-    if (md->n_nets != (md->prim == PRIM_LINEAR ? 0 : md->prim == PRIM_TANH ? 1 : 2)) return -4;
+    /* tanh: the beta net, and the skew (turn) net when the primitive rotates */
+    if (md->prim == PRIM_TANH ? (md->n_nets != 1 && md->n_nets != 2)
+                              : md->n_nets != (md->prim == PRIM_LINEAR ? 0 : 2))
+        return -4;
     for (int t = 0; t < md->n_nets; ++t) {
         small_mlp *n = &md->nets[t];
         n->n_layers = ci(&cu);
@@ -282,9 +285,11 @@ static int parse(const int *cfg, const real *par, model *md) {
             if (n->dims[l] < 1 || n->dims[l] > 1024) return -5;
         }
         n->act = ci(&cu);
-        /* inputs z (m); outputs: beta m (tanh), beta+gamma m-1 and omega 1 (cycle) */
-        const int want = md->prim == PRIM_TANH ? md->m : t == 0 ? md->m - 1 : 1;
-        if (n->dims[0] != md->m || n->dims[n->n_layers] != want) return -5;
+        /* inputs z (m); outputs: beta m and the turn's m(m-1)/2 skew entries (tanh),
+           beta+gamma m-1 and omega 1 (cycle) */
+        const int want = md->prim == PRIM_TANH ? (t == 0 ? md->m : md->m * (md->m - 1) / 2)
+                                               : t == 0 ? md->m - 1 : 1;
+        if (n->dims[0] != md->m || n->dims[n->n_layers] != want || want > LS_MAX_DIM) return -5;
     }
     if (ci(&cu) != -LS_ABI) return -6; /* end marker */
     if (!par) return 0;
@@ -364,6 +369,19 @@ static int finish_state(const model *md, const real *X, real *tmp, real *ydot) {
     } else if (md->prim == PRIM_TANH) {
         mlp_eval(&md->nets[0], z, nout, na, nb);
         for (int j = 0; j < m; ++j) zdot[j] = -((real)exp(nout[j]) + md->eps) * (real)tanh(z[j]);
+        if (md->n_nets == 2) { /* the turn sigma(|z|) Omega(z) z, Omega's upper triangle row-major */
+            real sk[LS_MAX_DIM], r2 = 0;
+            mlp_eval(&md->nets[1], z, sk, na, nb);
+            for (int j = 0; j < m; ++j) r2 += z[j] * z[j];
+            const real r = (real)sqrt(r2);
+            const real sigma = r < (real)1e-4 ? (real)1 - r2 / (real)3 : (real)tanh(r) / r;
+            int k = 0;
+            for (int i = 0; i < m; ++i)
+                for (int j = i + 1; j < m; ++j, ++k) {
+                    zdot[i] += sigma * sk[k] * z[j];
+                    zdot[j] -= sigma * sk[k] * z[i];
+                }
+        }
     } else {
         if (m < 2) return -8;
         real w[LS_MAX_DIM], gw[LS_MAX_DIM], om;

@@ -300,6 +300,7 @@ def field_spec(
         rate=rate,
         speed_bound=prim.speed_bound,
         start_ramp=0.0 if model.start_ramp == "auto" else float(model.start_ramp),
+        rotation=prim.kind == "tanh" and prim.rotation,
     )
 
 
