@@ -133,6 +133,7 @@ def _deadline(seconds: int) -> Iterator[None]:
         ("rate", 0.0, "rate"),
         ("rate", -3.0, "rate"),
         ("speed_bound", "big", "speed_bound"),
+        ("rotation", "yes", "rotation"),
     ],
 )
 def test_network_sizes_are_bounded_before_anything_is_built(

@@ -123,11 +123,18 @@ def _mlp_params(dims: list[int]) -> int:
     return sum((a + 1) * b for a, b in itertools.pairwise(dims))
 
 
-def estimated_params(m: int, hidden: list[int], prim_hidden: list[int], omega_hidden: list[int]) -> int:
-    """Parameters of ψ (m → hidden → m) and of the primitive's nets (m → widths → m), an upper bound."""
+def estimated_params(
+    m: int, hidden: list[int], prim_hidden: list[int], omega_hidden: list[int], rotation: bool = False
+) -> int:
+    """Parameters of ψ (m → hidden → m) and of the primitive's nets (m → widths → m), an upper bound.
+
+    ``rotation``: the tanh primitive's turn network too (m → widths → m(m−1)/2).
+    """
     out = _mlp_params([m, *hidden, m])
     if prim_hidden:
         out += 2 * _mlp_params([m, *prim_hidden, m])
+        if rotation:
+            out += _mlp_params([m, *prim_hidden, m * (m - 1) // 2])
     if omega_hidden:
         out += _mlp_params([m, *omega_hidden, m])
     return out
@@ -196,10 +203,13 @@ def check_field_spec(spec: Any, where: Path | str) -> None:
     for key in ("activation", "primitive", "prim_activation"):
         if key in spec and not isinstance(spec[key], str):
             raise _refuse(where, f"network.field_spec.{key}", spec[key], "is not a name")
+    rotation = spec.get("rotation", False)
+    if not isinstance(rotation, bool):
+        raise _refuse(where, "network.field_spec.rotation", rotation, "is not true or false")
     if "plane" in spec and not (spec["plane"] is None or isinstance(spec["plane"], dict)):
         raise _refuse(where, "network.field_spec.plane", spec["plane"], "is not an object")
     _check_constraint(spec.get("constraint", {"kind": "poly", "delta": 5, "box": None}), m, where)
-    n = estimated_params(m, hidden, prim if spec.get("primitive") != "linear" else [], omega)
+    n = estimated_params(m, hidden, prim if spec.get("primitive") != "linear" else [], omega, rotation)
     if n > LIMITS.params:
         why = f"implies {n} parameters (at most {LIMITS.params})"
         raise _refuse(where, "network.field_spec", f"hidden {hidden}", why)
