@@ -14,6 +14,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from lieskill.errors import ModelError
 from lieskill.skill.primitives import TanhPrimitive
 
 
@@ -76,3 +77,21 @@ def test_an_untrained_turn_is_small_and_a_one_dim_latent_has_none() -> None:
     assert len(flat.kernel_form().nets) == 1
     off = TanhPrimitive(3, [8], "relu", rotation=False)
     assert off.skew_net is None and torch.equal(off.turn(torch.ones(2, 3)), torch.zeros(2, 3))
+
+
+def test_the_turn_stays_within_each_chart_block() -> None:
+    """Ω is block-diagonal: a position turns with positions, an angle with angles, a gripper not."""
+    torch.manual_seed(0)
+    prim = TanhPrimitive(7, [16], "relu", rotation=True, blocks=[3, 3, 1]).double()
+    with torch.no_grad():
+        for p in prim.parameters():
+            p.add_(torch.randn_like(p))
+    assert prim.skew_net is not None and prim.skew_net.layers()[-1].out_features == 6
+    zero = torch.zeros(7, dtype=torch.float64)
+    jac = torch.autograd.functional.jacobian(lambda z: prim.turn(z[None])[0], zero)  # Ω(0)
+    inside = torch.zeros(7, 7, dtype=torch.bool)
+    inside[:3, :3] = inside[3:6, 3:6] = True
+    assert float(jac[~inside].abs().max()) == 0.0 and float(jac[inside].abs().max()) > 1e-3
+    assert TanhPrimitive(3, [8], "relu", rotation=True, blocks=[1, 1, 1]).skew_net is None
+    with pytest.raises(ModelError, match="do not partition"):
+        TanhPrimitive(3, [8], "relu", rotation=True, blocks=[2, 2])

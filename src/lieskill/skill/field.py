@@ -163,6 +163,7 @@ class StableVectorField(nn.Module):
                 spec.rate,
                 spec.speed_bound,
                 rotation=bool(spec.rotation),
+                blocks=[b.size for b in self.layout.blocks],
             )
         if spec.primitive == "limit_cycle":
             if spec.plane is None:

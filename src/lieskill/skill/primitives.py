@@ -4,8 +4,9 @@
 - ``tanh``: g = −β(z) ⊙ tanh(z), β = exp(nn(z)) + ε (thesis eq. 4.6–4.7 with the
   stabilising minus sign the printed eq. 4.6 lacks). V = ‖z‖² decreases strictly
   away from 0 whatever nn outputs, since β > 0 and z·tanh(z) > 0. With ``rotation``
-  it adds a turn about the origin, ``σ(‖z‖)·Ω(z)·z`` with Ω(z) skew-symmetric (its
-  m(m−1)/2 entries a bounded network's outputs) and σ(r) = tanh(r)/r: z·Ω(z)z = 0
+  it adds a turn about the origin, ``σ(‖z‖)·Ω(z)·z`` with Ω(z) skew-symmetric and
+  block-diagonal over the chart's blocks (its n(n−1)/2 entries per block of n coordinates
+  a bounded network's outputs) and σ(r) = tanh(r)/r: z·Ω(z)z = 0
   for every Ω, so V̇ = −2 z·(β ⊙ tanh z) is unchanged and still < 0 for z ≠ 0; the
   only equilibrium is 0 (z·g(z) = 0 forces z = 0) and the linearisation there,
   −diag(β(0)) + Ω(0), has every eigenvalue's real part ≤ −min β(0) < 0. Paths can
@@ -25,6 +26,7 @@ speeds stay within rate·[e^{−b}, e^{b}] (+ε): bounded, so fixed-step rollout
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -138,9 +140,13 @@ class TanhPrimitive(Primitive):
         speed_bound: b, the β-net's output bound: β ∈ [e^{−b}, e^{b}] + ε; the Ω-net's
             k = m(m−1)/2 entries lie in (−e^{b}/√k, e^{b}/√k), so ‖Ω‖₂ < √2·e^{b}.
         rotation: add the skew-symmetric turn ``σ(‖z‖)·Ω(z)·z``, σ(r) = tanh(r)/r, which
-            leaves V = ‖z‖² and its decrease unchanged (module docstring); m ≥ 2 only
-            (a 1-D latent has no rotation: the flag is then ignored). Its network's last
-            layer starts small, so an untrained primitive barely turns.
+            leaves V = ‖z‖² and its decrease unchanged (module docstring). Its network's
+            last layer starts small, so an untrained primitive barely turns.
+        blocks: the sizes of the consecutive coordinate groups that turn (the chart's
+            blocks: position, rotation, gripper); Ω is block-diagonal, a turn within a
+            group only (a position does not turn into an angle or a gripper opening).
+            None: one group of all m coordinates. Groups of one coordinate do not turn;
+            with none of two or more ``rotation`` is ignored.
     """
 
     kind = "tanh"
@@ -154,6 +160,7 @@ class TanhPrimitive(Primitive):
         rate: float = 1.0,
         speed_bound: float = 3.0,
         rotation: bool = False,
+        blocks: Sequence[int] | None = None,
     ) -> None:
         super().__init__()
         if eps <= 0:
@@ -162,11 +169,22 @@ class TanhPrimitive(Primitive):
         self.beta_net = MLP(dim, dim, hidden, activation, bound=b)
         self.eps = float(eps)
         self._set_rate(rate)
-        self.rotation = bool(rotation) and dim >= 2
+        sizes = [dim] if blocks is None else [int(n) for n in blocks]
+        if sum(sizes) != dim or min(sizes, default=0) < 1:
+            raise ModelError(f"turn blocks {sizes} do not partition the {dim} latent coordinates")
+        pairs = [
+            (start + a, start + b)
+            for start, n in zip(itertools.accumulate([0, *sizes[:-1]]), sizes, strict=True)
+            for a in range(n)
+            for b in range(a + 1, n)
+        ]
+        self.rotation = bool(rotation) and bool(pairs)
         self.skew_net: MLP | None = None
         if self.rotation:
-            rows, cols = torch.triu_indices(dim, dim, 1)
-            self._skew_rows, self._skew_cols = rows, cols  # Ω's upper triangle, row-major
+            # Ω's upper-triangle entries, block by block, row-major within a block
+            self._skew_rows = torch.tensor([i for i, _ in pairs], dtype=torch.long)
+            self._skew_cols = torch.tensor([j for _, j in pairs], dtype=torch.long)
+            rows = self._skew_rows
             # each entry within e^b/√k: ‖w‖ < e^b, so ‖Ω‖₂ ≤ ‖Ω‖_F < √2·e^b (β's range)
             k = rows.numel()
             self.skew_net = MLP(dim, k, hidden, activation, bound=math.exp(b) / math.sqrt(k))
@@ -174,8 +192,8 @@ class TanhPrimitive(Primitive):
     def turn(self, z: Tensor) -> Tensor:
         """The rotational part ``σ(‖z‖)·Ω(z)·z`` (N, m) (zero without ``rotation``).
 
-        ``(Ω z)_i = Σ_{j>i} w_ij z_j − Σ_{j<i} w_ji z_j`` for the network's upper-triangle
-        entries w; σ(r) = tanh(r)/r (→ 1 − r²/3 as r → 0) bounds its speed by ‖Ω‖·tanh(r).
+        ``(Ω z)_i = Σ_{j>i} w_ij z_j − Σ_{j<i} w_ji z_j`` over the pairs (i, j) of one block,
+        w the network's entries; σ(r) = tanh(r)/r (→ 1 − r²/3 as r → 0) bounds its speed by ‖Ω‖·tanh(r).
         """
         if self.skew_net is None:
             return torch.zeros_like(z)
@@ -212,7 +230,7 @@ class TanhPrimitive(Primitive):
 
 
 NATIVE_MAX_SKEW = 32
-"""The most Ω entries the native kernel evaluates (``LS_MAX_DIM``): a latent of up to 8 dims."""
+"""The most Ω entries the native kernel evaluates (``LS_MAX_DIM``)."""
 
 
 @dataclass(frozen=True)

@@ -285,10 +285,11 @@ static int parse(const int *cfg, const real *par, model *md) {
             if (n->dims[l] < 1 || n->dims[l] > 1024) return -5;
         }
         n->act = ci(&cu);
-        /* inputs z (m); outputs: beta m and the turn's m(m-1)/2 skew entries (tanh),
-           beta+gamma m-1 and omega 1 (cycle) */
-        const int want = md->prim == PRIM_TANH ? (t == 0 ? md->m : md->m * (md->m - 1) / 2)
-                                               : t == 0 ? md->m - 1 : 1;
+        /* inputs z (m); outputs: beta m and the turn's skew entries, n(n-1)/2 per chart
+           block of n dims (tanh), beta+gamma m-1 and omega 1 (cycle) */
+        int pairs = 0;
+        for (int k = 0; k < md->n_blocks; ++k) pairs += md->bn[k] * (md->bn[k] - 1) / 2;
+        const int want = md->prim == PRIM_TANH ? (t == 0 ? md->m : pairs) : t == 0 ? md->m - 1 : 1;
         if (n->dims[0] != md->m || n->dims[n->n_layers] != want || want > LS_MAX_DIM) return -5;
     }
     if (ci(&cu) != -LS_ABI) return -6; /* end marker */
@@ -369,18 +370,20 @@ static int finish_state(const model *md, const real *X, real *tmp, real *ydot) {
     } else if (md->prim == PRIM_TANH) {
         mlp_eval(&md->nets[0], z, nout, na, nb);
         for (int j = 0; j < m; ++j) zdot[j] = -((real)exp(nout[j]) + md->eps) * (real)tanh(z[j]);
-        if (md->n_nets == 2) { /* the turn sigma(|z|) Omega(z) z, Omega's upper triangle row-major */
+        if (md->n_nets == 2) { /* the turn sigma(|z|) Omega(z) z; Omega block-diagonal over the
+                                  chart blocks, each block's upper triangle row-major */
             real sk[LS_MAX_DIM], r2 = 0;
             mlp_eval(&md->nets[1], z, sk, na, nb);
             for (int j = 0; j < m; ++j) r2 += z[j] * z[j];
             const real r = (real)sqrt(r2);
             const real sigma = r < (real)1e-4 ? (real)1 - r2 / (real)3 : (real)tanh(r) / r;
             int k = 0;
-            for (int i = 0; i < m; ++i)
-                for (int j = i + 1; j < m; ++j, ++k) {
-                    zdot[i] += sigma * sk[k] * z[j];
-                    zdot[j] -= sigma * sk[k] * z[i];
-                }
+            for (int blk = 0; blk < md->n_blocks; ++blk)
+                for (int i = md->bs[blk]; i < md->bs[blk] + md->bn[blk]; ++i)
+                    for (int j = i + 1; j < md->bs[blk] + md->bn[blk]; ++j, ++k) {
+                        zdot[i] += sigma * sk[k] * z[j];
+                        zdot[j] -= sigma * sk[k] * z[i];
+                    }
         }
     } else {
         if (m < 2) return -8;
