@@ -109,11 +109,12 @@ class PrimitiveConfig(StrictModel):
     speed_bound: float = Field(
         3.0, gt=0.0, le=6.0, description="speed nets' output bound b: speeds within e^±b time units"
     )
-    rotation: bool = Field(
-        True,
+    rotation: bool | Literal["auto"] = Field(
+        "auto",
         description=(
             "tanh only: a learned skew-symmetric turn about the target in the latent space, so paths "
-            "may curl or spiral in (stable for every weight: it leaves ‖z‖² and its decrease unchanged)"
+            "may curl or spiral in (stable for every weight: it leaves ‖z‖² and its decrease unchanged); "
+            "auto: on where the chart is one block (R^n, SO(3)), off for SE(3) and SE(3)xR"
         ),
     )
     plane: Literal["fit"] | PlaneConfig = "fit"

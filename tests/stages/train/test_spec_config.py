@@ -64,3 +64,16 @@ def test_build_field_spec_is_field_spec_with_the_datas_scale(r2_data: SkillData)
     spec = build_field_spec(r2_data, model)
     again = field_spec(model, _layout(), spec.scale, rate=spec.rate)
     assert again == spec
+
+
+def test_the_turn_is_on_by_default_where_the_chart_is_one_block() -> None:
+    """rotation: auto turns on R^n and SO(3) charts, not on SE(3) / SE(3)xR; true / false decide."""
+    se3 = ChartLayout.from_kinds([("pos", 3), ("rot", 3)])
+    assert field_spec(ModelConfig(group="r2"), _layout(), [0.5, 0.5], rate=1.0).rotation is True
+    assert field_spec(ModelConfig(group="se3"), se3, [0.5] * 3 + [1.0] * 3, rate=1.0).rotation is False
+    on = ModelConfig.model_validate({"group": "se3", "primitive": {"rotation": True}})
+    assert field_spec(on, se3, [0.5] * 3 + [1.0] * 3, rate=1.0).rotation is True
+    off = ModelConfig.model_validate({"group": "r2", "primitive": {"rotation": False}})
+    assert field_spec(off, _layout(), [0.5, 0.5], rate=1.0).rotation is False
+    cycle = ModelConfig.model_validate({"group": "r2", "primitive": {"kind": "linear", "rotation": True}})
+    assert field_spec(cycle, _layout(), [0.5, 0.5], rate=1.0).rotation is False

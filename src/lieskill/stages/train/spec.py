@@ -42,7 +42,7 @@ from lieskill.skill.cycles import loop_period
 from lieskill.skill.flow import LIPSCHITZ_SHARE
 from lieskill.stages.skilldata import SkillData
 
-__all__ = ["build_field_spec", "check_data", "field_spec", "resolve_group"]
+__all__ = ["build_field_spec", "check_data", "field_spec", "resolve_group", "turns"]
 
 AUTO_POSITION_PERCENTILE = 90.0
 AUTO_POSITION_FRACTION = 0.25
@@ -263,6 +263,24 @@ def time_scale(
     return period / (2 * math.pi)
 
 
+def turns(model: ModelConfig, layout: ChartLayout) -> bool:
+    """Whether the tanh primitive gets its latent turn (:class:`~lieskill.skill.primitives.TanhPrimitive`).
+
+    ``primitive.rotation: auto`` (the default) turns where the chart is one block (Rⁿ, SO(3)):
+    there it took LASA's GShape from 3.45× to 0.98× the demos' spread and SO(3)'s means from
+    0.21 / 0.12 / 0.24 to 0.15 / 0.07 / 0.15 rad. On SE(3) and SE(3)×R charts (a position and
+    a rotation block, a gripper) the measured runs were mixed (the door's grasp path better,
+    its arrival and approach end worse; pouring's held-out DTW 0.068 m against 0.054 m), so
+    ``auto`` leaves them without; ``true`` / ``false`` decide it for any chart.
+    """
+    prim = model.primitive
+    if prim.kind != "tanh":
+        return False
+    if prim.rotation == "auto":
+        return len(layout.blocks) == 1
+    return bool(prim.rotation)
+
+
 def field_spec(
     model: ModelConfig,
     layout: ChartLayout,
@@ -300,7 +318,7 @@ def field_spec(
         rate=rate,
         speed_bound=prim.speed_bound,
         start_ramp=0.0 if model.start_ramp == "auto" else float(model.start_ramp),
-        rotation=prim.kind == "tanh" and prim.rotation,
+        rotation=turns(model, layout),
     )
 
 
