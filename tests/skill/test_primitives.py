@@ -11,7 +11,7 @@ import math
 
 import pytest
 import torch
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from lieskill.errors import ModelError
@@ -37,6 +37,7 @@ def _states(dim: int, seed: int, n: int = 256) -> torch.Tensor:
 
 @settings(max_examples=25, deadline=None)
 @given(dim=st.integers(2, 7), seed=st.integers(0, 10_000), scale=st.sampled_from([0.0, 1.0, 5.0]))
+@example(dim=2, seed=10, scale=1.0)  # an element cancelling to 1e-3 of its row (CI, stop 24)
 def test_the_turn_leaves_the_lyapunov_decrease_unchanged(dim: int, seed: int, scale: float) -> None:
     prim = _primitive(dim, seed, scale, rate=0.7)
     z = _states(dim, seed)
@@ -46,7 +47,10 @@ def test_the_turn_leaves_the_lyapunov_decrease_unchanged(dim: int, seed: int, sc
     decay = -0.7 * beta * torch.tanh(z)
     # z·turn = 0 for every Ω (to rounding), so V̇ = 2 z·g is the turn-free decrease, < 0
     assert ((z * turn).sum(-1).abs() <= 1e-12 * (z * z).sum(-1) * (1 + turn.norm(dim=-1))).all()
-    torch.testing.assert_close(g, decay + 0.7 * turn, rtol=1e-12, atol=1e-15)
+    # g is the sum of the two terms to rounding, measured against their size (not elementwise:
+    # an element may cancel to ~1e-3 of its row while rounding scales with the row)
+    size = decay.norm(dim=-1) + 0.7 * turn.norm(dim=-1)
+    assert ((g - decay - 0.7 * turn).norm(dim=-1) <= 1e-12 * size).all()
     assert ((z * g).sum(-1) < 0).all()
     # the speed bound: ‖σ Ω z‖ ≤ √2·e^b·tanh(‖z‖)
     limit = math.sqrt(2) * math.exp(3.0) * torch.tanh(z.norm(dim=-1))
