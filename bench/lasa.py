@@ -248,6 +248,9 @@ def evaluate_shape(name: str, shape: Shape, group: str, train: TrainConfig) -> d
         row[k] = float(np.mean([p[k] for p in per_demo]))
     row["spread"] = float(dtw.reference)
     row["ratio"] = float(dtw.ratio)
+    worst = fid.get("dtw_worst")
+    assert worst is not None
+    row["worst"] = float(worst.ratio)  # the worst start's DTW against the same spread
     row["status"] = fid.status
     row["stable"] = float(np.mean(grid_err < tol))
     row["grid_max_err"] = float(grid_err.max())
@@ -272,6 +275,7 @@ COLS = (
     "final",
     "spread",
     "ratio",
+    "worst",
     "status",
     "stable",
     "train_s",
@@ -280,7 +284,7 @@ COLS = (
     "stop",
     "ramp_s",
 )
-MEAN_KEYS = ("rmse", "dtwd", "frechet", "final", "spread", "ratio", "stable", "train_s")
+MEAN_KEYS = ("rmse", "dtwd", "frechet", "final", "spread", "ratio", "worst", "stable", "train_s")
 
 
 def _evaluate_item(args: tuple[str, Shape, str, TrainConfig]) -> dict[str, Any]:
@@ -290,7 +294,8 @@ def _evaluate_item(args: tuple[str, Shape, str, TrainConfig]) -> dict[str, Any]:
 
 def _mean(rows: list[dict[str, Any]], label: str) -> dict[str, Any]:
     out: dict[str, Any] = {"shape": label, **{k: float(np.mean([r[k] for r in rows])) for k in MEAN_KEYS}}
-    out["status"] = f"{sum(r['ratio'] <= 1.0 for r in rows)}/{len(rows)} ≤ 1"
+    n_worst = sum(r.get("worst", float("inf")) <= 1.0 for r in rows)
+    out["status"] = f"{sum(r['ratio'] <= 1.0 for r in rows)}/{len(rows)} ≤ 1 (worst start: {n_worst})"
     out["kept"] = f"{sum(r.get('kept') == 'trajectory' for r in rows)}/{len(rows)} trajectory"
     return out
 
@@ -332,7 +337,8 @@ def run(
             rows.append(row)
             print(
                 f"{name:>18}: rmse {row['rmse']:.3g}, dtwd {row['dtwd']:.3g}, frechet {row['frechet']:.3g}, "
-                f"final {row['final']:.3g}, DTW/spread {row['ratio']:.2f} ({row['status']}), "
+                f"final {row['final']:.3g}, DTW/spread {row['ratio']:.2f} "
+                f"(worst start {row['worst']:.2f}; {row['status']}), "
                 f"stable {row['stable']:.2f}, train {row['train_s']:.0f} s "
                 f"({row['epochs']} epochs, {row['stop']})",
                 flush=True,

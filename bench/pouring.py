@@ -204,6 +204,9 @@ def evaluate(
         assert d is not None
         row[f"spread_{part}"] = float(d.reference)
         row[f"ratio_{part}"] = float(d.ratio)
+        w = fid[part].get("dtw_worst")
+        assert w is not None
+        row[f"worst_{part}"] = float(w.ratio)  # the worst held-out start against the same spread
         row[f"status_{part}"] = fid[part].status
     row["end_log_err_median"] = float(np.median(end_err))
     row["end_log_err_max"] = float(np.max(end_err))
@@ -247,8 +250,10 @@ COLS = (
     "dtw_pos_m",
     "spread_pos",
     "ratio_pos",
+    "worst_pos",
     "status_pos",
     "ratio_rot",
+    "worst_rot",
     "final_pos_err_m",
     "final_rot_err_rad",
     "end_log_err_median",
@@ -286,7 +291,8 @@ def markdown(payload: dict[str, Any]) -> str:
             "around demo starts). "
             "DTW (positions, / length), final errors: held-out demos; `spread_pos`: the held-out demos' "
             "own DTW per sample to their nearest other held-out demo (median), `ratio_pos` / `ratio_rot`: "
-            "the rollouts' median DTW per sample over that spread (positions / rotations). "
+            "the rollouts' median DTW per sample over that spread (positions / rotations), "
+            "`worst_pos` / `worst_rot`: the worst held-out start's over the same spread. "
             "`end_log_err_median`: "
             f"‖log(x_H⁻¹·x)‖ after {SUCCESS_STEPS} steps, median over all starts. `kept`: the model "
             "selection kept (the velocity regression, or with the trajectory term).",

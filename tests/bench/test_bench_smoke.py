@@ -74,7 +74,7 @@ def test_lasa_main_on_fake_shapes(tmp_path: Path, monkeypatch: pytest.MonkeyPatc
     assert {"platform", "cpu_count", "torch", "loadavg", "uptime"} <= set(payload["machine"])
     assert [r["shape"] for r in payload["shapes"]] == ["FakeA", "FakeB"]
     for r in [*payload["shapes"], *payload["mean"]]:
-        for k in ("rmse", "dtwd", "frechet", "final", "spread", "ratio", "stable", "train_s"):
+        for k in ("rmse", "dtwd", "frechet", "final", "spread", "ratio", "worst", "stable", "train_s"):
             assert np.isfinite(r[k]), (r["shape"], k)
         assert 0.0 <= r["stable"] <= 1.0
     for r in payload["shapes"]:
@@ -83,6 +83,8 @@ def test_lasa_main_on_fake_shapes(tmp_path: Path, monkeypatch: pytest.MonkeyPatc
         assert r["spread"] > 0 and r["ratio"] == pytest.approx(
             next(f["ratio"] for f in r["fidelity"]["figures"] if f["name"] == "dtw")
         )
+        per_demo = next(f["per_demo"] for f in r["fidelity"]["figures"] if f["name"] == "dtw")
+        assert r["worst"] == pytest.approx(max(per_demo) / r["spread"]) and r["worst"] >= r["ratio"]
     assert len(payload["shapes"][0]["per_demo"]) == 3
     md = (tmp_path / f"{stem}.md").read_text()
     assert "| FakeA |" in md and "| mean |" in md
@@ -178,6 +180,8 @@ def test_pouring_evaluate_on_fake_data(tmp_path: Path) -> None:
         "spread_pos",
         "ratio_pos",
         "ratio_rot",
+        "worst_pos",
+        "worst_rot",
     ):
         assert np.isfinite(s[k]), k
     assert s["status_pos"] in ("good", "warn", "fail")

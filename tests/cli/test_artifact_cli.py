@@ -22,6 +22,10 @@ from lieskill.pipeline.examples import example_config, init_workspace
 from lieskill.runtime.artifact import manifest_digest
 from lieskill.schemas.config import parse_config
 
+# one worker runs the whole module: its module-scoped workspace (20 s to train) is built once,
+# not once per stretch of this module's tests that xdist hands a worker between others
+pytestmark = pytest.mark.xdist_group("artifact_cli")
+
 START = "0.62,0.0,0.75,1,0,0,0"
 
 

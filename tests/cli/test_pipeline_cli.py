@@ -135,9 +135,16 @@ def test_demo_end_to_end_cached_and_deterministic(
     assert (tmp_path / "a" / "artifacts" / "open_door.lieskill").is_file()
     code, out, _ = _cli([*args, "--out", str(tmp_path / "a")], capsys)
     assert code == 0 and "0 of 11 stages ran" in out
-    code, _, err = _cli([*args, "--out", str(tmp_path / "c")], capsys)
+    # the same configuration in a new workspace trains the same weights (its reports and
+    # artifacts would only repeat a's: trained up to the train stage)
+    c = tmp_path / "c"
+    code, _, err = _cli(["init", str(c), "--example", "door", "--demos", "3"], capsys)
     assert code == 0, err
-    assert _weights(tmp_path / "a") == _weights(tmp_path / "c") and _weights(tmp_path / "a")
+    (c / "lieskill.yaml").write_bytes((tmp_path / "a" / "lieskill.yaml").read_bytes())
+    stages = [x for st in ("ingest", "prepare", "segment", "train") for x in ("--stage", st)]
+    code, out, err = _cli(["run", str(c), *stages], capsys)
+    assert code == 0 and "report:" not in out, err
+    assert _weights(tmp_path / "a") == _weights(c) and len(_weights(c)) == 2
 
 
 @pytest.mark.slow

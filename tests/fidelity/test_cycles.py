@@ -157,7 +157,7 @@ def test_judge_cycle_has_path_and_cycle_figures_and_short_rollouts_are_said() ->
     rolls = _rollouts(demos, 2.5, extra_periods=2.0)
     fid = C.judge_cycle(demos, rolls, DT)
     names = [c.name for c in fid.comparisons]
-    assert names == ["dtw", "frechet", "period", "amplitude", "tilt", "shape", "centre"]
+    assert names == ["dtw", "dtw_worst", "frechet", "period", "amplitude", "tilt", "shape", "centre"]
     per = fid.get("period")
     assert per is not None and per.note is not None and "fewer than 5" in per.note
     assert math.isfinite(fid.extent)

@@ -64,7 +64,7 @@ def test_a_rollout_equal_to_its_demo_has_distance_zero_and_is_faithful(n: int, s
     rng = np.random.default_rng(seed)
     demos = [_reach(int(rng.integers(30, 80)), rng.uniform(-0.3, 0.3, 3)) for _ in range(n)]
     fid = FI.judge_paths(demos, [d.copy() for d in demos], target=np.zeros(3), dt=0.01)
-    for name in ("dtw", "frechet", "duration"):
+    for name in ("dtw", "dtw_worst", "frechet", "duration"):
         c = fid.get(name)
         assert c is not None and c.value == pytest.approx(0.0, abs=1e-12), name
         assert c.status == "good", c.sentence()
@@ -179,7 +179,7 @@ def test_fidelity_serialises_to_json_with_non_finite_as_null() -> None:
     fid = FI.judge_paths(demos, rolls, dt=0.01, duration=False)
     doc = json.loads(json.dumps(fid.to_dict(), allow_nan=False))
     assert doc["status"] == "fail" and doc["thresholds"]["fail"] == 2.0
-    assert [f["name"] for f in doc["figures"]] == ["dtw", "frechet", "end"]
+    assert [f["name"] for f in doc["figures"]] == ["dtw", "dtw_worst", "frechet", "end"]
     assert doc["figures"][0]["per_demo"][0] is None
 
 
@@ -205,3 +205,37 @@ def test_demos_from_one_start_with_different_timings_set_a_reachable_arrival_ref
     apart = [_reach(300, start * (1 + k), rate=r) for k, r in enumerate(rates)]
     d2 = FI.judge_paths(apart, [d.copy() for d in apart], target=np.zeros(3), dt=0.01).get("duration")
     assert d2 is not None and d2.note is not None and "start together" not in d2.note
+
+
+def test_one_start_that_goes_elsewhere_fails_the_worst_start_not_the_median() -> None:
+    """Five demos close together; four rollouts follow theirs, one goes down another route."""
+    rng = np.random.default_rng(3)
+    demos = [_reach(120, np.array([0.3, 0.2, 0.0]) + rng.normal(0, 0.004, 3)) for _ in range(5)]
+    rolls = [d.copy() for d in demos]
+    t = np.linspace(0, np.pi, 120)[:, None]
+    rolls[3] = demos[3] + 0.05 * np.sin(t) * np.array([[0.0, 0.0, 1.0]])  # a 5 cm detour, same ends
+    fid = FI.judge_paths(demos, rolls, target=np.zeros(3), dt=0.01, duration=False)
+    dtw, worst = fid.get("dtw"), fid.get("dtw_worst")
+    assert dtw is not None and worst is not None
+    assert dtw.status == "good" and worst.status == "fail" and fid.status == "fail"
+    assert worst.reference == dtw.reference and worst.value == max(dtw.per_demo)
+    assert worst.note is not None and "demo 3's start" in worst.note
+    assert "worst start's DTW per sample" in worst.sentence()
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(1, 6), st.integers(0, 2**16))
+def test_the_worst_start_is_never_better_than_the_median(n: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    demos = [_reach(int(rng.integers(20, 60)), rng.uniform(-0.3, 0.3, 3)) for _ in range(n)]
+    rolls = [d + rng.normal(0, rng.uniform(0, 0.05), d.shape) for d in demos]
+    if rng.uniform() < 0.3:
+        rolls[int(rng.integers(n))][-1] = np.nan  # a rollout that is not finite fails both
+    fid = FI.judge_paths(demos, rolls, target=np.zeros(3), dt=0.01)
+    dtw, worst = fid.get("dtw"), fid.get("dtw_worst")
+    assert dtw is not None and worst is not None
+    assert worst.value >= dtw.value and worst.ratio >= dtw.ratio
+    order = {"good": 0, "warn": 1, "fail": 2}
+    assert order[worst.status] >= order[dtw.status]
+    if not np.isfinite(dtw.per_demo).all():
+        assert worst.status == "fail" and math.isinf(worst.value)

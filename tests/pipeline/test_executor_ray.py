@@ -3,8 +3,9 @@
 The door example (two skills, a few epochs, real training and reports) gives the same
 weights and report figures as the local executor; a worker killed while it trains is
 replaced and the run completes with intact, recorded outputs; a run without an address
-starts its own local instance and stops it; a sweep of four trials (Ray Tune) writes its
-table, plot and suggestion and leaves ``lieskill.yaml`` alone.
+starts its own local instance and stops it; a sweep of two trials (Ray Tune, one per CPU,
+at once) writes its table, plot and suggestion and leaves ``lieskill.yaml`` alone (the
+grid's order over two keys: ``tests/pipeline/test_sweep.py``).
 """
 
 from __future__ import annotations
@@ -346,7 +347,7 @@ def test_a_run_without_address_starts_and_stops_its_own_instance(
     assert not ray_children()
 
 
-def test_sweep_of_four_trials(
+def test_sweep_of_two_trials_at_once(
     ray_head: tuple[str, int],
     tmp_path: Path,
     capsys: pytest.CaptureFixture[str],
@@ -356,24 +357,20 @@ def test_sweep_of_four_trials(
     ws = _door(tmp_path / "ws", epochs=2)
     grid = tmp_path / "sweep.yaml"
     grid.write_text(
-        yaml.safe_dump({"skill": "approach", "params": {"train.lr": [0.003, 0.01], "train.seed": [0, 1]}})
+        yaml.safe_dump({"skill": "approach", "params": {"train.lr": [0.003, 0.01], "train.seed": [1]}})
     )
     before = (ws / "lieskill.yaml").read_bytes()
     code, out, err = run_cli(["sweep", ws, "--grid", grid], capsys)
     assert code == 0, err
     assert f"ray: joined {ray_head[0]}" in out
-    assert "sweep: 4 trials of skill approach (grid), 1 CPU(s) each" in out
+    assert "sweep: 2 trials of skill approach (grid), 1 CPU(s) each" in out
     head = next(line for line in out.splitlines() if "worst_fidelity_ratio" in line)
     assert head.split() == ["trial", "train.lr", "train.seed", "status", "stable", "worst_fidelity_ratio"]
     out_dir = ws / "sweeps" / "approach"
     rows = (out_dir / "trials.csv").read_text().splitlines()
-    assert len(rows) == 5 and [r.split(",")[:3] for r in rows[1:]] == [
-        ["0", "0.003", "0"],
-        ["1", "0.003", "1"],
-        ["2", "0.01", "0"],
-        ["3", "0.01", "1"],
-    ]
-    for k in range(4):
+    assert len(rows) == 3
+    assert [r.split(",")[:3] for r in rows[1:]] == [["0", "0.003", "1"], ["1", "0.01", "1"]]
+    for k in range(2):
         assert (out_dir / f"trial-{k:03d}" / "skill" / "model.safetensors").is_file()
         assert (out_dir / f"trial-{k:03d}" / "report" / "metrics.json").is_file()
     assert (out_dir / "trials.png").is_file() and not (out_dir / ".tune").exists()

@@ -30,7 +30,7 @@ CASES = [
     ("r3", "tanh"),
     ("r3", "limit_cycle"),
 ]
-POINT = ["dtw", "frechet", "end", "duration"]
+POINT = ["dtw", "dtw_worst", "frechet", "end", "duration"]
 PNGS = [
     "fidelity.png",
     "detj_slices.png",
@@ -64,10 +64,10 @@ def test_every_group_and_primitive_gets_a_whole_report(tmp_path: Path, group: st
     assert not any("internal error" in f for f in v["failures"])
     names = [f["name"] for f in doc["fidelity"]["figures"]]
     if cycle:
-        assert names[:3] == ["dtw", "frechet", "period"] and names[-1] == "centre"
+        assert names[:4] == ["dtw", "dtw_worst", "frechet", "period"] and names[-1] == "centre"
         assert ("tilt" in names) == (group != "r2")
     else:
-        assert names[:4] == POINT
+        assert names[:5] == POINT
         assert ("end_rot" in names) == group.startswith("se3")
     assert doc["fidelity"]["feature"].startswith("rotation" if group == "so3" else "positions")
     html = (out / "index.html").read_text()

@@ -31,8 +31,9 @@ def test_limit_cycle_report_has_cycle_metrics(tmp_path: Path) -> None:
     assert m["rmse_pos_m"] is not None
     assert report.primitive == "limit_cycle"
     names = [f["name"] for f in rep["fidelity"]["figures"]]
-    assert names == ["dtw", "frechet", "period", "amplitude", "shape", "centre"]  # planar: no tilt
-    per = rep["fidelity"]["figures"][2]
+    # planar: no tilt
+    assert names == ["dtw", "dtw_worst", "frechet", "period", "amplitude", "shape", "centre"]
+    per = rep["fidelity"]["figures"][3]
     assert per["reference"] == m["demo_cycle_period_s"] and per["value"] == m["cycle_period_s"]
     # the period comes from rollouts at least 5 demo periods past their demo
     past = float(per["note"].split("measured over ")[1].split(" demo periods")[0])

@@ -109,7 +109,7 @@ def test_the_verdict_judges_stable_and_faithful_separately_with_evidence(
     fid = rep["fidelity"]
     assert isinstance(fid, dict)
     names = [f["name"] for f in fid["figures"]]
-    assert names == ["dtw", "frechet", "end", "duration", "end_rot"]
+    assert names == ["dtw", "dtw_worst", "frechet", "end", "duration", "end_rot"]
     for f in fid["figures"]:  # every figure next to the demos' own, with its status
         assert f["reference"] is not None and f["reference"] > 0 and f["status"] in ("good", "warn", "fail")
         assert len(f["per_demo"]) == 4 and len(f["demo_spread"]) == 4
@@ -405,5 +405,5 @@ def test_the_report_shows_model_selection_with_every_candidates_figures(
     assert "the base configuration" in section and "trajectory_weight=1.0" in section
     assert section.count("kept") >= 2  # the prose and the kept candidate's row
     for c in summary["candidates"]:
-        assert set(c["figures"]["pos"]) == {"dtw", "frechet", "end", "duration"}
+        assert set(c["figures"]["pos"]) == {"dtw", "dtw_worst", "frechet", "end", "duration"}
         assert f"{c['figures']['pos']['dtw']:.2f}×" in section

@@ -41,6 +41,7 @@ from lieskill.fidelity.judge import (
     motion_extent,
     nearest_other,
     path_figure,
+    worst_start_figure,
 )
 
 __all__ = [
@@ -445,10 +446,11 @@ def judge_cycle(
 ) -> Fidelity:
     """Every fidelity figure of a limit-cycle skill.
 
-    DTW and Fréchet over each demo's time, then :func:`cycle_figures` (no end pose or
+    DTW (median and worst start) and Fréchet over each demo's time, then :func:`cycle_figures` (no end pose or
     arrival: a cycle never arrives).
     """
     th = thresholds or Thresholds()
-    figs = [path_figure(demos, rollouts, "dtw", th, unit), path_figure(demos, rollouts, "frechet", th, unit)]
+    dtw = path_figure(demos, rollouts, "dtw", th, unit)
+    figs = [dtw, worst_start_figure(dtw, th), path_figure(demos, rollouts, "frechet", th, unit)]
     figs += cycle_figures(demos, rollouts, dt, centre, th)
     return Fidelity(tuple(figs), motion_extent(demos), len(demos), th)

@@ -20,6 +20,11 @@ Definitions (DESIGN "Fidelity"):
   the duration (arrival time, :func:`arrival_time`). The arrival's spread is never below
   what a skill can reach: demos that start together (within 1 % of the extent) get one
   rollout, which arrives once (:func:`lieskill.fidelity.floor.arrival_floor`).
+- The worst start (``dtw_worst``, :func:`worst_start_figure`): the largest of the skill's
+  DTW distances against the same spread, in the same bands — every demo start's rollout
+  as close to its demo as the demos are to each other, so one start that goes elsewhere
+  (a demo set that splits, a start the field sends down the wrong branch) is not hidden
+  by the median.
 - One demo (or demos whose spread is 0, below 0.01 % of the extent): no spread; the reference falls back to
   :attr:`Thresholds.fallback_fraction` of the motion's extent (:func:`motion_extent`),
   and the :class:`Comparison` says so in its ``note``.
@@ -67,6 +72,7 @@ __all__ = [
     "path_figure",
     "rollout_distances",
     "worst",
+    "worst_start_figure",
 ]
 
 F64 = NDArray[np.float64]
@@ -453,6 +459,47 @@ def path_figure(
     )
 
 
+def worst_start_figure(path: Comparison, thresholds: Thresholds | None = None) -> Comparison:
+    """The worst start: the largest per-demo distance of a path figure against its reference.
+
+    ``max_i d(rollout_i, demo_i)`` against the path figure's own reference (the median over
+    demos of each demo's distance to its nearest other demo, or its fallback), in the same
+    bands: the issue's "each demo start's rollout no further from its demo than the median
+    distance of a demo to its nearest other demo".
+
+    Args:
+        path: a DTW (or Fréchet) :class:`Comparison` from :func:`path_figure`.
+        thresholds: DESIGN defaults when ``None``.
+    """
+    th = thresholds or Thresholds()
+    v = np.asarray(path.per_demo, dtype=np.float64)
+    finite = np.isfinite(v)
+    value = float(v.max()) if len(v) and finite.all() else math.inf
+    ratio = value / path.reference if path.reference > 0 else math.inf
+    status = _status(ratio, th.faithful, th.fail)
+    if len(v) and not finite.all():
+        status = "fail"
+    note = path.note
+    if len(v) > 1 and finite.all():
+        k = int(np.argmax(v))
+        where = f"demo {k}'s start"
+        note = f"{note}; {where}" if note else where
+    rule = f"good ≤ {th.faithful:g}× the demos' spread, warn ≤ {th.fail:g}×, fail beyond"
+    return Comparison(
+        f"{path.name}_worst",
+        f"worst start's {path.label}",
+        path.unit,
+        value,
+        path.reference,
+        ratio,
+        status,
+        rule,
+        path.per_demo,
+        path.demo_spread,
+        note,
+    )
+
+
 def end_figure(
     demos: Sequence[Array],
     rollouts: Sequence[Array],
@@ -580,7 +627,7 @@ def judge_paths(
     unit: str = "m",
     duration: bool = True,
 ) -> Fidelity:
-    """Every point-to-point fidelity figure of one feature (DTW, Fréchet, end, duration).
+    """Every point-to-point fidelity figure of one feature (DTW, worst start, Fréchet, end, duration).
 
     Args:
         demos: per demo a (T_i, d) array (positions, rotation vectors, any features).
@@ -595,7 +642,8 @@ def judge_paths(
         duration: include the arrival-time figure (off for limit cycles, which never arrive).
     """
     th = thresholds or Thresholds()
-    figs = [path_figure(demos, rollouts, "dtw", th, unit), path_figure(demos, rollouts, "frechet", th, unit)]
+    dtw = path_figure(demos, rollouts, "dtw", th, unit)
+    figs = [dtw, worst_start_figure(dtw, th), path_figure(demos, rollouts, "frechet", th, unit)]
     figs.append(end_figure(demos, rollouts, target, th, unit))
     if duration:
         figs.append(duration_figure(demos, rollouts, target, times, dt, th))

@@ -132,6 +132,10 @@ _ADVICE = {
     "shape": "the cycle's loop is not the demos': give more laps per demo, cut the approach off (segments "
     "file), or train longer",
     "centre": "set the target inside the demonstrated loop",
+    "dtw_worst": "one start's rollout goes elsewhere than its demo (the figure's note names the demo): where "
+    "demos from nearby starts take different routes, the field can follow one route only, so make them "
+    "separate skills (segments file) or record demos that agree; else record more demos from starts "
+    "like that one",
 }
 _ADVICE["frechet"] = _ADVICE["dtw"]
 _ADVICE["end_rot"] = _ADVICE["end"]

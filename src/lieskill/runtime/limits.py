@@ -128,7 +128,8 @@ def estimated_params(
 ) -> int:
     """Parameters of ψ (m → hidden → m) and of the primitive's nets (m → widths → m), an upper bound.
 
-    ``rotation``: the tanh primitive's turn network too (m → widths → m(m−1)/2).
+    ``rotation``: the tanh primitive's turn network too, counted with m(m−1)/2 outputs (one
+    block of all m coordinates): a block-diagonal turn has fewer, so the bound still holds.
     """
     out = _mlp_params([m, *hidden, m])
     if prim_hidden:

@@ -138,7 +138,8 @@ class TanhPrimitive(Primitive):
         eps: the floor ε > 0 of β, so that no region crawls (in units of ``rate``).
         rate: the time unit (1/s): ż = rate·g(z).
         speed_bound: b, the β-net's output bound: β ∈ [e^{−b}, e^{b}] + ε; the Ω-net's
-            k = m(m−1)/2 entries lie in (−e^{b}/√k, e^{b}/√k), so ‖Ω‖₂ < √2·e^{b}.
+            k = Σ n(n−1)/2 entries (n over the ``blocks``) lie in (−e^{b}/√k, e^{b}/√k),
+            so ‖Ω‖₂ < √2·e^{b}.
         rotation: add the skew-symmetric turn ``σ(‖z‖)·Ω(z)·z``, σ(r) = tanh(r)/r, which
             leaves V = ‖z‖² and its decrease unchanged (module docstring). Its network's
             last layer starts small, so an untrained primitive barely turns.
@@ -173,10 +174,10 @@ class TanhPrimitive(Primitive):
         if sum(sizes) != dim or min(sizes, default=0) < 1:
             raise ModelError(f"turn blocks {sizes} do not partition the {dim} latent coordinates")
         pairs = [
-            (start + a, start + b)
+            (start + i, start + j)
             for start, n in zip(itertools.accumulate([0, *sizes[:-1]]), sizes, strict=True)
-            for a in range(n)
-            for b in range(a + 1, n)
+            for i in range(n)
+            for j in range(i + 1, n)
         ]
         self.rotation = bool(rotation) and bool(pairs)
         self.skew_net: MLP | None = None
@@ -184,9 +185,8 @@ class TanhPrimitive(Primitive):
             # Ω's upper-triangle entries, block by block, row-major within a block
             self._skew_rows = torch.tensor([i for i, _ in pairs], dtype=torch.long)
             self._skew_cols = torch.tensor([j for _, j in pairs], dtype=torch.long)
-            rows = self._skew_rows
             # each entry within e^b/√k: ‖w‖ < e^b, so ‖Ω‖₂ ≤ ‖Ω‖_F < √2·e^b (β's range)
-            k = rows.numel()
+            k = len(pairs)
             self.skew_net = MLP(dim, k, hidden, activation, bound=math.exp(b) / math.sqrt(k))
 
     def turn(self, z: Tensor) -> Tensor:

@@ -313,7 +313,7 @@ def test_model_selection_keeps_the_most_faithful_candidate(
     for c in sel["candidates"]:  # every figure per block; the score counts the failed ones
         assert set(c["figures"]) == set(c["ratios"])
         for block, figs in c["figures"].items():
-            assert set(figs) == {"dtw", "frechet", "end", "duration"}
+            assert set(figs) == {"dtw", "dtw_worst", "frechet", "end", "duration"}
             assert figs["dtw"] == c["ratios"][block]
         assert c["score"] == pytest.approx(verdict_score(c["figures"]))
         assert c["dtw_score"] == pytest.approx(sum(c["ratios"].values()))
@@ -350,7 +350,10 @@ def test_train_summary_reads_an_old_file_and_refuses_a_broken_one(tmp_path: Path
 
 @pytest.mark.parametrize(
     ("primitive", "names"),
-    [("tanh", {"dtw", "frechet", "end", "duration"}), ("limit_cycle", {"dtw", "frechet"})],
+    [
+        ("tanh", {"dtw", "dtw_worst", "frechet", "end", "duration"}),
+        ("limit_cycle", {"dtw", "dtw_worst", "frechet"}),
+    ],
 )
 def test_validation_fidelity_records_the_figures_of_the_primitive(primitive: str, names: set[str]) -> None:
     """Point attractors record every path figure; a cycle (no end, no arrival) DTW and Fréchet."""
