@@ -108,6 +108,11 @@ def _start_head(temp_dir: str, log: Path) -> tuple[subprocess.Popen[bytes], str]
     ]
     env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
     env.pop("RAY_ADDRESS", None)
+    # SIGTERM to the head when this test process dies (util-linux setpriv, where there is
+    # one): `ray start --block` then stops its node, so a crashed xdist worker leaves no head
+    setpriv = shutil.which("setpriv")
+    if setpriv is not None:
+        cmd = [setpriv, "--pdeathsig", "TERM", *cmd]
     with log.open("ab") as out:
         head = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=out, stderr=subprocess.STDOUT)
     return head, f"{ray.util.get_node_ip_address()}:{port}"
@@ -394,9 +399,20 @@ def test_map_runs_each_item_as_a_task(ray_head: tuple[str, int], monkeypatch: py
     import ray_helpers
 
     lines: list[str] = []
+    cancelled: list[str] = []
+    real_cancel = ray.cancel
+
+    def cancel(ref: Any, **kw: Any) -> None:
+        cancelled.append(ref.hex())
+        real_cancel(ref, **kw)
+
+    monkeypatch.setattr(ray, "cancel", cancel)
     with RayExecutor(ray_head[0], echo=lines.append) as ex:
         got = list(ex.map(ray_helpers.threads_and_square, [3, 1, 2], cpus=2, env=env))
         assert got == [(2, 9, "on the worker"), (2, 1, "on the worker"), (2, 4, "on the worker")]
+        # every task returned: none is cancelled (Ray 2.61 aborts the driver when a task is
+        # force-cancelled while its reply arrives; a worker of this suite died so)
+        assert cancelled == []
         with pytest.raises(TrainingError, match="item 5: the loss is not finite"):
             list(ex.map(ray_helpers.refuse, [5], env=env))
         with pytest.raises(PipelineError, match="declares 3 CPUs but no Ray node has more than 2"):

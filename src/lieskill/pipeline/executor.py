@@ -412,30 +412,49 @@ class RayExecutor(Executor):
             opts["runtime_env"] = {"env_vars": env}
         remote: Any = ray.remote(threaded).options(**opts)
         refs = [remote.remote(fn, item, cpus) for item in items]
+        finished = 0  # refs[:finished] have returned (a value or an error)
         try:
-            for ref in refs:
+            for k, ref in enumerate(refs):
                 try:
-                    yield ray.get(ref)
+                    value = ray.get(ref)
                 except ray.exceptions.RayTaskError as exc:
+                    finished = k + 1
                     raise _task_cause(exc) from None
                 except ray.exceptions.RayError as exc:
+                    finished = k + 1
                     raise PipelineError(
                         f"a Ray task failed after {self.max_retries + 1} attempt(s) "
                         f"({type(exc).__name__}: {_first_line(exc)}); see the Ray logs"
                     ) from None
+                finished = k + 1
+                yield value
         finally:
-            for ref in refs:
-                with contextlib.suppress(Exception):
-                    ray.cancel(ref, force=True)
+            _cancel_unfinished(refs[finished:])
 
     def cancel(self, jobs: Sequence[Job]) -> None:
         """Cancel running tasks (their workers are killed; the next run cleans their temporaries)."""
-        import ray
+        _cancel_unfinished([job.ref for job in jobs if isinstance(job, _RayJob)])
 
-        for job in jobs:
-            if isinstance(job, _RayJob):
+
+def _cancel_unfinished(refs: Sequence[Any]) -> None:
+    """Force-cancel the tasks of ``refs`` that have not finished; leave the finished ones alone.
+
+    Ray 2.61 aborts the driver process (``task_manager.cc``: "Tried to complete task that was
+    not pending") when a task is force-cancelled while its reply is arriving: a task whose
+    result this process already has must not be cancelled. One that finishes between the
+    check and the cancel can still meet that race; only the error and interrupt paths cancel.
+    """
+    if not refs:
+        return
+    import ray
+
+    with contextlib.suppress(Exception):
+        done, _ = ray.wait(list(refs), num_returns=len(refs), timeout=0, fetch_local=False)
+        ready = {r.hex() for r in done}
+        for ref in refs:
+            if ref.hex() not in ready:
                 with contextlib.suppress(Exception):
-                    ray.cancel(job.ref, force=True)
+                    ray.cancel(ref, force=True)
 
 
 def _first_line(exc: BaseException) -> str:

@@ -163,6 +163,12 @@ def fig_fidelity(ev: Evaluation, path: Path) -> Path:
     fig = Figure(figsize=(3.3 * cols, 3.0 * rows), layout="constrained")
     dims = ev.view_dims[:2] if len(ev.view_dims) >= 2 else ev.view_dims
     dtw = ev.fidelity.get("dtw")
+    worst = ev.fidelity.get("dtw_worst")
+    # the start the worst-start figure names gets its status colour on its title (not when good)
+    marked = -1
+    if worst is not None and worst.status != "good" and dtw is not None and len(dtw.per_demo) > 1:
+        finite = [v if math.isfinite(v) else math.inf for v in dtw.per_demo]
+        marked = int(np.argmax(finite))
     for k in range(n):
         ax = fig.add_subplot(rows, cols, k + 1)
         d, r, long = ev.demo_chart[k], ev.rollout_chart[k], ev.rollout_long_chart[k]
@@ -184,7 +190,11 @@ def fig_fidelity(ev: Evaluation, path: Path) -> Path:
             title += f"\nDTW {v * 1000:.1f} mm" if dtw.unit == "m" and math.isfinite(v) else f"\nDTW {v:.3g}"
             if math.isfinite(v) and dtw.reference > 0:
                 title += f" ({v / dtw.reference:.2g}× spread)"
-        ax.set_title(title, fontsize=8)
+        if k == marked and worst is not None:
+            title += f"\nthe worst start: {worst.status}"
+            ax.set_title(title, fontsize=8, color=_STATUS_C[worst.status])
+        else:
+            ax.set_title(title, fontsize=8)
         ax.tick_params(labelsize=6)
         if k == 0:
             ax.legend(fontsize=6)

@@ -203,8 +203,8 @@ def _selection_section(doc: dict[str, Any]) -> str:
     """Model selection: every candidate trained, its validation figures, and the one kept ("" if none).
 
     The score is the number of figures the validation verdict fails (DTW, the worst start's DTW,
-    Fréchet, end, arrival per block; a warning counts by how far into the warning band it is); files of an earlier
-    version scored the DTW ratios' sum.
+    Fréchet, end, arrival per block; a warning counts by how far into the warning band it is);
+    files of an earlier version scored the DTW ratios' sum.
     """
     summary = (doc.get("config") or {}).get("train_summary") or {}
     cands = summary.get("candidates") or []
