@@ -446,8 +446,8 @@ def judge_cycle(
 ) -> Fidelity:
     """Every fidelity figure of a limit-cycle skill.
 
-    DTW (median and worst start) and Fréchet over each demo's time, then :func:`cycle_figures` (no end pose or
-    arrival: a cycle never arrives).
+    DTW (median and worst start) and Fréchet over each demo's time, then
+    :func:`cycle_figures` (no end pose or arrival: a cycle never arrives).
     """
     th = thresholds or Thresholds()
     dtw = path_figure(demos, rollouts, "dtw", th, unit)

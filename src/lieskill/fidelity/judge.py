@@ -133,7 +133,8 @@ class Comparison:
         name: short key (``dtw``, ``frechet``, ``end``, ``duration``, ``period``, ...).
         label: what it measures, in words.
         unit: unit of ``value`` and ``reference`` (``m``, ``rad``, ``s``, or ``""``).
-        value: the skill's figure (median over the demos of the per-demo values).
+        value: the skill's figure (median over the demos of the per-demo values; their
+            largest for a worst-start figure, :func:`worst_start_figure`).
         reference: what it is compared with: the demos' spread (distance figures) or the
             demos' own value (relative figures such as the period).
         ratio: ``value / reference``.
@@ -244,6 +245,11 @@ def _status(x: float, good: float, fail: float) -> Status:
     """``good`` up to ``good``, ``warn`` up to ``fail``, ``fail`` beyond (ties up to rounding are kinder)."""
     tol = 1 + 1e-9
     return "good" if x <= good * tol else ("warn" if x <= fail * tol else "fail")
+
+
+def _distance_rule(th: Thresholds) -> str:
+    """The bands of a distance figure, in words."""
+    return f"good ≤ {th.faithful:g}× the demos' spread, warn ≤ {th.fail:g}×, fail beyond"
 
 
 def _finite(x: float) -> float | None:
@@ -408,7 +414,7 @@ def compare_distance(
     if not np.isfinite(v).all():
         status = "fail"
         note = (note + "; " if note else "") + f"{int((~np.isfinite(v)).sum())} rollout(s) not finite"
-    rule = f"good ≤ {th.faithful:g}× the demos' spread, warn ≤ {th.fail:g}×, fail beyond"
+    rule = _distance_rule(th)
     return Comparison(
         name, label, unit, value, ref, ratio, status, rule, tuple(v.tolist()), tuple(s.tolist()), note
     )
@@ -484,7 +490,7 @@ def worst_start_figure(path: Comparison, thresholds: Thresholds | None = None) -
         k = int(np.argmax(v))
         where = f"demo {k}'s start"
         note = f"{note}; {where}" if note else where
-    rule = f"good ≤ {th.faithful:g}× the demos' spread, warn ≤ {th.fail:g}×, fail beyond"
+    rule = _distance_rule(th)
     return Comparison(
         f"{path.name}_worst",
         f"worst start's {path.label}",

@@ -450,9 +450,9 @@ def _cancel_unfinished(refs: Sequence[Any]) -> None:
 
     with contextlib.suppress(Exception):
         done, _ = ray.wait(list(refs), num_returns=len(refs), timeout=0, fetch_local=False)
-        ready = {r.hex() for r in done}
+        ready = set(done)
         for ref in refs:
-            if ref.hex() not in ready:
+            if ref not in ready:
                 with contextlib.suppress(Exception):
                     ray.cancel(ref, force=True)
 

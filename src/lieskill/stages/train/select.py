@@ -6,8 +6,8 @@ configuration and every candidate, judges each on the validation demos as the re
 judges a skill — DESIGN "Fidelity": the rollout from each validation demo's start,
 sampled at the demo's own time steps, against the demos' own spread, per block of the
 chart (positions, rotations, gripper) and per figure (DTW per sample, the worst start's
-DTW, Fréchet and, for point attractors, the end at the demo's end time and the arrival time) — and keeps the
-one whose verdict is nearest to a pass. The score counts the figures the report would
+DTW, Fréchet and, for point attractors, the end at the demo's end time and the arrival
+time) — and keeps the one whose verdict is nearest to a pass. The score counts the figures the report would
 fail, in the report's own bands (:class:`~lieskill.fidelity.judge.Thresholds`: good up to
 1× the spread, warn up to 2×, fail beyond):
 
