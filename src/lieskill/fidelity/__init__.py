@@ -11,4 +11,6 @@ model selection during training, the benchmarks and the tests share one definiti
   :func:`~lieskill.fidelity.judge.judge_paths`).
 - :mod:`lieskill.fidelity.cycles`: the limit-cycle comparisons (period, radius, plane,
   one cycle's phase-free shape, the centre inside the demonstrated loop).
+- :mod:`lieskill.fidelity.workspace`: the stability check's workspace box and when a start
+  has arrived (the report's check and model selection's).
 """

@@ -46,6 +46,7 @@ from lieskill.fidelity import cycles as CY
 from lieskill.fidelity import floor as FL
 from lieskill.fidelity import judge as FI
 from lieskill.fidelity import metrics as M
+from lieskill.fidelity import workspace as ST
 from lieskill.reports.runner import Runner
 from lieskill.runtime.skill import VelocityLimits
 from lieskill.skill import StableVectorField
@@ -101,12 +102,12 @@ class EvalSettings:
 
     n_random: int = 1000
     seed: int = 0
-    tol_pos_m: float = 0.01
-    tol_rot_rad: float = 0.05
-    tol_lin: float = 0.05
-    tol_cycle: float = 0.05
-    horizon_factor: float = 3.0
-    box_margin: float = 0.25
+    tol_pos_m: float = ST.TOL_POS
+    tol_rot_rad: float = ST.TOL_ROT
+    tol_lin: float = ST.TOL_LIN
+    tol_cycle: float = ST.TOL_CYCLE
+    horizon_factor: float = ST.HORIZON_FACTOR
+    box_margin: float = ST.BOX_MARGIN
     n_perturbed: int = 4
     n_demos_perturbed: int = 3
     perturb_pos_frac: float = 0.1
@@ -276,13 +277,8 @@ def _random_unit(rng: np.random.Generator, n: int, d: int) -> F64:
     return out
 
 
-def _clip_rot(y: F64, rot: list[int], max_angle: float = 0.9 * math.pi) -> F64:
-    if not rot:
-        return y
-    r = y[:, rot]
-    n = np.linalg.norm(r, axis=1, keepdims=True)
-    y[:, rot] = r * np.minimum(1.0, max_angle / np.maximum(n, 1e-12))
-    return y
+def _clip_rot(y: F64, rot: list[int], max_angle: float = ST.MAX_ANGLE) -> F64:
+    return ST.clip_rotations(y, rot, max_angle)
 
 
 def _offsets(
@@ -407,17 +403,7 @@ def _box(
     d: _Demos, model: StableVectorField, s: EvalSettings, pos: list[int], rot: list[int]
 ) -> tuple[F64, F64, float]:
     """The workspace box (demos' chart bounding box, enlarged) and the position extent."""
-    allc = np.concatenate(d.chart)
-    lo, hi = allc.min(0), allc.max(0)
-    rng_w = hi - lo
-    scale = model.scale.detach().double().numpy()
-    margin = np.maximum(s.box_margin * rng_w, 0.1 * scale)
-    box_lo, box_hi = lo - margin, hi + margin
-    if rot:
-        rb = np.minimum(np.maximum(np.abs(box_lo[rot]), np.abs(box_hi[rot])), 0.9 * math.pi)
-        box_lo[rot], box_hi[rot] = np.maximum(box_lo[rot], -rb), np.minimum(box_hi[rot], rb)
-    extent = max(float(np.max(rng_w[pos])) if pos else 1.0, 1e-3)
-    return box_lo, box_hi, extent
+    return ST.workspace_box(d.chart, model.scale.detach().double().numpy(), pos, rot, s.box_margin)
 
 
 def _stability(
@@ -719,27 +705,18 @@ def _converged(
     run: Runner, y: F64, pos: list[int], rot: list[int], s: EvalSettings, is_cycle: bool
 ) -> NDArray[np.bool_]:
     """Which chart states count as converged (see :class:`EvalSettings`); non-finite ones never."""
-    finite: NDArray[np.bool_] = np.asarray(np.isfinite(y).all(1), dtype=bool)
-    yc = np.where(finite[:, None], y, 0.0)
     model = run.model
-    if is_cycle:
-        prim = model.primitive
-        assert isinstance(prim, LimitCyclePrimitive)
-        with torch.no_grad():
-            z = torch.as_tensor(run.latent(yc), dtype=run.dtype)
-            d = prim.orbital_distance(z).double().numpy()
-        out: NDArray[np.bool_] = finite & (d <= s.tol_cycle)
-        return out
-    ok = finite.copy()
-    if pos:
-        ok &= np.linalg.norm(yc[:, pos], axis=1) <= s.tol_pos_m
-    if rot:
-        ok &= np.linalg.norm(yc[:, rot], axis=1) <= s.tol_rot_rad
-    lin = [i for i in range(y.shape[1]) if i not in pos and i not in rot]
-    if lin:
-        sc = model.scale.detach().double().numpy()[lin]
-        ok &= (np.abs(yc[:, lin]) <= s.tol_lin * sc).all(1)
-    return ok
+    if not is_cycle:
+        scale = model.scale.detach().double().numpy()
+        return ST.at_target(y, pos, rot, scale, s.tol_pos_m, s.tol_rot_rad, s.tol_lin)
+    finite: NDArray[np.bool_] = np.asarray(np.isfinite(y).all(1), dtype=bool)
+    prim = model.primitive
+    assert isinstance(prim, LimitCyclePrimitive)
+    with torch.no_grad():
+        z = torch.as_tensor(run.latent(np.where(finite[:, None], y, 0.0)), dtype=run.dtype)
+        d = prim.orbital_distance(z).double().numpy()
+    out: NDArray[np.bool_] = finite & (d <= s.tol_cycle)
+    return out
 
 
 def _lyapunov_decrease(run: Runner, ys: F64, is_cycle: bool) -> float | None:

@@ -203,8 +203,9 @@ def _selection_section(doc: dict[str, Any]) -> str:
     """Model selection: every candidate trained, its validation figures, and the one kept ("" if none).
 
     The score is the number of figures the validation verdict fails (DTW, the worst start's DTW,
-    Fréchet, end, arrival per block; a warning counts by how far into the warning band it is);
-    files of an earlier version scored the DTW ratios' sum.
+    Fréchet, end, arrival per block; a warning counts by how far into the warning band it is;
+    one more when a workspace start has not converged in time); files of an earlier version
+    scored the DTW ratios' sum.
     """
     summary = (doc.get("config") or {}).get("train_summary") or {}
     cands = summary.get("candidates") or []
@@ -221,15 +222,18 @@ def _selection_section(doc: dict[str, Any]) -> str:
         over = over or "the base configuration"
         mark = "kept" if c.get("index") == chosen else ""
         seconds = _fmt(c.get("train_seconds"))
-        rows.append([c.get("index"), over, _fmt(c.get("score")), per, seconds, mark])
+        conv = c.get("converged")
+        conv_text = "–" if not isinstance(conv, (int, float)) else f"{100.0 * float(conv):.0f} %"
+        rows.append([c.get("index"), over, _fmt(c.get("score")), per, conv_text, seconds, mark])
     text = (
         "<h2 id='selection'>Model selection</h2><p>Every candidate was trained, rolled out from the "
         "validation demos' starts and judged as this report judges the skill: per block and figure, the "
         "ratio to the demos' spread. The one with the lowest score was kept: the number of figures that "
-        "fail (beyond 2× the spread), a warning counted by how far into the warning band it is "
-        "(ties: the lower sum of the DTW ratios).</p>"
+        "fail (beyond 2× the spread), a warning counted by how far into the warning band it is, "
+        "and one more when a random start of the workspace box has not converged within twice the "
+        "longest demo (ties: the lower sum of the DTW ratios).</p>"
     )
-    header = ["candidate", "configuration", "score", "ratios per block", "train s", ""]
+    header = ["candidate", "configuration", "score", "ratios per block", "converged", "train s", ""]
     return text + _table(rows, header, left=4)
 
 

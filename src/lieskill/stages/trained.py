@@ -61,6 +61,8 @@ class CandidateRecord(_Record):
         figures: per block, every fidelity figure's ratio to the demos' spread (``dtw``,
             ``frechet``, ``end``, ``duration``; empty in older files).
         dtw_score: the sum of ``ratios``, the tie-break (``None`` in older files).
+        converged: the share of random workspace starts that converged within the report's
+            horizon (below 1: one failed figure more in ``score``; ``None`` in older files).
     """
 
     index: int
@@ -71,6 +73,7 @@ class CandidateRecord(_Record):
     best_val_loss: float = math.nan
     figures: dict[str, dict[str, float]] = Field(default_factory=dict)
     dtw_score: float | None = None
+    converged: float | None = None
 
 
 _ABSENT_WHEN_UNSET = ("train_demos", "val_demos", "selected_candidate", "candidates")

@@ -5,9 +5,14 @@ from __future__ import annotations
 import math
 
 import pytest
+import torch
 
 from lieskill.fidelity.judge import Thresholds
-from lieskill.stages.train.select import CandidateScore, verdict_score
+from lieskill.schemas.skill import FlowConfig, ModelConfig, PrimitiveConfig
+from lieskill.skill import StableVectorField
+from lieskill.stages.skilldata import SkillData
+from lieskill.stages.train import build_field_spec
+from lieskill.stages.train.select import CandidateScore, box_convergence, validation_fidelity, verdict_score
 
 
 def test_score_counts_failed_figures_and_warnings_by_their_band() -> None:
@@ -73,3 +78,40 @@ def test_ties_go_to_the_lower_dtw_then_the_earlier_candidate() -> None:
     c = CandidateScore(2, {}, 0.0, dtw_score=math.nan)
     d = CandidateScore(3, {}, 0.0, dtw_score=0.7)
     assert [s.index for s in sorted([c, d, a, b], key=CandidateScore.key)] == [1, 3, 0, 2]
+
+
+@pytest.mark.parametrize(("time_scale", "converged"), [(0.04, 1.0), (400.0, 0.0)])
+def test_starts_that_do_not_converge_within_the_horizon_count_as_one_failed_figure(
+    r2_data: SkillData, time_scale: float, converged: float
+) -> None:
+    """ż = −z/T: with T a hundredth of the 4 s demos every box start arrives; with 100× none does.
+
+    The flow is untrained (the path figures are whatever they are): the field that does not
+    bring the workspace home within twice the longest demo scores one failed figure more.
+    """
+    model = ModelConfig(
+        group="r2",
+        time_scale=time_scale,
+        flow=FlowConfig(hidden=[8], steps=2),
+        primitive=PrimitiveConfig(kind="linear", hidden=[8]),
+    )
+    torch.manual_seed(0)
+    net = StableVectorField(build_field_spec(r2_data, model)).eval()
+    assert box_convergence(net, r2_data, n=32) == converged
+    fit = validation_fidelity(net, r2_data, [0, 1])
+    assert fit.converged == converged
+    assert fit.score == pytest.approx(verdict_score(fit.figures) + (converged < 1.0))
+
+
+def test_box_convergence_stops_each_start_where_it_arrives(r2_data: SkillData) -> None:
+    """A start that has arrived is not stepped further; the share is the same checked often or rarely.
+
+    ż = −z/T with T = 2 s: within 8 s the latent shrinks by e⁻⁴, so the far part of the box
+    has not arrived (0.70 of 64 starts have).
+    """
+    prim = PrimitiveConfig(kind="linear")
+    model = ModelConfig(group="r2", time_scale=2.0, flow=FlowConfig(hidden=[8], steps=2), primitive=prim)
+    torch.manual_seed(1)
+    net = StableVectorField(build_field_spec(r2_data, model)).eval()
+    shares = {every: box_convergence(net, r2_data, n=64, every=every) for every in (1, 25, 10_000)}
+    assert 0.0 < shares[1] == shares[25] == shares[10_000] < 1.0

@@ -315,7 +315,9 @@ def test_model_selection_keeps_the_most_faithful_candidate(
         for block, figs in c["figures"].items():
             assert set(figs) == {"dtw", "dtw_worst", "frechet", "end", "duration"}
             assert figs["dtw"] == c["ratios"][block]
-        assert c["score"] == pytest.approx(verdict_score(c["figures"]))
+        # a start of the workspace box that has not arrived within 2× the longest demo: one more
+        assert 0.0 <= c["converged"] <= 1.0
+        assert c["score"] == pytest.approx(verdict_score(c["figures"]) + (c["converged"] < 1.0))
         assert c["dtw_score"] == pytest.approx(sum(c["ratios"].values()))
     assert res.summary.selected_candidate == sel["selected"]
     # a learning rate of 1e-6 barely moves the weights: it is never the most faithful
@@ -373,4 +375,5 @@ def test_validation_fidelity_records_the_figures_of_the_primitive(primitive: str
     fit = validation_fidelity(net, data, [0, 1, 2])
     assert set(fit.figures) == {"pos"} and set(fit.figures["pos"]) == names
     assert fit.dtw_score == fit.ratios["pos"] == fit.figures["pos"]["dtw"] > 0
-    assert fit.score == verdict_score(fit.figures) >= min(1.0, math.log2(max(fit.ratios["pos"], 1.0)))
+    assert fit.score == verdict_score(fit.figures) + (fit.converged < 1.0)
+    assert fit.score >= min(1.0, math.log2(max(fit.ratios["pos"], 1.0)))

@@ -359,10 +359,15 @@ def train_skill(
         loss = _loss(res.summary.best_val_loss)
         seconds = res.summary.train_seconds
         scores.append(
-            CandidateScore(k, over, fit.score, fit.ratios, seconds, loss, fit.figures, fit.dtw_score)
+            CandidateScore(
+                k, over, fit.score, fit.ratios, seconds, loss, fit.figures, fit.dtw_score, fit.converged
+            )
         )
         results.append(res)
-        log.info("skill %r candidate %d %s: score %.4g %s", data.name, k, over, fit.score, fit.figures)
+        log.info(
+            "skill %r candidate %d %s: score %.4g %s, converged %.3g",
+            data.name, k, over, fit.score, fit.figures, fit.converged,
+        )
     best = min(range(len(scores)), key=lambda i: scores[i].key())
     chosen = results[best]
     records = [CandidateRecord.model_validate(vars(c)) for c in scores]

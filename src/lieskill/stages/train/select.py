@@ -18,7 +18,11 @@ it is (log scale). A figure counts for no more than one failure however far out 
 reference the demos make unrealistically tight (LASA's resampled demos all arrive within
 0.02 s of each other, the door's end within 0.3 mm) cannot outweigh the path. A candidate
 that reproduces the path but not the timing, or the positions but not the orientations,
-does not win. Ties (the same figures failed) go to the lower sum of the blocks' DTW ratios
+does not win. A candidate that does not bring every start of the workspace home in time
+scores one failed figure more (:func:`box_convergence`: 256 random starts in the report's
+workspace box, converged within twice the longest demo), so a faithful field that leaves part
+of the workspace crawling does not win over a converging one unless it is at least a whole
+figure more faithful. Ties (the same figures failed) go to the lower sum of the blocks' DTW ratios
 (``dtw_score``: the path, the first figure the report judges), then to the earlier
 candidate. The ratios are the report's own
 (:mod:`lieskill.fidelity.judge`, its references and fallbacks included).
@@ -43,10 +47,12 @@ import torch
 from numpy.typing import NDArray
 
 from lieskill import atomic
+from lieskill.fidelity import workspace as ST
 from lieskill.fidelity.judge import Thresholds, judge_paths
 from lieskill.lie import group_from_spec
 from lieskill.skill import GroupField, StableVectorField, StartRamp
 from lieskill.skill.fast import CompiledField
+from lieskill.skill.primitives import LimitCyclePrimitive
 from lieskill.stages.skilldata import SkillData
 from lieskill.stages.trained import TrainedSkillDir
 
@@ -60,6 +66,16 @@ __all__ = [
 ]
 
 SELECTION_FILE = TrainedSkillDir.SELECTION
+BOX_STARTS = 256
+"""Random workspace starts of model selection's stability check (the report draws 1000)."""
+BOX_HORIZON = 2.0
+"""Selection's convergence horizon in multiples of the longest demo: the time the report gives
+a demo start's rollout to arrive (``rollout_factor``), stricter than its stability check's 3×,
+so that a start the kept field takes more than twice a demo's time to bring home counts as a
+failed figure (LASA Worm: 3 of the 100 grid starts took 2–3 demo durations, looping out of the
+demos' box first)."""
+CYCLE_STEP_S = 0.01
+"""Limit cycles are stepped at most this long (s), as the report steps them (``cycle_step_s``)."""
 F64 = NDArray[np.float64]
 
 
@@ -77,6 +93,7 @@ class CandidateScore:
         figures: per block, every fidelity figure's ratio (``dtw``, ``frechet``, ``end``,
             ``duration``): what ``score`` sums.
         dtw_score: the sum of ``ratios``, the tie-break.
+        converged: the share of random workspace starts that converged (:func:`box_convergence`).
     """
 
     index: int
@@ -87,6 +104,7 @@ class CandidateScore:
     best_val_loss: float = math.nan
     figures: dict[str, dict[str, float]] = field(default_factory=dict)
     dtw_score: float = math.nan
+    converged: float = 1.0
 
     def key(self) -> tuple[float, float, int]:
         """The selection order: the figures failed, then the DTW ratios' sum, then the index."""
@@ -103,12 +121,16 @@ class ValidationFidelity:
         ratios: per block, the DTW ratio (median rollout DTW per sample over the demos' spread).
         figures: per block, every figure's ratio (``dtw``, ``frechet``, ``end``, ``duration``).
         dtw_score: the sum of ``ratios`` (``inf`` if not finite), the tie-break.
+        converged: the share of random workspace starts that converge within the report's
+            horizon (:func:`box_convergence`); below 1 the report's stability check fails, and
+            ``score`` counts it as one failed figure more.
     """
 
     score: float
     ratios: dict[str, float]
     figures: dict[str, dict[str, float]]
     dtw_score: float
+    converged: float = 1.0
 
 
 def verdict_score(figures: dict[str, dict[str, float]], thresholds: Thresholds | None = None) -> float:
@@ -175,6 +197,77 @@ def rollouts_from_starts(
     return [traj[: substeps * (len(sl) - 1) + 1, k] for k, sl in enumerate(slices)]
 
 
+def _block_dims(net: StableVectorField) -> tuple[list[int], list[int]]:
+    pos = [b.start + k for b in net.layout.blocks if b.kind == "pos" for k in range(b.size)]
+    rot = [b.start + k for b in net.layout.blocks if b.kind == "rot" for k in range(b.size)]
+    return pos, rot
+
+
+def box_convergence(
+    net: StableVectorField,
+    data: SkillData,
+    n: int = BOX_STARTS,
+    seed: int = 0,
+    horizon_factor: float = BOX_HORIZON,
+    every: int = 25,
+) -> float:
+    """The share of ``n`` random starts in the workspace box that converge within the horizon.
+
+    The report's stability check (:mod:`lieskill.fidelity.workspace`: its box around all the
+    skill's demos, its tolerances) on fewer starts and within ``horizon_factor`` × the longest
+    demo (:data:`BOX_HORIZON`, stricter than the report's 3×), with the skill's own rollout
+    (Euler on the group, eq. 3.20, the start ramp included). A point
+    primitive's start has converged once it is within the tolerances of the target, a limit
+    cycle's once its latent orbital distance is within ``TOL_CYCLE`` (stepped at ≤ 10 ms, as
+    the report steps cycles). Checked every ``every`` steps; converged starts stop there.
+    """
+    G = _group(data)
+    pos, rot = _block_dims(net)
+    cycle = isinstance(net.primitive, LimitCyclePrimitive)
+    scale = net.scale.detach().double().numpy()
+    chart = [np.asarray(data.states[sl], dtype=np.float64) for sl in data.demo_slices()]
+    lo, hi, _ = ST.workspace_box(chart, scale, pos, rot)
+    ys = ST.clip_rotations(np.random.default_rng(seed).uniform(lo, hi, size=(n, len(lo))), rot)
+    target = torch.as_tensor(np.asarray(data.target), dtype=torch.float64)
+    cf = CompiledField(net, torch.float64, backend="torch")
+
+    def finite_velocity(y: torch.Tensor) -> torch.Tensor:
+        return torch.nan_to_num(cf(y).to(torch.float64), nan=0.0, posinf=0.0, neginf=0.0)
+
+    gf = GroupField(G, target, net, evaluate=finite_velocity)
+    ptype = next(net.parameters()).dtype
+
+    prim = net.primitive
+
+    def arrived(y: F64) -> NDArray[np.bool_]:
+        if not isinstance(prim, LimitCyclePrimitive):
+            return ST.at_target(y, pos, rot, scale)
+        finite: NDArray[np.bool_] = np.asarray(np.isfinite(y).all(1), dtype=bool)
+        with torch.no_grad():
+            z = net.latent(torch.as_tensor(np.where(finite[:, None], y, 0.0), dtype=ptype))
+            d = prim.orbital_distance(z).double().numpy()
+        out: NDArray[np.bool_] = finite & (d <= ST.TOL_CYCLE)
+        return out
+
+    sub = max(1, math.ceil(float(data.dt) / CYCLE_STEP_S - 1e-9)) if cycle else 1
+    h = float(data.dt) / sub
+    steps = sub * math.ceil(horizon_factor * max(len(c) for c in chart))
+    ramp = net.ramp
+    x = G.exp_at(torch.as_tensor(ys, dtype=torch.float64), target)
+    live = np.ones(n, dtype=bool)
+    with torch.no_grad():
+        for t in range(steps):
+            x = gf.step(x, ramp.step_dt(t * h, h))
+            if (t + 1) % every == 0 or t + 1 == steps:
+                done = arrived(gf.chart(x).numpy())
+                idx = np.flatnonzero(live)
+                live[idx[done]] = False
+                x = x[torch.from_numpy(~done)]
+                if not live.any():
+                    break
+    return float(1.0 - live.mean())
+
+
 def validation_fidelity(net: StableVectorField, data: SkillData, demos: list[int]) -> ValidationFidelity:
     """Model selection's figures of a trained field on the demos ``demos`` (module docstring).
 
@@ -199,7 +292,9 @@ def validation_fidelity(net: StableVectorField, data: SkillData, demos: list[int
         ratios[key] = figures[key]["dtw"]
     dtw = float(sum(ratios.values()))
     dtw = dtw if math.isfinite(dtw) else math.inf
-    return ValidationFidelity(verdict_score(figures), ratios, figures, dtw)
+    converged = box_convergence(net, data)
+    score = verdict_score(figures) + (0.0 if converged >= 1.0 else 1.0)
+    return ValidationFidelity(score, ratios, figures, dtw, converged)
 
 
 def write_selection(out_dir: Path, scores: list[CandidateScore], chosen: int) -> None:
