@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -23,7 +24,8 @@ def test_the_box_encloses_the_demos_with_the_margin_and_a_floor() -> None:
 def test_the_box_keeps_rotations_off_the_cut_locus() -> None:
     y = np.array([[0.0, 0.0, 3.0], [0.0, 0.0, -3.0]])
     lo, hi, extent = ST.workspace_box([y], np.ones(3), [], [0, 1, 2])
-    assert hi[2] <= ST.MAX_ANGLE and lo[2] >= -ST.MAX_ANGLE and extent == 1.0
+    assert hi[2] == ST.MAX_ANGLE and lo[2] == -ST.MAX_ANGLE and extent == 1.0
+    assert lo[0] == -0.1 and hi[0] == 0.1  # no range: the floor, a tenth of the scale
 
 
 @settings(max_examples=50)
@@ -36,8 +38,9 @@ def test_clipped_rotations_keep_their_axis_within_the_angle(v: list[float]) -> N
     assert np.linalg.norm(out[0, 1:]) <= ST.MAX_ANGLE + 1e-12
     if np.linalg.norm(r) <= ST.MAX_ANGLE:
         assert np.array_equal(out[0, 1:], r)
-    else:  # the same axis
-        assert np.allclose(np.cross(out[0, 1:], r), 0.0, atol=1e-9)
+    else:  # the same axis and sense, at the largest angle
+        assert np.allclose(np.cross(out[0, 1:], r), 0.0, atol=1e-9) and float(out[0, 1:] @ r) > 0
+        assert np.linalg.norm(out[0, 1:]) == pytest.approx(ST.MAX_ANGLE)
 
 
 def test_arrival_needs_every_block_within_its_tolerance_and_finite_states() -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import json
+import math
 import re
 import shutil
 import subprocess
@@ -407,3 +408,5 @@ def test_the_report_shows_model_selection_with_every_candidates_figures(
     for c in summary["candidates"]:
         assert set(c["figures"]["pos"]) == {"dtw", "dtw_worst", "frechet", "end", "duration"}
         assert f"{c['figures']['pos']['dtw']:.2f}×" in section
+        # the share of workspace starts that converged, rounded down (99.6 % is not 100 %)
+        assert f"<td class=''>{math.floor(1000 * c['converged']) / 10:g} %</td>" in section

@@ -223,7 +223,8 @@ def _selection_section(doc: dict[str, Any]) -> str:
         mark = "kept" if c.get("index") == chosen else ""
         seconds = _fmt(c.get("train_seconds"))
         conv = c.get("converged")
-        conv_text = "–" if not isinstance(conv, (int, float)) else f"{100.0 * float(conv):.0f} %"
+        # rounded down: one start of 256 that did not converge is 99.6 %, not 100 %
+        conv_text = "–" if not isinstance(conv, (int, float)) else f"{math.floor(1000 * conv) / 10:g} %"
         rows.append([c.get("index"), over, _fmt(c.get("score")), per, conv_text, seconds, mark])
     text = (
         "<h2 id='selection'>Model selection</h2><p>Every candidate was trained, rolled out from the "

@@ -76,6 +76,10 @@ class ChartLayout:
         """The first block of a kind, or ``None``."""
         return next((b for b in self.blocks if b.kind == kind), None)
 
+    def dims(self, kind: BlockKind) -> list[int]:
+        """The chart coordinates of every block of a kind, in chart order."""
+        return [b.start + k for b in self.blocks if b.kind == kind for k in range(b.size)]
+
 
 def layout_for_group(group: object) -> ChartLayout:
     """The chart layout of a :mod:`lieskill.lie` group.

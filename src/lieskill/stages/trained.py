@@ -54,15 +54,17 @@ class CandidateRecord(_Record):
         index: 0 for the base configuration, k for ``train.candidates[k − 1]``.
         overrides: the candidate's overrides of the training configuration.
         score: the figures its validation verdict fails (``select.verdict_score`` of
-            ``figures``; lower is better; older files: the sum of ``ratios``).
+            ``figures``, plus 1 when ``converged`` < 1; lower is better; older files: the sum
+            of ``ratios``).
         ratios: per block, the median ratio of its rollouts' DTW to the demos' spread.
         train_seconds: its training time.
         best_val_loss: its best validation loss (of its own objective).
         figures: per block, every fidelity figure's ratio to the demos' spread (``dtw``,
             ``frechet``, ``end``, ``duration``; empty in older files).
         dtw_score: the sum of ``ratios``, the tie-break (``None`` in older files).
-        converged: the share of random workspace starts that converged within the report's
-            horizon (below 1: one failed figure more in ``score``; ``None`` in older files).
+        converged: the share of random workspace starts that converged within twice the
+            longest demo (``select.box_convergence``; below 1: one failed figure more in
+            ``score``; ``None`` in older files).
     """
 
     index: int

@@ -2,17 +2,27 @@
 
 from __future__ import annotations
 
+import copy
 import math
 
+import numpy as np
 import pytest
 import torch
 
 from lieskill.fidelity.judge import Thresholds
+from lieskill.fidelity.workspace import at_target
+from lieskill.lie import group_from_spec
 from lieskill.schemas.skill import FlowConfig, ModelConfig, PrimitiveConfig
-from lieskill.skill import StableVectorField
+from lieskill.skill import GroupField, StableVectorField, StartRamp
 from lieskill.stages.skilldata import SkillData
 from lieskill.stages.train import build_field_spec
-from lieskill.stages.train.select import CandidateScore, box_convergence, validation_fidelity, verdict_score
+from lieskill.stages.train.select import (
+    CandidateScore,
+    box_convergence,
+    converged_starts,
+    validation_fidelity,
+    verdict_score,
+)
 
 
 def test_score_counts_failed_figures_and_warnings_by_their_band() -> None:
@@ -103,15 +113,64 @@ def test_starts_that_do_not_converge_within_the_horizon_count_as_one_failed_figu
     assert fit.score == pytest.approx(verdict_score(fit.figures) + (converged < 1.0))
 
 
-def test_box_convergence_stops_each_start_where_it_arrives(r2_data: SkillData) -> None:
-    """A start that has arrived is not stepped further; the share is the same checked often or rarely.
+def _linear_field(data: SkillData, time_scale: float, seed: int = 1) -> StableVectorField:
+    flow, prim = FlowConfig(hidden=[8], steps=2), PrimitiveConfig(kind="linear")
+    model = ModelConfig(group="r2", time_scale=time_scale, flow=flow, primitive=prim)
+    torch.manual_seed(seed)
+    return StableVectorField(build_field_spec(data, model)).eval()
+
+
+def test_each_start_stops_where_it_arrives_and_the_checks_are_the_rollouts(r2_data: SkillData) -> None:
+    """The starts that converged are those a full rollout brings within the tolerance at a check.
 
     ż = −z/T with T = 2 s: within 8 s the latent shrinks by e⁻⁴, so the far part of the box
-    has not arrived (0.70 of 64 starts have).
+    has not arrived (45 of 64 starts have).
     """
-    prim = PrimitiveConfig(kind="linear")
-    model = ModelConfig(group="r2", time_scale=2.0, flow=FlowConfig(hidden=[8], steps=2), primitive=prim)
-    torch.manual_seed(1)
-    net = StableVectorField(build_field_spec(r2_data, model)).eval()
-    shares = {every: box_convergence(net, r2_data, n=64, every=every) for every in (1, 25, 10_000)}
-    assert 0.0 < shares[1] == shares[25] == shares[10_000] < 1.0
+    net = _linear_field(r2_data, 2.0)
+    starts, ok = converged_starts(net, r2_data, n=64, every=25)
+    assert 0 < ok.sum() < 64
+    # by hand: the whole rollout over the horizon (2 × the 60-sample demos), checked every 25 steps
+    G, tgt = group_from_spec("r2"), torch.zeros(2, dtype=torch.float64)
+    net64 = copy.deepcopy(net).double()
+    res = GroupField(G, tgt, net64).rollout(G.exp_at(torch.as_tensor(starts), tgt), r2_data.dt, 120)
+    traj = res.desired.numpy()  # (121, 64, 2)
+    checks = [*range(0, 121, 25), 120]
+    hit = np.zeros(64, dtype=bool)
+    for t in checks:
+        hit |= at_target(traj[t], [0, 1], [], net.scale.double().numpy())
+    assert np.array_equal(ok, hit)
+    # checked at every step or only at the horizon: the same converged set for this contracting field
+    assert np.array_equal(converged_starts(net, r2_data, n=64, every=1)[1], ok)
+    assert box_convergence(net, r2_data, n=64) == ok.mean()
+
+
+def test_the_start_ramp_delays_the_arrival(r2_data: SkillData) -> None:
+    """The rollouts start from rest as the skill does: a long ramp leaves more of the box out."""
+    net = _linear_field(r2_data, 2.0)
+    fast = box_convergence(net, r2_data, n=64)
+    net.ramp = StartRamp(2.0)
+    assert box_convergence(net, r2_data, n=64) < fast
+
+
+def test_a_limit_cycle_converges_onto_its_orbit() -> None:
+    """A cycle's starts converge when their latent orbital distance is within the tolerance."""
+    th = np.linspace(0, 4 * np.pi, 120)
+    states = [r * np.stack([np.cos(th), np.sin(th)], 1) for r in (0.19, 0.2, 0.21)]
+    vels = [r * np.stack([-np.sin(th), np.cos(th)], 1) * 2.0 for r in (0.19, 0.2, 0.21)]
+    data = SkillData.from_demos("loop", "r2", np.zeros(2), states, vels, float(th[1] - th[0]) / 2.0)
+    prim = PrimitiveConfig(kind="limit_cycle", hidden=[8], omega_hidden=[8])
+    model = ModelConfig(group="r2", flow=FlowConfig(hidden=[8], steps=2), primitive=prim)
+    torch.manual_seed(0)
+    net = StableVectorField(build_field_spec(data, model)).eval()
+    _, ok = converged_starts(net, data, n=32)
+    assert ok.all()  # the untrained cycle attracts within 2 demo durations (4 periods each)
+    assert converged_starts(net, data, n=32, horizon_factor=1e-6)[1].sum() < 32  # not at the start
+
+
+def test_no_starts_converge_trivially_and_bad_arguments_are_refused(r2_data: SkillData) -> None:
+    net = _linear_field(r2_data, 2.0)
+    starts, ok = converged_starts(net, r2_data, n=0)
+    assert starts.shape == (0, 2) and ok.shape == (0,)
+    assert box_convergence(net, r2_data, n=0) == 1.0
+    with pytest.raises(ValueError, match="every >= 1"):
+        converged_starts(net, r2_data, n=4, every=0)

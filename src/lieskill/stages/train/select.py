@@ -27,7 +27,7 @@ figure more faithful. Ties (the same figures failed) go to the lower sum of the 
 candidate. The ratios are the report's own
 (:mod:`lieskill.fidelity.judge`, its references and fallbacks included).
 ``selection.json`` in the skill's folder records every candidate's configuration, score,
-figures and training time; the summary names the selected one.
+figures, share of converged workspace starts and training time; the summary names the selected one.
 
 Rollouts integrate the control law on the group, ``x ← x·exp(Δt·ξ(x))`` (thesis
 eq. 3.20), batched through :class:`~lieskill.skill.fast.CompiledField`.
@@ -57,9 +57,13 @@ from lieskill.stages.skilldata import SkillData
 from lieskill.stages.trained import TrainedSkillDir
 
 __all__ = [
+    "BOX_HORIZON",
+    "BOX_STARTS",
     "SELECTION_FILE",
     "CandidateScore",
     "ValidationFidelity",
+    "box_convergence",
+    "converged_starts",
     "rollouts_from_starts",
     "validation_fidelity",
     "verdict_score",
@@ -86,7 +90,8 @@ class CandidateScore:
     Attributes:
         index: 0 for the base configuration, k for ``train.candidates[k − 1]``.
         overrides: the candidate's overrides of the training configuration.
-        score: :func:`verdict_score` of ``figures``, the figures failed (lower is better).
+        score: :func:`verdict_score` of ``figures``, plus 1 when ``converged`` < 1: the
+            figures failed (lower is better).
         ratios: per block, the median ratio of the rollouts' DTW to the demos' spread.
         train_seconds: the candidate's training time.
         best_val_loss: its best validation loss (of its own objective).
@@ -117,13 +122,14 @@ class ValidationFidelity:
     """A trained field's fidelity on validation demos (see the module docstring).
 
     Attributes:
-        score: :func:`verdict_score` of ``figures``, the figures failed (lower is better).
+        score: :func:`verdict_score` of ``figures``, plus 1 when ``converged`` < 1: the figures
+            failed (lower is better).
         ratios: per block, the DTW ratio (median rollout DTW per sample over the demos' spread).
         figures: per block, every figure's ratio (``dtw``, ``frechet``, ``end``, ``duration``).
         dtw_score: the sum of ``ratios`` (``inf`` if not finite), the tie-break.
-        converged: the share of random workspace starts that converge within the report's
-            horizon (:func:`box_convergence`); below 1 the report's stability check fails, and
-            ``score`` counts it as one failed figure more.
+        converged: the share of random workspace starts that converge within
+            :data:`BOX_HORIZON` × the longest demo (:func:`box_convergence`); below 1 ``score``
+            counts it as one failed figure more.
     """
 
     score: float
@@ -197,35 +203,48 @@ def rollouts_from_starts(
     return [traj[: substeps * (len(sl) - 1) + 1, k] for k, sl in enumerate(slices)]
 
 
-def _block_dims(net: StableVectorField) -> tuple[list[int], list[int]]:
-    pos = [b.start + k for b in net.layout.blocks if b.kind == "pos" for k in range(b.size)]
-    rot = [b.start + k for b in net.layout.blocks if b.kind == "rot" for k in range(b.size)]
-    return pos, rot
-
-
-def box_convergence(
+def converged_starts(
     net: StableVectorField,
     data: SkillData,
     n: int = BOX_STARTS,
     seed: int = 0,
     horizon_factor: float = BOX_HORIZON,
     every: int = 25,
-) -> float:
-    """The share of ``n`` random starts in the workspace box that converge within the horizon.
+) -> tuple[F64, NDArray[np.bool_]]:
+    """Random starts in the workspace box and which of them converge within the horizon.
 
-    The report's stability check (:mod:`lieskill.fidelity.workspace`: its box around all the
-    skill's demos, its tolerances) on fewer starts and within ``horizon_factor`` × the longest
-    demo (:data:`BOX_HORIZON`, stricter than the report's 3×), with the skill's own rollout
-    (Euler on the group, eq. 3.20, the start ramp included). A point
-    primitive's start has converged once it is within the tolerances of the target, a limit
-    cycle's once its latent orbital distance is within ``TOL_CYCLE`` (stepped at ≤ 10 ms, as
-    the report steps cycles). Checked every ``every`` steps; converged starts stop there.
+    The report's stability check (:mod:`lieskill.fidelity.workspace`: its box around the
+    skill's demos, its tolerances) on fewer starts and within ``horizon_factor`` × the
+    longest demo, with the skill's own rollout (Euler on the group, eq. 3.20, the start ramp
+    included). A point primitive's start has converged once it is within the tolerances of
+    the target; a limit cycle's once its latent orbital distance is within
+    :data:`~lieskill.fidelity.workspace.TOL_CYCLE`, stepped in sub-steps of at most
+    :data:`CYCLE_STEP_S` as the report steps cycles. Unlike the report's rollouts these do
+    not saturate the command at the package's velocity limits (2× the demos' peak speed by
+    default, set by the package stage): where a start needs more, it arrives later there.
+
+    Args:
+        net: the trained field.
+        data: the skill's data (all its demos make the box).
+        n: the number of random starts.
+        seed: the starts' seed.
+        horizon_factor: the horizon in multiples of the longest demo (:data:`BOX_HORIZON`).
+        every: check the starts every this many control steps; those arrived stop there.
+
+    Returns:
+        ``(starts, ok)``: the (n, m) chart starts at the target and, per start, whether it converged.
+
+    Raises:
+        ValueError: ``n`` < 0 or ``every`` < 1.
     """
+    if n < 0 or every < 1:
+        raise ValueError(f"box convergence needs n >= 0 and every >= 1, got n={n}, every={every}")
     G = _group(data)
-    pos, rot = _block_dims(net)
-    cycle = isinstance(net.primitive, LimitCyclePrimitive)
+    pos, rot = net.layout.dims("pos"), net.layout.dims("rot")
+    prim = net.primitive
+    cycle = isinstance(prim, LimitCyclePrimitive)
     scale = net.scale.detach().double().numpy()
-    chart = [np.asarray(data.states[sl], dtype=np.float64) for sl in data.demo_slices()]
+    chart = [np.asarray(data.states[sl], dtype=np.float64) for sl in data.demo_slices() if len(sl) >= 2]
     lo, hi, _ = ST.workspace_box(chart, scale, pos, rot)
     ys = ST.clip_rotations(np.random.default_rng(seed).uniform(lo, hi, size=(n, len(lo))), rot)
     target = torch.as_tensor(np.asarray(data.target), dtype=torch.float64)
@@ -237,8 +256,6 @@ def box_convergence(
     gf = GroupField(G, target, net, evaluate=finite_velocity)
     ptype = next(net.parameters()).dtype
 
-    prim = net.primitive
-
     def arrived(y: F64) -> NDArray[np.bool_]:
         if not isinstance(prim, LimitCyclePrimitive):
             return ST.at_target(y, pos, rot, scale)
@@ -249,23 +266,31 @@ def box_convergence(
         out: NDArray[np.bool_] = finite & (d <= ST.TOL_CYCLE)
         return out
 
+    live = np.ones(n, dtype=bool)
+    if n == 0:
+        return ys, ~live
     sub = max(1, math.ceil(float(data.dt) / CYCLE_STEP_S - 1e-9)) if cycle else 1
     h = float(data.dt) / sub
     steps = sub * math.ceil(horizon_factor * max(len(c) for c in chart))
-    ramp = net.ramp
+    check = every * sub  # every ``every`` control steps of ``sub`` sub-steps, as the report checks
     x = G.exp_at(torch.as_tensor(ys, dtype=torch.float64), target)
-    live = np.ones(n, dtype=bool)
     with torch.no_grad():
-        for t in range(steps):
-            x = gf.step(x, ramp.step_dt(t * h, h))
-            if (t + 1) % every == 0 or t + 1 == steps:
+        for t in range(steps + 1):
+            if t % check == 0 or t == steps:
                 done = arrived(gf.chart(x).numpy())
                 idx = np.flatnonzero(live)
                 live[idx[done]] = False
                 x = x[torch.from_numpy(~done)]
-                if not live.any():
+                if not live.any() or t == steps:
                     break
-    return float(1.0 - live.mean())
+            x = gf.step(x, net.ramp.step_dt(t * h, h))
+    return ys, ~live
+
+
+def box_convergence(net: StableVectorField, data: SkillData, n: int = BOX_STARTS, seed: int = 0) -> float:
+    """The share of :func:`converged_starts` that converged (1 without starts)."""
+    _, ok = converged_starts(net, data, n, seed)
+    return float(ok.mean()) if len(ok) else 1.0
 
 
 def validation_fidelity(net: StableVectorField, data: SkillData, demos: list[int]) -> ValidationFidelity:
@@ -275,7 +300,17 @@ def validation_fidelity(net: StableVectorField, data: SkillData, demos: list[int
     starts against the demos by :func:`~lieskill.fidelity.judge.judge_paths` in chart
     coordinates at the target (the target is the origin), so the references are the
     report's: the demos' spread, or 5 % of the block's extent for one demo or no spread.
-    Limit cycles record DTW and Fréchet only (no end, no arrival).
+    Limit cycles record DTW and Fréchet only (no end, no arrival). The score is
+    :func:`verdict_score` of the figures, plus 1 when a random start of the workspace box has
+    not converged within :data:`BOX_HORIZON` × the longest demo (:func:`box_convergence`).
+
+    Args:
+        net: the trained field.
+        data: the skill's data.
+        demos: the validation demos' indices.
+
+    Returns:
+        The :class:`ValidationFidelity`.
     """
     rolls = rollouts_from_starts(net, data, demos)
     demo_y = [np.asarray(data.states[data.demo_slices()[i]], dtype=np.float64) for i in demos]
