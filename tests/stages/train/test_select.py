@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from lieskill.fidelity.judge import Thresholds
-from lieskill.fidelity.workspace import at_target
+from lieskill.fidelity.workspace import at_target, workspace_box
 from lieskill.lie import group_from_spec
 from lieskill.schemas.skill import FlowConfig, ModelConfig, PrimitiveConfig
 from lieskill.skill import GroupField, StableVectorField, StartRamp
@@ -124,7 +124,7 @@ def test_each_start_stops_where_it_arrives_and_the_checks_are_the_rollouts(r2_da
     """The starts that converged are those a full rollout brings within the tolerance at a check.
 
     ż = −z/T with T = 2 s: within 8 s the latent shrinks by e⁻⁴, so the far part of the box
-    has not arrived (45 of 64 starts have).
+    has not arrived (35 of 64 starts have).
     """
     net = _linear_field(r2_data, 2.0)
     starts, ok = converged_starts(net, r2_data, n=64, every=25)
@@ -135,13 +135,30 @@ def test_each_start_stops_where_it_arrives_and_the_checks_are_the_rollouts(r2_da
     res = GroupField(G, tgt, net64).rollout(G.exp_at(torch.as_tensor(starts), tgt), r2_data.dt, 120)
     traj = res.desired.numpy()  # (121, 64, 2)
     checks = [*range(0, 121, 25), 120]
+    scale = net.scale.double().numpy()
+    _, _, extent = workspace_box([r2_data.states[sl] for sl in r2_data.demo_slices()], scale, [0, 1], [])
     hit = np.zeros(64, dtype=bool)
-    for t in checks:
-        hit |= at_target(traj[t], [0, 1], [], net.scale.double().numpy())
+    for t in checks:  # positions within 1 % of the demos' extent
+        hit |= at_target(traj[t], [0, 1], [], scale, tol_pos=0.01 * extent)
     assert np.array_equal(ok, hit)
     # checked at every step or only at the horizon: the same converged set for this contracting field
     assert np.array_equal(converged_starts(net, r2_data, n=64, every=1)[1], ok)
     assert box_convergence(net, r2_data, n=64) == ok.mean()
+
+
+def test_the_tolerance_is_scale_free(r2_data: SkillData) -> None:
+    """The same demos in millimetres: the same starts converge (the report's 1 cm would be 0.01 mm)."""
+    mm = SkillData.from_demos(
+        "reach_mm",
+        "r2",
+        np.zeros(2),
+        [1000.0 * r2_data.states[sl] for sl in r2_data.demo_slices()],
+        [1000.0 * r2_data.velocities[sl] for sl in r2_data.demo_slices()],
+        r2_data.dt,
+    )
+    ok_m = converged_starts(_linear_field(r2_data, 2.0), r2_data, n=64)[1]
+    ok_mm = converged_starts(_linear_field(mm, 2.0), mm, n=64)[1]
+    assert 0 < ok_m.sum() < 64 and np.array_equal(ok_m, ok_mm)
 
 
 def test_the_start_ramp_delays_the_arrival(r2_data: SkillData) -> None:

@@ -20,11 +20,11 @@ reference the demos make unrealistically tight (LASA's resampled demos all arriv
 that reproduces the path but not the timing, or the positions but not the orientations,
 does not win. A candidate that does not bring every start of the workspace home in time
 scores one failed figure more (:func:`box_convergence`: 256 random starts in the report's
-workspace box, converged within twice the longest demo), so a faithful field that leaves part
-of the workspace crawling does not win over a converging one unless it is at least a whole
-figure more faithful. Ties (the same figures failed) go to the lower sum of the blocks' DTW ratios
-(``dtw_score``: the path, the first figure the report judges), then to the earlier
-candidate. The ratios are the report's own
+workspace box, converged within twice the longest demo to 1 % of the demos' extent), so a
+faithful field that leaves part of the workspace crawling does not win over a converging one
+unless it is at least a whole figure more faithful. Ties (the same figures failed) go to
+the lower sum of the blocks' DTW ratios (``dtw_score``: the path, the first figure the report
+judges), then to the earlier candidate. The ratios are the report's own
 (:mod:`lieskill.fidelity.judge`, its references and fallbacks included).
 ``selection.json`` in the skill's folder records every candidate's configuration, score,
 figures, share of converged workspace starts and training time; the summary names the selected one.
@@ -59,6 +59,7 @@ from lieskill.stages.trained import TrainedSkillDir
 __all__ = [
     "BOX_HORIZON",
     "BOX_STARTS",
+    "BOX_TOL_FRACTION",
     "SELECTION_FILE",
     "CandidateScore",
     "ValidationFidelity",
@@ -78,6 +79,12 @@ a demo start's rollout to arrive (``rollout_factor``), stricter than its stabili
 so that a start the kept field takes more than twice a demo's time to bring home counts as a
 failed figure (LASA Worm: 3 of the 100 grid starts took 2–3 demo durations, looping out of the
 demos' box first)."""
+BOX_TOL_FRACTION = 0.01
+"""Selection's position tolerance at the target as a share of the demos' position extent: scale-free,
+where the report's 1 cm is absolute (a LASA shape of ≈ 80 mm: 0.8 mm, next to the benchmark's 1 mm;
+the report's 1 cm, read in the shapes' millimetres, asked for 0.01 mm, and model selection then
+dropped LASA Sshape's faithful trajectory model for a velocity regression whose worst start was 9.5×
+the demos' spread; a 0.5 m door motion: 5 mm). Rotations (0.05 rad) and grippers are the report's."""
 CYCLE_STEP_S = 0.01
 """Limit cycles are stepped at most this long (s), as the report steps them (``cycle_step_s``)."""
 F64 = NDArray[np.float64]
@@ -216,8 +223,9 @@ def converged_starts(
     The report's stability check (:mod:`lieskill.fidelity.workspace`: its box around the
     skill's demos, its tolerances) on fewer starts and within ``horizon_factor`` × the
     longest demo, with the skill's own rollout (Euler on the group, eq. 3.20, the start ramp
-    included). A point primitive's start has converged once it is within the tolerances of
-    the target; a limit cycle's once its latent orbital distance is within
+    included). A point primitive's start has converged once its position is within
+    :data:`BOX_TOL_FRACTION` of the demos' position extent of the target and its rotation and
+    gripper within the report's tolerances; a limit cycle's once its latent orbital distance is within
     :data:`~lieskill.fidelity.workspace.TOL_CYCLE`, stepped in sub-steps of at most
     :data:`CYCLE_STEP_S` as the report steps cycles. Unlike the report's rollouts these do
     not saturate the command at the package's velocity limits (2× the demos' peak speed by
@@ -245,7 +253,8 @@ def converged_starts(
     cycle = isinstance(prim, LimitCyclePrimitive)
     scale = net.scale.detach().double().numpy()
     chart = [np.asarray(data.states[sl], dtype=np.float64) for sl in data.demo_slices() if len(sl) >= 2]
-    lo, hi, _ = ST.workspace_box(chart, scale, pos, rot)
+    lo, hi, extent = ST.workspace_box(chart, scale, pos, rot)
+    tol_pos = BOX_TOL_FRACTION * extent
     ys = ST.clip_rotations(np.random.default_rng(seed).uniform(lo, hi, size=(n, len(lo))), rot)
     target = torch.as_tensor(np.asarray(data.target), dtype=torch.float64)
     cf = CompiledField(net, torch.float64, backend="torch")
@@ -258,7 +267,7 @@ def converged_starts(
 
     def arrived(y: F64) -> NDArray[np.bool_]:
         if not isinstance(prim, LimitCyclePrimitive):
-            return ST.at_target(y, pos, rot, scale)
+            return ST.at_target(y, pos, rot, scale, tol_pos=tol_pos)
         finite: NDArray[np.bool_] = np.asarray(np.isfinite(y).all(1), dtype=bool)
         with torch.no_grad():
             z = net.latent(torch.as_tensor(np.where(finite[:, None], y, 0.0), dtype=ptype))
