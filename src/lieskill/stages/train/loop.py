@@ -357,17 +357,9 @@ def train_skill(
             fit = validation_fidelity(net, data, val)
         over = {} if k == 0 else train.candidates[k - 1].model_dump(exclude_none=True)
         loss = _loss(res.summary.best_val_loss)
-        seconds = res.summary.train_seconds
-        scores.append(
-            CandidateScore(
-                k, over, fit.score, fit.ratios, seconds, loss, fit.figures, fit.dtw_score, fit.converged
-            )
-        )
+        scores.append(CandidateScore.of(k, over, fit, res.summary.train_seconds, loss))
         results.append(res)
-        log.info(
-            "skill %r candidate %d %s: score %.4g %s, converged %.3g",
-            data.name, k, over, fit.score, fit.figures, fit.converged,
-        )
+        log.info("skill %r candidate %d %s: %s", data.name, k, over, fit)
     best = min(range(len(scores)), key=lambda i: scores[i].key())
     chosen = results[best]
     records = [CandidateRecord.model_validate(vars(c)) for c in scores]

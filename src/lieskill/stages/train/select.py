@@ -38,6 +38,7 @@ from __future__ import annotations
 import json
 import math
 import shutil
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -118,6 +119,15 @@ class CandidateScore:
     dtw_score: float = math.nan
     converged: float = 1.0
 
+    @classmethod
+    def of(
+        cls, index: int, overrides: dict[str, Any], fit: ValidationFidelity, seconds: float, loss: float
+    ) -> CandidateScore:
+        """A candidate's record from its :class:`ValidationFidelity`, training time and best loss."""
+        return cls(
+            index, overrides, fit.score, fit.ratios, seconds, loss, fit.figures, fit.dtw_score, fit.converged
+        )
+
     def key(self) -> tuple[float, float, int]:
         """The selection order: the figures failed, then the DTW ratios' sum, then the index."""
         dtw = self.dtw_score if math.isfinite(self.dtw_score) else math.inf
@@ -177,6 +187,22 @@ def _group(data: SkillData) -> Any:
     return group_from_spec(data.group)
 
 
+def _group_field(net: StableVectorField, data: SkillData) -> tuple[Any, torch.Tensor, GroupField]:
+    """The skill's group, its float64 target and the field on it through the compiled field.
+
+    The torch backend gives the same figures wherever training ran; a candidate whose field
+    is not finite somewhere stands still there instead of spreading NaN into its score.
+    """
+    target = torch.as_tensor(np.asarray(data.target), dtype=torch.float64)
+    cf = CompiledField(net, torch.float64, backend="torch")
+
+    def finite_velocity(y: torch.Tensor) -> torch.Tensor:
+        return torch.nan_to_num(cf(y).to(torch.float64), nan=0.0, posinf=0.0, neginf=0.0)
+
+    G = _group(data)
+    return G, target, GroupField(G, target, net, evaluate=finite_velocity)
+
+
 def rollouts_from_starts(
     net: StableVectorField,
     data: SkillData,
@@ -192,16 +218,9 @@ def rollouts_from_starts(
     instead of spreading NaN into its score. ``substeps`` > 1 steps at ``dt / substeps``
     and returns every sub-step (``substeps·(n − 1) + 1`` states for a demo of n samples).
     """
-    G = _group(data)
-    target = torch.as_tensor(np.asarray(data.target), dtype=torch.float64)
+    G, target, gf = _group_field(net, data)
     slices = [data.demo_slices()[i] for i in demos]
     y0 = torch.as_tensor(np.stack([data.states[sl[0]] for sl in slices]), dtype=torch.float64)
-    cf = CompiledField(net, torch.float64, backend="torch")  # the same figures wherever training ran
-
-    def finite_velocity(y: torch.Tensor) -> torch.Tensor:
-        return torch.nan_to_num(cf(y).to(torch.float64), nan=0.0, posinf=0.0, neginf=0.0)
-
-    gf = GroupField(G, target, net, evaluate=finite_velocity)
     n = substeps * (max(len(sl) for sl in slices) - 1)
     res = gf.rollout(G.exp_at(y0, target), float(data.dt) / substeps, n, ramp=ramp)
     with torch.no_grad():
@@ -247,7 +266,6 @@ def converged_starts(
     """
     if n < 0 or every < 1:
         raise ValueError(f"box convergence needs n >= 0 and every >= 1, got n={n}, every={every}")
-    G = _group(data)
     pos, rot = net.layout.dims("pos"), net.layout.dims("rot")
     prim = net.primitive
     cycle = isinstance(prim, LimitCyclePrimitive)
@@ -256,13 +274,7 @@ def converged_starts(
     lo, hi, extent = ST.workspace_box(chart, scale, pos, rot)
     tol_pos = BOX_TOL_FRACTION * extent
     ys = ST.clip_rotations(np.random.default_rng(seed).uniform(lo, hi, size=(n, len(lo))), rot)
-    target = torch.as_tensor(np.asarray(data.target), dtype=torch.float64)
-    cf = CompiledField(net, torch.float64, backend="torch")
-
-    def finite_velocity(y: torch.Tensor) -> torch.Tensor:
-        return torch.nan_to_num(cf(y).to(torch.float64), nan=0.0, posinf=0.0, neginf=0.0)
-
-    gf = GroupField(G, target, net, evaluate=finite_velocity)
+    G, target, gf = _group_field(net, data)
     ptype = next(net.parameters()).dtype
 
     def arrived(y: F64) -> NDArray[np.bool_]:
@@ -275,14 +287,26 @@ def converged_starts(
         out: NDArray[np.bool_] = finite & (d <= ST.TOL_CYCLE)
         return out
 
-    live = np.ones(n, dtype=bool)
     if n == 0:
-        return ys, ~live
+        return ys, np.zeros(0, dtype=bool)
     sub = max(1, math.ceil(float(data.dt) / CYCLE_STEP_S - 1e-9)) if cycle else 1
-    h = float(data.dt) / sub
     steps = sub * math.ceil(horizon_factor * max(len(c) for c in chart))
-    check = every * sub  # every ``every`` control steps of ``sub`` sub-steps, as the report checks
     x = G.exp_at(torch.as_tensor(ys, dtype=torch.float64), target)
+    # checked every ``every`` control steps of ``sub`` sub-steps, as the report checks
+    return ys, _arrivals(gf, net.ramp, x, float(data.dt) / sub, steps, every * sub, arrived)
+
+
+def _arrivals(
+    gf: GroupField,
+    ramp: StartRamp,
+    x: torch.Tensor,
+    h: float,
+    steps: int,
+    check: int,
+    arrived: Callable[[F64], NDArray[np.bool_]],
+) -> NDArray[np.bool_]:
+    """Step the starts ``x`` ``steps`` times by ``h``; which arrived at a check (every ``check`` steps)."""
+    live = np.ones(x.shape[0], dtype=bool)
     with torch.no_grad():
         for t in range(steps + 1):
             if t % check == 0 or t == steps:
@@ -292,8 +316,9 @@ def converged_starts(
                 x = x[torch.from_numpy(~done)]
                 if not live.any() or t == steps:
                     break
-            x = gf.step(x, net.ramp.step_dt(t * h, h))
-    return ys, ~live
+            x = gf.step(x, ramp.step_dt(t * h, h))
+    out: NDArray[np.bool_] = ~live
+    return out
 
 
 def box_convergence(net: StableVectorField, data: SkillData, n: int = BOX_STARTS, seed: int = 0) -> float:
